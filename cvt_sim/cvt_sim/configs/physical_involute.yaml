@@ -1,0 +1,68 @@
+# Physical set, involute chain: the thesis chain with physical values (model-spec §8).
+# Element inertia from its geometry, Hertz contact in series with the pin, clamp-
+# pressure-driven sheaves, elastoplastic friction.  Benchmarks and the ROS node use it.
+name: physical_involute
+description: Physical set, involute inter-element contact (GCI, Rb = 56.2327 mm)
+chain:
+  n_elements: {value: 75, unit: "-", source: "Table 5"}
+  pitch: {value: 9.33, unit: mm, source: "Table 5"}
+  mass: {value: 0.031, unit: kg, source: "Table 5"}
+  inertia: {value: 4.832e-7, unit: "kg*m^2", source: "M (p^2 + h^2) / 12 with h = 10 mm link height (Appendix 3 A = 0.010 m)"}
+  rear_contact: {value: [-3.7152, -1.5371], unit: mm, source: "listing A_b; model-spec §2"}
+  front_contact: {value: [5.6149, -1.5371], unit: mm, source: "listing B_b; model-spec §2"}
+  pulley_contact: {value: [-5.5269, 0.0], unit: mm, source: "listing A_bc; model-spec §2"}
+  base_radius: {value: 56.2327, unit: mm, source: "Appendix 1 listing Rb (GCI involute)"}
+  joint_stiffness: {value: 2.0761e9, unit: N/m, source: "listing K_b (= 8EA/L link-plate term, Appendix 3)"}
+  joint_damping: {value: 310, unit: "N*s/m", source: "model-spec §3 effective damping"}
+pulleys:
+  centre_distance: {value: 167.99, unit: mm, source: "listing c2c"}
+  half_angle: {value: 11, unit: deg, source: "listing pulley_beta"}
+  pin_half_length: {value: 15, unit: mm, source: "listing w_link"}
+  z0_ref: {value: 3.45, unit: mm, assumption: "half-gap at zero travel: pins at the 1:1 pin radius (59.42 mm) just touch"}
+  inertia: {value: 0.028, unit: "kg*m^2", source: "listing J_pulley"}
+  bearing_damping: {value: 0.01, unit: "N*m*s/rad", assumption: "small bearing loss"}
+contact:
+  law: hertz_series
+  linear_stiffness: {value: 5.0e5, unit: N/m, source: "listing (unused with hertz_series)"}
+  hertz_stiffness: {value: 8.0e10, unit: "N/m^1.5", assumption: "pin crown radius 0.30 m (listing r_pin), steel on steel (model-spec §4)"}
+  pin_modulus: {value: 206.8427, unit: GPa, source: "Appendix 3 E"}
+  pin_area: {value: 30, unit: "mm^2", source: "Appendix 3 pin section 3 mm x 10 mm"}
+  pin_length: {value: 15, unit: mm, assumption: "half the pin length is compressed by each sheave face"}
+  damping: {value: 100, unit: "N*s/m", assumption: "about 5 % of critical at the working contact stiffness"}
+friction:
+  law: elastoplastic
+  mu_static: {value: 0.21, unit: "-", source: "Table 5"}
+  mu_dynamic: {value: 0.20, unit: "-", source: "Table 5"}
+  stick_velocity: {value: 0.01, unit: m/s, assumption: "karnopp/leine only"}
+  stick_time_constant: {value: 5.0e-5, unit: s, assumption: "leine only"}
+  tangential_stiffness: {value: 2.0e7, unit: N/m, assumption: "tangential contact + pin bending compliance, ~20 um at 400 N; keeps the friction mode far below the joint frequency"}
+  tangential_damping: {value: 200, unit: "N*s/m", assumption: "about 25 % of critical for the pin-point effective mass"}
+sheaves:
+  mode: pressure
+  mass: {value: 1.5, unit: kg, assumption: "movable sheave mass of a 2 L CVT pulley"}
+  damping: {value: 3000, unit: "N*s/m", assumption: "hydraulic damping of the piston chamber"}
+  travel_min: {value: -4, unit: mm, assumption: "travel stops"}
+  travel_max: {value: 4, unit: mm, assumption: "travel stops"}
+  stop_stiffness: {value: 1.0e8, unit: N/m, assumption: "stiff end stops"}
+  piston_area_primary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
+  piston_area_secondary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
+drive:
+  primary_mode: speed
+  secondary_mode: torque
+  primary_torque: {value: 0, unit: "N*m", assumption: "speed mode on the primary"}
+  load_torque: {value: 20, unit: "N*m", assumption: "moderate load so the chain circulates under torque"}
+  primary_speed: {value: 39.4, unit: rad/s, source: "chain speed 2.34 m/s (Table 5)"}
+  secondary_speed: {value: 39.4, unit: rad/s, assumption: "only used in speed mode"}
+  speed_gain: {value: 20, unit: "N*m*s/rad", assumption: "speed-holding loop on the primary"}
+  speed_integral_gain: {value: 400, unit: "N*m/rad", assumption: "speed-holding loop on the primary"}
+  primary_pressure: {value: 243, unit: psi, assumption: "equal to the secondary at 1:1"}
+  secondary_pressure: {value: 243, unit: psi, source: "Table 5 equivalent secondary pressure"}
+initial:
+  ratio: {value: 1.0, unit: "-", source: "1:1"}
+  chain_speed: {value: 2.34, unit: m/s, source: "Table 5"}
+  settle_time: {value: 0.01, unit: s, assumption: "long enough for the sheaves to find their positions"}
+  settle_damping: {value: 2.0, unit: "N*s/m", assumption: "absolute damping while settling only"}
+integrator:
+  method: semi_implicit
+  dt: {value: auto, unit: s, source: "stability limit from the settled state (model-spec §7)"}
+  step_safety: {value: 0.9, unit: "-", source: "model-spec §7"}

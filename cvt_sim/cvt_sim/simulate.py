@@ -1,0 +1,325 @@
+"""Front door: ``Simulator`` (step a model in place) and ``simulate`` (run and record a result).
+
+Typical use::
+
+    cfg = load_config("physical_involute")
+    sim = Simulator.from_config(cfg)          # wraps, settles, computes the step limit
+    sim.inputs.load_torque_Nm = 30.0          # inputs may change between any two steps
+    sim.advance(1000)
+    out = sim.outputs()                        # every model-spec §9 output at sim.state.t
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .initial import wrapped_state
+from .integrators import Integrator, get_integrator
+from .kernel import layout as L
+from .kernel.step import advance as _advance
+from .model import ChainModel, ChainState, Inputs
+from .params import Config
+from .steplimit import StepLimit, step_limit
+
+SETTLE_DT_FRACTION = 0.8     # settling runs below the limit of the unsettled state: it is still moving
+
+
+class SimulationDiverged(RuntimeError):
+    """The state stopped being finite (step too large for the actual dynamics, or bad inputs)."""
+
+
+@dataclass
+class Outputs:
+    """Model-spec §9 outputs at one instant; element arrays have shape (N,) unless noted. SI, z-up."""
+
+    t: float
+    poses: np.ndarray            # (N, 3) x, y [m], theta [rad]
+    velocities: np.ndarray       # (N, 3) vx, vy [m/s], omega [rad/s]
+    tension_N: np.ndarray        # front-joint force on the chord
+    joint_force_N: np.ndarray    # (N, 2) front-joint force on the element, earth frame
+    normal_force_N: np.ndarray   # sum over both faces
+    friction_circ_N: np.ndarray  # circumferential friction (along e_t = z x e_r)
+    force_radial_N: np.ndarray   # in-plane radial force (wedge + generatrix friction), along +e_r
+    slip_m_per_s: np.ndarray
+    stick: np.ndarray            # 0 free, 1 slip, 2 stick, 3 transition (leine)
+    pulley: np.ndarray           # 0 none, 1 primary, 2 secondary
+    pulley_angle_rad: np.ndarray        # (2,) drive-positive
+    pulley_speed_rad_per_s: np.ndarray  # (2,) drive-positive
+    chain_torque_Nm: np.ndarray         # (2,) torque of the chain on each pulley, drive-positive
+    applied_torque_Nm: np.ndarray       # (2,) applied (input / load / speed loop) torque, drive-positive
+    sheave_travel_m: np.ndarray         # (2,)
+    clamp_force_N: np.ndarray           # (2,) axial force of the pins on each movable sheave
+    running_radius_m: np.ndarray        # (2,) v_chain / |omega|
+    contact_radius_m: np.ndarray        # (2,) mean radius of the pins in contact (geometric)
+    ratio_geometric: float              # contact_radius secondary / primary
+    ratio_speed: float                  # omega_p / omega_s
+    chain_speed_m_per_s: float
+    power_W: dict[str, float]
+    energy_J: dict[str, float]
+    efficiency: float                   # cumulative E_out / E_in since t = 0 (nan before any input)
+
+    def status_record(self) -> dict[str, float]:
+        """Flat dict of the scalar outputs (``status`` topic, run summaries)."""
+        return {
+            "t": self.t, "ratio_speed": self.ratio_speed, "ratio_geometric": self.ratio_geometric,
+            "running_radius_primary_m": float(self.running_radius_m[0]),
+            "running_radius_secondary_m": float(self.running_radius_m[1]),
+            "clamp_force_primary_N": float(self.clamp_force_N[0]),
+            "clamp_force_secondary_N": float(self.clamp_force_N[1]),
+            "sheave_travel_primary_m": float(self.sheave_travel_m[0]),
+            "sheave_travel_secondary_m": float(self.sheave_travel_m[1]),
+            "chain_speed_m_per_s": self.chain_speed_m_per_s,
+            "chain_slip_m_per_s": float(np.mean(self.slip_m_per_s[self.pulley > 0])) if np.any(self.pulley > 0) else 0.0,
+            **{f"P_{k}_W": v for k, v in self.power_W.items()},
+            "efficiency": self.efficiency,
+        }
+
+
+class Simulator:
+    """Steps one model in place; holds model, state, inputs, integrator and step size."""
+
+    def __init__(self, model: ChainModel, state: ChainState, inputs: Inputs, integrator: Integrator | str,
+                 dt: float, limit: StepLimit | None = None):
+        self.model = model
+        self.state = state
+        self.inputs = inputs
+        self.integrator = get_integrator(integrator) if isinstance(integrator, str) else integrator
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be a positive finite number, got {dt!r}")
+        self.limit = limit
+        if limit is not None:
+            limit.check(self.integrator.name, dt)
+        self.dt = float(dt)
+        n = model.n
+        self._el = np.zeros((n, L.NEL))
+        self._gl = np.zeros(L.NG)
+        self._el_s = np.zeros((n, L.NEL))
+        self._gl_s = np.zeros(L.NG)
+        self._ws = np.zeros((n, 5))
+        self._wy = np.zeros((6, model.state_size))
+        self._refresh()
+
+    # ---- construction ----------------------------------------------------------
+    @classmethod
+    def from_config(cls, cfg: Config, *, ratio: float | None = None, dt: float | None = None,
+                    method: str | None = None, settled: ChainState | None = None,
+                    progress: Callable[[float], None] | None = None) -> "Simulator":
+        """Wrap, settle (unless a settled state is given), compute the step limit, check ``dt``."""
+        model = ChainModel.from_config(cfg)
+        inputs = Inputs.from_config(cfg)
+        method = method or cfg.integrator.method
+        state = settled.copy() if settled is not None else settle(cfg, ratio=ratio, progress=progress)
+        limit = step_limit(model, state, inputs)
+        req = dt if dt is not None else cfg.integrator.dt_s
+        dt_use = limit.dt_limit_s[method] if req is None else req
+        check_stick_band(model, state, dt_use)
+        return cls(model, state, inputs, method, dt_use, limit)
+
+    # ---- stepping --------------------------------------------------------------
+    def advance(self, n_steps: int) -> None:
+        """Advance ``n_steps`` fixed steps (compiled, no allocation)."""
+        if n_steps <= 0:
+            return
+        st = self.state
+        done = _advance(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode,
+                        self.inputs.u, self.integrator.code, self.dt, int(n_steps), self._el, self._gl,
+                        self._ws, self._wy, self._el_s, self._gl_s)
+        st.steps += int(done)
+        st.t = st.steps * self.dt      # not accumulated: identical however the steps are chunked
+        if done < n_steps or not np.isfinite(self._gl[L.G_E_KIN]):
+            raise SimulationDiverged(
+                f"state became non-finite at t = {st.t:.6g} s (step {st.steps}); dt = {self.dt:.3g} s with "
+                f"{self.integrator.name}: reduce dt or check the inputs")
+
+    def advance_time(self, duration: float) -> int:
+        n = int(round(duration / self.dt))
+        self.advance(n)
+        return n
+
+    def _refresh(self) -> None:
+        from .kernel.assembly import deriv
+        st = self.state
+        deriv(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode, self.inputs.u,
+              False, self._wy[5], self._el, self._gl, self._ws)
+
+    # ---- outputs ---------------------------------------------------------------
+    @property
+    def element_table(self) -> np.ndarray:
+        """(N, NEL) per-element outputs at the current state (columns: ``kernel.layout.E_*``)."""
+        return self._el
+
+    @property
+    def global_table(self) -> np.ndarray:
+        return self._gl
+
+    def outputs(self) -> Outputs:
+        n = self.model.n
+        st, el, gl = self.state, self._el, self._gl
+        o = self.model.offsets
+        om = st.y[o["pulley_rate"]:o["pulley_rate"] + 2]
+        v_chain = float(gl[L.G_V_CHAIN])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            run_r = np.where(np.abs(om) > 0, v_chain / np.abs(om), np.nan)
+        pul = el[:, L.E_PULLEY].astype(np.int64)
+        rho = el[:, L.E_RHO]
+        cr = np.array([rho[pul == k].mean() if np.any(pul == k) else np.nan for k in (1, 2)])
+        acc = st.y[o["acc"]:o["acc"] + L.NACC]
+        energy = dict(zip(L.ACC_NAMES, map(float, acc)))
+        energy["E_kin"] = float(gl[L.G_E_KIN])
+        energy["E_pot"] = float(gl[L.G_E_POT])
+        power = {"in": gl[L.G_P_IN], "out": gl[L.G_P_OUT], "pressure": gl[L.G_P_PRESSURE],
+                 "friction": gl[L.G_P_FRICTION], "damp_joint": gl[L.G_P_DAMP_JOINT],
+                 "damp_contact": gl[L.G_P_DAMP_CONTACT], "bearing": gl[L.G_P_BEARING], "sheave": gl[L.G_P_SHEAVE]}
+        power = {k: float(v) for k, v in power.items()}
+        e_in = energy["E_in"]
+        eff = energy["E_out"] / e_in if e_in > 0 else float("nan")
+        return Outputs(
+            t=st.t, poses=st.poses, velocities=st.velocities,
+            tension_N=el[:, L.E_TENSION].copy(), joint_force_N=el[:, [L.E_JFX, L.E_JFY]].copy(),
+            normal_force_N=el[:, L.E_FN].copy(), friction_circ_N=el[:, L.E_FCIRC].copy(),
+            force_radial_N=el[:, L.E_FRAD].copy(), slip_m_per_s=el[:, L.E_SLIP].copy(),
+            stick=el[:, L.E_STICK].astype(np.int64), pulley=pul,
+            pulley_angle_rad=-st.y[o["pulley_angle"]:o["pulley_angle"] + 2].copy(),
+            pulley_speed_rad_per_s=-om.copy(),
+            chain_torque_Nm=-gl[[L.G_TQ_CHAIN_P, L.G_TQ_CHAIN_S]].copy(),
+            applied_torque_Nm=-gl[[L.G_TQ_APPLIED_P, L.G_TQ_APPLIED_S]].copy(),
+            sheave_travel_m=st.y[o["sheave"]:o["sheave"] + 2].copy(),
+            clamp_force_N=gl[[L.G_CLAMP_P, L.G_CLAMP_S]].copy(),
+            running_radius_m=run_r, contact_radius_m=cr,
+            ratio_geometric=float(cr[1] / cr[0]) if np.all(np.isfinite(cr)) else float("nan"),
+            ratio_speed=float(om[0] / om[1]) if om[1] != 0 else float("nan"),
+            chain_speed_m_per_s=v_chain, power_W=power, energy_J=energy, efficiency=eff,
+        )
+
+    def reset_accumulators(self) -> None:
+        o = self.model.offsets
+        self.state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
+        self._refresh()
+
+
+def check_stick_band(model: ChainModel, state: ChainState, dt: float) -> None:
+    """Refuse a stick band ``DV`` below the velocity jump one slip step can cause (model-spec §5)."""
+    cfg = model.config
+    if cfg.friction.law not in ("karnopp", "leine"):
+        return
+    from .kernel.assembly import deriv
+    el = np.zeros((model.n, L.NEL))
+    deriv(model.p, model.ip, model.free, model.ext, state.y, state.mode.copy(), Inputs.from_config(cfg).u,
+          False, np.zeros(model.state_size), el, np.zeros(L.NG), np.zeros((model.n, 5)))
+    n_max = float(el[:, L.E_FN].max())
+    m_eff = cfg.chain.mass_kg / (1.0 + cfg.chain.mass_kg * max(abs(c) for c in cfg.chain.pulley_contact_m) ** 2
+                                 / cfg.chain.inertia_kgm2)
+    jump = cfg.friction.mu_dynamic * n_max * dt / m_eff
+    if cfg.friction.stick_velocity_m_per_s < jump:
+        raise ValueError(
+            f"{cfg.source_file}: friction.stick_velocity = {cfg.friction.stick_velocity_m_per_s:.3g} m/s is below "
+            f"the velocity jump of one slip step, mu_d N dt / m_eff = {jump:.3g} m/s (N = {n_max:.4g} N, "
+            f"dt = {dt:.3g} s): raise stick_velocity or lower dt")
+    if cfg.friction.law == "leine" and cfg.friction.stick_time_constant_s < 4 * dt:
+        raise ValueError(f"{cfg.source_file}: friction.stick_time_constant = {cfg.friction.stick_time_constant_s:.3g} s "
+                         f"must be >= 4 dt = {4 * dt:.3g} s")
+
+
+def settle(cfg: Config, *, ratio: float | None = None, progress: Callable[[float], None] | None = None
+           ) -> ChainState:
+    """Wrapped state settled for ``initial.settle_time`` with extra joint damping; ``t`` and energies reset."""
+    model = ChainModel.from_config(cfg, extra_joint_damping=cfg.initial.settle_damping_Ns_per_m)
+    inputs = Inputs.from_config(cfg)
+    state = wrapped_state(model, ratio=ratio)
+    if cfg.initial.settle_time_s > 0:
+        lim = step_limit(model, state, inputs)
+        dt = SETTLE_DT_FRACTION * min(lim.dt_limit_s.values())
+        sim = Simulator(model, state, inputs, cfg.integrator.method, dt)
+        n = int(math.ceil(cfg.initial.settle_time_s / dt))
+        chunk = max(1, n // 20)
+        done = 0
+        while done < n:
+            k = min(chunk, n - done)
+            sim.advance(k)
+            done += k
+            if progress:
+                progress(done / n)
+        state = sim.state
+    state.t = 0.0
+    state.steps = 0
+    o = L.state_offsets(model.n)
+    state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
+    return state
+
+
+@dataclass
+class Result:
+    """Recorded series of a run: ``series[name]`` arrays with leading time axis, ``units[name]``."""
+
+    config: str
+    integrator: str
+    dt: float
+    t: np.ndarray
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    meta: dict[str, object] = field(default_factory=dict)
+
+    def save_npz(self, path) -> None:
+        import json
+        arrays = {f"series/{k}": v for k, v in self.series.items()}
+        meta = dict(self.meta, config=self.config, integrator=self.integrator, dt_s=self.dt, units=self.units)
+        np.savez_compressed(path, t=self.t, meta=np.array(json.dumps(meta)), **arrays)
+
+
+SERIES_UNITS = {
+    "poses": "m, m, rad (N, 3)", "velocities": "m/s, m/s, rad/s (N, 3)", "tension_N": "N", "joint_force_N": "N",
+    "normal_force_N": "N", "friction_circ_N": "N", "force_radial_N": "N", "slip_m_per_s": "m/s",
+    "stick": "0 free, 1 slip, 2 stick, 3 transition", "pulley": "0 none, 1 primary, 2 secondary",
+    "pulley_angle_rad": "rad (drive-positive)", "pulley_speed_rad_per_s": "rad/s (drive-positive)",
+    "chain_torque_Nm": "N*m (drive-positive)", "applied_torque_Nm": "N*m (drive-positive)",
+    "sheave_travel_m": "m", "clamp_force_N": "N", "running_radius_m": "m", "contact_radius_m": "m",
+    "ratio_geometric": "-", "ratio_speed": "-", "chain_speed_m_per_s": "m/s", "efficiency": "-",
+}
+
+
+def simulate(sim: Simulator, duration: float, record_every: int = 1,
+             progress: Callable[[float], None] | None = None, elements: bool = True) -> Result:
+    """Run ``duration`` seconds, recording every ``record_every`` steps (outputs at the recorded state)."""
+    if duration <= 0 or not math.isfinite(duration):
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    if record_every < 1:
+        raise ValueError("record_every must be >= 1")
+    n_steps = int(round(duration / sim.dt))
+    n_rec = n_steps // record_every + 1
+    rec: dict[str, list] = {}
+
+    def grab() -> None:
+        out = sim.outputs()
+        for k in SERIES_UNITS:
+            if not elements and k in ("poses", "velocities", "tension_N", "joint_force_N", "normal_force_N",
+                                      "friction_circ_N", "force_radial_N", "slip_m_per_s", "stick", "pulley"):
+                continue
+            rec.setdefault(k, []).append(getattr(out, k))
+        for k, v in out.power_W.items():
+            rec.setdefault(f"power_{k}_W", []).append(v)
+        for k, v in out.energy_J.items():
+            rec.setdefault(f"energy_{k}_J", []).append(v)
+
+    times = [sim.state.t]
+    grab()
+    done = 0
+    for r in range(1, n_rec):
+        sim.advance(record_every)
+        done += record_every
+        times.append(sim.state.t)
+        grab()
+        if progress:
+            progress(done / n_steps)
+    if done < n_steps:
+        sim.advance(n_steps - done)
+    units = dict(SERIES_UNITS)
+    units.update({k: "W" for k in rec if k.startswith("power_")})
+    units.update({k: "J" for k in rec if k.startswith("energy_")})
+    units["t"] = "s"
+    series = {k: np.asarray(v) for k, v in rec.items()}
+    return Result(sim.model.config.name, sim.integrator.name, sim.dt, np.asarray(times), series,
+                  {k: units[k] for k in list(series) + ["t"]},
+                  {"step_limit": sim.limit.as_dict() if sim.limit else None, "n_elements": sim.model.n})

@@ -1,0 +1,92 @@
+"""Step-size limit from the linearised dynamics at a state (model-spec §7).
+
+The Jacobian ``A = d f / d y`` of the first-order system (elements, pulleys,
+sheaves, friction anchors; friction modes frozen) is built by central
+differences of the compiled ``deriv`` and its eigenvalues ``lambda_k`` give, for
+each mode, ``omega_k = |lambda_k|`` and ``zeta_k = -Re(lambda_k) / omega_k``.  The
+limit is ``safety * min_k h_omega(zeta_k) / omega_k`` with the integrator's
+linear stability bound -- RK4 ``2.83``, semi-implicit Euler ``2(sqrt(1+zeta^2)-zeta)``.
+This covers the joints, the contact tangent stiffness at the actual load, the
+friction stiffness or stick gain and the sheaves in one computation.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .integrators import INTEGRATORS
+from .kernel import layout as L
+from .kernel.assembly import deriv
+from .model import ChainModel, ChainState, Inputs
+
+FD_STEP_COORD = 1e-9      # m or rad: far below contact approaches (um) yet well above round-off
+FD_STEP_RATE = 1e-6       # m/s or rad/s
+OMEGA_FLOOR = 1.0         # rad/s: slower modes never limit the step
+
+
+@dataclass(frozen=True)
+class StepLimit:
+    omega_max_rad_per_s: float
+    zeta_at_max: float
+    dt_limit_s: dict[str, float]          # per integrator, safety factor applied
+    safety: float
+
+    def check(self, method: str, dt: float, where: str = "integrator.dt") -> None:
+        lim = self.dt_limit_s[method]
+        if dt > lim:
+            raise StepTooLargeError(
+                f"{where}: dt = {dt:.4g} s exceeds the {method} stability limit {lim:.4g} s "
+                f"(omega_max = {self.omega_max_rad_per_s:.4g} rad/s, safety {self.safety})")
+
+    def as_dict(self) -> dict:
+        return {"omega_max_rad_per_s": self.omega_max_rad_per_s, "zeta_at_max": self.zeta_at_max,
+                "dt_limit_s": dict(self.dt_limit_s), "safety": self.safety}
+
+
+class StepTooLargeError(ValueError):
+    """The requested step exceeds the computed stability limit."""
+
+
+def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray:
+    """Central-difference Jacobian of the state derivative (energy accumulators excluded)."""
+    n = model.n
+    o = L.state_offsets(n)
+    ny = o["acc"]
+    y0 = state.y.copy()
+    dy_p = np.zeros(state.y.size)
+    dy_m = np.zeros(state.y.size)
+    el = np.zeros((n, L.NEL))
+    gl = np.zeros(L.NG)
+    ws = np.zeros((n, 5))
+    rate = np.zeros(ny, dtype=bool)
+    rate[3 * n:6 * n] = True
+    rate[o["pulley_rate"]:o["pulley_rate"] + 2] = True
+    rate[o["sheave_rate"]:o["sheave_rate"] + 2] = True
+    jac = np.zeros((ny, ny))
+    for a in range(ny):
+        h = FD_STEP_RATE if rate[a] else FD_STEP_COORD
+        yp = y0.copy()
+        yp[a] += h
+        deriv(model.p, model.ip, model.free, model.ext, yp, state.mode.copy(), inputs.u, False, dy_p, el, gl, ws)
+        ym = y0.copy()
+        ym[a] -= h
+        deriv(model.p, model.ip, model.free, model.ext, ym, state.mode.copy(), inputs.u, False, dy_m, el, gl, ws)
+        jac[:, a] = (dy_p[:ny] - dy_m[:ny]) / (2 * h)
+    return jac
+
+
+def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: float | None = None) -> StepLimit:
+    """Stability limits of every integrator at ``state``."""
+    safety = model.config.integrator.step_safety if safety is None else safety
+    lam = np.linalg.eigvals(jacobian(model, state, inputs))
+    om = np.abs(lam)
+    keep = om > OMEGA_FLOOR
+    lam, om = lam[keep], om[keep]
+    zeta = np.clip(-lam.real / om, 0.0, 1.0)
+    limits = {}
+    for name, integ in INTEGRATORS.items():
+        h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
+        limits[name] = float(safety * h.min()) if h.size else float("inf")
+    k = int(np.argmax(om)) if om.size else 0
+    return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)

@@ -1,0 +1,24 @@
+"""ament_python package that also installs with pip (``pip install -e ./cvt_sim``)."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "cvt_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    package_data={PACKAGE: ["configs/*.yaml", "configs/scenarios/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/configs", glob("cvt_sim/configs/*.yaml")),
+    ],
+    install_requires=["numpy", "numba", "scipy", "pyyaml", "tqdm", "matplotlib"],
+    zip_safe=False,
+    maintainer="cvt_sim developers",
+    description="Discrete-element multibody simulator of a chain-type CVT",
+    license="Apache-2.0",
+    entry_points={"console_scripts": ["cvt-sim = cvt_sim.cli:main"]},
+)

@@ -1,0 +1,89 @@
+#!/usr/bin/env python3
+"""One-command set-up for cvt_sim: creates/reuses ``.venv`` and runs the main job or the tests.
+
+Usage::
+
+    python3 dev.py run      # set-up + a short headless thesis simulation with a summary
+    python3 dev.py test     # set-up + the whole test suite
+    python3 dev.py bench    # set-up + the speed benchmark
+
+Everything comes from PyPI at the versions pinned in ``requirements.txt``.  The
+virtual environment is rebuilt only when ``requirements.txt`` or ``cvt_sim/setup.py``
+change (a stamp file records their hash).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+PY = VENV / "bin" / "python"
+STAMP = VENV / ".cvt_sim_installed"
+INPUTS = [ROOT / "requirements.txt", ROOT / "cvt_sim" / "setup.py"]
+
+
+def _sh(cmd: list[str], **kw) -> None:
+    print("+", " ".join(str(c) for c in cmd), flush=True)
+    subprocess.run([str(c) for c in cmd], check=True, **kw)
+
+
+def _digest() -> str:
+    h = hashlib.sha256()
+    for p in INPUTS:
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def ensure_venv() -> None:
+    if sys.version_info < (3, 10):
+        sys.exit("cvt_sim needs Python 3.10 or newer")
+    want = _digest()
+    if STAMP.exists() and STAMP.read_text() == want and PY.exists():
+        return
+    if not PY.exists():
+        try:
+            _sh([sys.executable, "-m", "venv", VENV])
+        except subprocess.CalledProcessError:
+            sys.exit("could not create .venv: on Debian/Ubuntu install the python3-venv package")
+    _sh([PY, "-m", "pip", "install", "--quiet", "--upgrade", "pip==25.3"])
+    _sh([PY, "-m", "pip", "install", "--quiet", "-r", ROOT / "requirements.txt"])
+    _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "-e", ROOT / "cvt_sim"])
+    STAMP.write_text(want)
+
+
+def env() -> dict[str, str]:
+    e = dict(os.environ)
+    e.setdefault("AMENT_PREFIX_PATH", str(VENV))
+    e.setdefault("NUMBA_CACHE_DIR", str(VENV / "numba_cache"))
+    e["MPLBACKEND"] = "Agg"
+    return e
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] not in {"run", "test", "bench"}:
+        print(__doc__)
+        return 2
+    ensure_venv()
+    cmd, rest = argv[0], argv[1:]
+    cli = VENV / "bin" / "cvt-sim"
+    if cmd == "run":
+        out = ROOT / "out"
+        out.mkdir(exist_ok=True)
+        args = rest or ["--config", "thesis_involute", "--duration", "0.02",
+                        "--out", str(out / "thesis_involute.npz")]
+        return subprocess.call([str(cli), "run", *args], env=env())
+    if cmd == "bench":
+        return subprocess.call([str(cli), "bench", *rest], env=env())
+    rc = subprocess.call([str(PY), "-m", "pytest", *rest], cwd=ROOT, env=env())
+    if rc == 5:
+        print("pytest collected no tests: treating as failure", file=sys.stderr)
+        return 1
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
