@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 TWO_PI = 2.0 * math.pi
+INVOLUTE_SERIES_MAX_PHI = 0.5     # rad; joints bend by ~0.16 rad on a 58 mm pulley
 
 
 @njit(cache=True, inline="always")
@@ -47,12 +48,19 @@ def involute_offsets(phi: float, rb: float) -> tuple[float, float, float]:
     """
     if phi <= 0.0 or rb == 0.0:
         return 0.0, 0.0, 0.0
+    p2 = phi * phi
+    if phi < INVOLUTE_SERIES_MAX_PHI:
+        # sin t - t cos t = sum_k (-1)^(k+1) 2k t^(2k+1) / (2k+1)!;  cos t + t sin t - 1 = sum_k (-1)^(k+1) (2k-1) t^(2k) / (2k)!
+        # (Horner form, 8 terms: truncation < 1e-17 relative for t < 0.5; no cancellation, unlike the trig form)
+        sx = phi * p2 * (1.0 / 3.0 + p2 * (-1.0 / 30.0 + p2 * (1.0 / 840.0 + p2 * (-1.0 / 45360.0 + p2 * (
+            1.0 / 3991680.0 + p2 * (-1.0 / 518918400.0 + p2 * (1.0 / 93405312000.0 + p2 * (
+                -1.0 / 22230464256000.0))))))))
+        sy = p2 * (0.5 + p2 * (-1.0 / 8.0 + p2 * (1.0 / 144.0 + p2 * (-1.0 / 5760.0 + p2 * (1.0 / 403200.0 + p2 * (
+            -1.0 / 43545600.0 + p2 * (1.0 / 6706022400.0 + p2 * (-1.0 / 1394852659200.0))))))))
+        return -rb * sx, rb * sy, 0.5 * rb * p2
     s = math.sin(phi)
     c = math.cos(phi)
-    ax = -rb * (s - phi * c)
-    ay = rb * (c + phi * s - 1.0)
-    by = 0.5 * rb * phi * phi
-    return ax, ay, by
+    return -rb * (s - phi * c), rb * (c + phi * s - 1.0), 0.5 * rb * p2
 
 
 @njit(cache=True)

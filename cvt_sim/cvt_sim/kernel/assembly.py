@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
+
+from .util import norm2 as _norm2
 
 from .contact import face_normal_force, groove_approach
 from .friction import friction_force
@@ -130,7 +133,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         p_damp_j += c_j * (sdx * sdx + sdy * sdy)
         dcx = y[j] - y[i]
         dcy = y[n + j] - y[n + i]
-        lc = math.hypot(dcx, dcy)
+        lc = _norm2(dcx, dcy)
         el[i, E_JFX] = fx
         el[i, E_JFY] = fy
         if lc > 0.0:
@@ -175,6 +178,8 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     zd0 = y[b + 6] if pressure_mode else 0.0
     zd1 = y[b + 7] if pressure_mode else 0.0
     need_g = law_f == FRICTION_LEINE or law_f == FRICTION_KARNOPP
+    k13 = np.cbrt(kappa)
+    k23 = k13 * k13
 
     tq0 = 0.0
     tq1 = 0.0
@@ -210,7 +215,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
             z0 = z0ref + 0.5 * zs0
             z0d = 0.5 * zd0
             t_app_k = t_app0
-        rho = math.hypot(dx, py)
+        rho = _norm2(dx, py)
         if rho <= 0.0:
             mode[i] = MODE_FREE
             continue
@@ -226,7 +231,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         if delta <= 0.0:
             mode[i] = MODE_FREE
             continue
-        fn, fel, uel = face_normal_force(law_c, delta, drate, k_lin, kappa, k_pin, c_n)
+        fn, fel, uel = face_normal_force(law_c, delta, drate, k_lin, kappa, k_pin, c_n, k13, k23)
         n_tot = 2.0 * fn
         uc = etx * vpx + ety * vpy - om_k * rho
         ug = rhod * cos_b - z0d * sin_b
@@ -277,7 +282,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         el[i, E_FN] = n_tot
         el[i, E_FCIRC] = fc
         el[i, E_FRAD] = frad
-        el[i, E_SLIP] = math.hypot(uc, ug)
+        el[i, E_SLIP] = _norm2(uc, ug)
         el[i, E_STICK] = md
         el[i, E_PULLEY] = k + 1
         el[i, E_UC] = uc
@@ -300,7 +305,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         vx = y[ovx + i]
         vy = y[ovy + i]
         om = y[oom + i]
-        vsum += math.hypot(vx, vy)
+        vsum += _norm2(vx, vy)
         if free[i] != 0:
             dy[i] = vx
             dy[n + i] = vy

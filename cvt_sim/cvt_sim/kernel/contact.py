@@ -3,38 +3,42 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .layout import CONTACT_HERTZ, CONTACT_HERTZ_SERIES, CONTACT_LINEAR
 
-HERTZ_SERIES_NEWTON_ITERATIONS = 8   # monotone Newton from above converges to round-off in <= 6
+# Halley's method from the upper bound reaches round-off (< 4e-16 relative) in 3 iterations for
+# delta in [1e-9, 1e-4] m (tests/unit/test_contact.py); fixed count keeps the kernel branch-free.
+HERTZ_SERIES_HALLEY_ITERATIONS = 3
 
 
 @njit(cache=True, inline="always")
-def hertz_series_force(delta, kappa, k_pin):
+def hertz_series_force(delta, kappa, k_pin, k13=-1.0, k23=-1.0):
     """Force of a Hertz contact ``delta_h = (F/kappa)^(2/3)`` in series with a linear pin ``F/k_pin``.
 
-    Solves ``x^2 / kappa^(2/3) + x^3 / k_pin = delta`` for ``x = F^(1/3)`` by Newton's
-    method started from an upper bound (the function is convex and increasing, so
-    the iteration decreases monotonically to the root).  Returns ``(F, U)`` with the
+    Solves ``x^2 / kappa^(2/3) + x^3 / k_pin = delta`` for ``x = F^(1/3)`` by Halley's
+    method started from an upper bound (each law alone over-predicts the force).  ``k13, k23`` = ``kappa^(1/3), kappa^(2/3)``
+    may be passed precomputed (the kernel does, once per evaluation).  Returns ``(F, U)`` with the
     stored energy ``U = 2/5 F^(5/3) / kappa^(2/3) + F^2 / (2 k_pin)``.
     """
     if delta <= 0.0:
         return 0.0, 0.0
-    k23 = kappa ** (2.0 / 3.0)
-    x = min(kappa ** (1.0 / 3.0) * math.sqrt(delta), (k_pin * delta) ** (1.0 / 3.0))
-    for _ in range(HERTZ_SERIES_NEWTON_ITERATIONS):
+    if k13 < 0.0:
+        k13 = np.cbrt(kappa)
+        k23 = k13 * k13
+    x = min(k13 * math.sqrt(delta), np.cbrt(k_pin * delta))
+    for _ in range(HERTZ_SERIES_HALLEY_ITERATIONS):
         h = x * x / k23 + x * x * x / k_pin - delta
-        dh = 2.0 * x / k23 + 3.0 * x * x / k_pin
-        if dh <= 0.0:
-            break
-        x -= h / dh
+        d1 = 2.0 * x / k23 + 3.0 * x * x / k_pin
+        d2 = 2.0 / k23 + 6.0 * x / k_pin
+        x -= 2.0 * h * d1 / (2.0 * d1 * d1 - h * d2)
     f = x * x * x
     return f, 0.4 * f * x * x / k23 + 0.5 * f * f / k_pin
 
 
 @njit(cache=True, inline="always")
-def elastic_face_force(law, delta, k_lin, kappa, k_pin):
+def elastic_face_force(law, delta, k_lin, kappa, k_pin, k13=-1.0, k23=-1.0):
     """Elastic normal force per face and its stored energy for approach ``delta`` [m]."""
     if delta <= 0.0:
         return 0.0, 0.0
@@ -44,17 +48,17 @@ def elastic_face_force(law, delta, k_lin, kappa, k_pin):
         f = kappa * delta * math.sqrt(delta)
         return f, 0.4 * f * delta
     if law == CONTACT_HERTZ_SERIES:
-        return hertz_series_force(delta, kappa, k_pin)
+        return hertz_series_force(delta, kappa, k_pin, k13, k23)
     return 0.0, 0.0
 
 
 @njit(cache=True, inline="always")
-def face_normal_force(law, delta, delta_rate, k_lin, kappa, k_pin, c_n):
+def face_normal_force(law, delta, delta_rate, k_lin, kappa, k_pin, c_n, k13=-1.0, k23=-1.0):
     """Unilateral normal force per face ``F_n = max(0, F_el(delta) + c_n delta')`` (never pulls).
 
     Returns ``(F_n, F_el, U_el)``.
     """
-    f_el, u_el = elastic_face_force(law, delta, k_lin, kappa, k_pin)
+    f_el, u_el = elastic_face_force(law, delta, k_lin, kappa, k_pin, k13, k23)
     fn = f_el + c_n * delta_rate
     if fn < 0.0:
         fn = 0.0

@@ -16,6 +16,8 @@ import math
 
 from numba import njit
 
+from .util import norm2 as _norm2
+
 from .layout import (FRICTION_COULOMB, FRICTION_ELASTOPLASTIC, FRICTION_KARNOPP, FRICTION_LEINE,
                      MODE_FREE, MODE_SLIP, MODE_STICK, MODE_TRANSITION)
 
@@ -30,7 +32,7 @@ def _solve2(g11, g12, g22, rx, ry):
 
 @njit(cache=True, inline="always")
 def _cap(fx, fy, fmax):
-    m = math.hypot(fx, fy)
+    m = _norm2(fx, fy)
     if m > fmax and m > 0.0:
         s = fmax / m
         return fx * s, fy * s
@@ -39,7 +41,7 @@ def _cap(fx, fy, fmax):
 
 @njit(cache=True, inline="always")
 def _slip(uc, ug, mu_n):
-    v = math.hypot(uc, ug)
+    v = _norm2(uc, ug)
     if v > 0.0:
         return -mu_n * uc / v, -mu_n * ug / v
     return 0.0, 0.0
@@ -48,9 +50,9 @@ def _slip(uc, ug, mu_n):
 @njit(cache=True, inline="always")
 def leine_mode(uc, ug, n_total, fapp_c, fapp_g, mus, dv):
     """Mode of the Leine switch model: slip outside the band, stick if ``|F_app| <= mu_s N``, else transition."""
-    if math.hypot(uc, ug) > dv:
+    if _norm2(uc, ug) > dv:
         return MODE_SLIP
-    if math.hypot(fapp_c, fapp_g) <= mus * n_total:
+    if _norm2(fapp_c, fapp_g) <= mus * n_total:
         return MODE_STICK
     return MODE_TRANSITION
 
@@ -78,10 +80,10 @@ def friction_force(law, mode, decide, uc, ug, n_total, ac, ag, g11, g12, g22,
     # force that would stop the relative tangential acceleration
     fapp_c, fapp_g = _solve2(g11, g12, g22, -ac, -ag)
     if law == FRICTION_KARNOPP:
-        if math.hypot(uc, ug) >= dv:
+        if _norm2(uc, ug) >= dv:
             fc, fg = _slip(uc, ug, mud * n_total)
             return fc, fg, MODE_SLIP
-        m = math.hypot(fapp_c, fapp_g)
+        m = _norm2(fapp_c, fapp_g)
         if m <= mus * n_total:
             return fapp_c, fapp_g, MODE_STICK
         s = mus * n_total / m
@@ -97,7 +99,7 @@ def friction_force(law, mode, decide, uc, ug, n_total, ac, ag, g11, g12, g22,
             dc, dg = _solve2(g11, g12, g22, uc / taus, ug / taus)
             fc, fg = _cap(fapp_c - dc, fapp_g - dg, mus * n_total)
             return fc, fg, mode
-        m = math.hypot(fapp_c, fapp_g)
+        m = _norm2(fapp_c, fapp_g)
         if m > 0.0:
             return mus * n_total * fapp_c / m, mus * n_total * fapp_g / m, mode
         return 0.0, 0.0, mode
@@ -112,7 +114,7 @@ def elastoplastic_project(zc, zg, n_total, mode, mus, mud, kt):
     past it the anchor slides so that the spring carries ``mu_d N`` (mode slip).
     """
     cap = mud * n_total if mode == MODE_SLIP else mus * n_total
-    m = kt * math.hypot(zc, zg)
+    m = kt * _norm2(zc, zg)
     if m > cap:
         s = mud * n_total / m
         return zc * s, zg * s, MODE_SLIP

@@ -84,9 +84,10 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
         for a in range(b + 6, b + 8):
             y[a] += dt * k1[a]
     # drift: coordinates with the new rates
-    for a in range(3 * n):
-        if free[a % n] != 0:
-            y[a] += dt * y[3 * n + a]
+    for i in range(n):
+        if free[i] != 0:
+            for blk in range(0, 3 * n, n):
+                y[blk + i] += dt * y[3 * n + blk + i]
     y[b] += dt * y[b + 2]
     y[b + 1] += dt * y[b + 3]
     if pressure:
