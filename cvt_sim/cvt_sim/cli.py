@@ -182,15 +182,25 @@ def _bench_one(cfg, method: str, seconds: float) -> dict:
 
 def cmd_bench(a: argparse.Namespace) -> int:
     cfg = load_config(a.config, parse_set_args(a.set))
-    rows = [_bench_one(cfg, m, a.seconds) for m in ("semi_implicit", "rk4")]
+    rows = [_bench_one(cfg, m, a.seconds) for m in ("linear_implicit", "semi_implicit", "rk4")]
     scaling = []
     if not a.no_scaling:
         base = rows[0]["us_per_step"]
         for n in (25, 75, 150):
             s = n / cfg.chain.n_elements
+            # the involute base radius is a design radius of the pulley, so it scales with the radii too
             c = cfg.with_overrides({"chain.n_elements": n,
-                                    "pulleys.centre_distance": cfg.pulleys.centre_distance_m * s})
-            r = _bench_one(c, "semi_implicit", a.seconds / 2)
+                                    "pulleys.centre_distance_m": cfg.pulleys.centre_distance_m * s,
+                                    "chain.base_radius_m": cfg.chain.base_radius_m * s,
+                                    # groove offset so that the pins touch at the scaled radius
+                                    "pulleys.z0_ref_m": cfg.pulleys.pin_half_length_m
+                                    - (cfg.pulleys.pin_half_length_m - cfg.pulleys.z0_ref_m) * s,
+                                    # same load per pin: clamp force with the pins on the arc, torque with radius too
+                                    "drive.primary_pressure_Pa": cfg.drive.primary_pressure_Pa * s,
+                                    "drive.secondary_pressure_Pa": cfg.drive.secondary_pressure_Pa * s,
+                                    "drive.load_torque_Nm": cfg.drive.load_torque_Nm * s * s,
+                                    "drive.primary_speed_rad_per_s": cfg.drive.primary_speed_rad_per_s / s})
+            r = _bench_one(c, rows[0]["integrator"], a.seconds / 2)
             r["cost_ratio_vs_75"] = r["us_per_step"] / base
             scaling.append(r)
     machine = {"python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name(),
@@ -205,7 +215,7 @@ def cmd_bench(a: argparse.Namespace) -> int:
               f"{r['us_per_step']:.2f} us/step  real-time factor {r['real_time_factor']:.3f}  "
               f"(pins stick {r['pins_stick']}, slip {r['pins_slip']})")
     if scaling:
-        print("  element-count scaling (semi-implicit, centre distance scaled with N/75):")
+        print(f"  element-count scaling ({rows[0]['integrator']}, centre distance, radii, Rb scaled with N/75):")
         for r in scaling:
             print(f"    N = {r['n_elements']:>3}: {r['us_per_step']:.2f} us/step, {r['us_per_step'] / r['n_elements'] * 1e3:.0f} "
                   f"ns/element/step, cost x{r['cost_ratio_vs_75']:.2f} of N = 75, real-time factor "
@@ -242,7 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=0.05, help="simulated time [s] after settling")
     r.add_argument("--ratio", type=float, default=None, help="geometric ratio to wrap at (default: config)")
     r.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a config value (SI)")
-    r.add_argument("--method", choices=("rk4", "semi_implicit"), default=None, help="integrator (default: config)")
+    r.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default=None, help="integrator (default: config)")
     r.add_argument("--dt", type=float, default=None, help="step [s]; refused above the stability limit")
     r.add_argument("--record-dt", type=float, default=None, help="record interval [s] (default: every step)")
     r.add_argument("--no-elements", action="store_true", help="record global series only")

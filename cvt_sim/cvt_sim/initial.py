@@ -256,13 +256,20 @@ def initial_sheave_travel(model: ChainModel, wrap: Wrap) -> tuple[float, float]:
     pu, k = cfg.pulleys, cfg.contact
     beta = pu.half_angle_rad
     out = []
+    # actual pin-point radii of the wrapped chain (the involute offsets and A_bc move them off r + offset)
+    pose = wrap.poses
+    cx, cy = cfg.chain.pulley_contact_m
+    px = pose[:, 0] + np.cos(pose[:, 2]) * cx - np.sin(pose[:, 2]) * cy
+    py = pose[:, 1] + np.sin(pose[:, 2]) * cx + np.cos(pose[:, 2]) * cy
+    half = 0.5 * pu.centre_distance_m
     for idx, (area, pressure) in enumerate(((cfg.sheaves.piston_area_primary_m2, cfg.drive.primary_pressure_Pa),
                                             (cfg.sheaves.piston_area_secondary_m2, cfg.drive.secondary_pressure_Pa))):
+        side = px < 0 if idx == 0 else px >= 0
+        rho_all = np.hypot(px - (-half if idx == 0 else half), py)[side]
         r_joint = wrap.joint_radius_m[idx]
-        rho = r_joint + (cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1])
-        path = BeltPath(pu.centre_distance_m, *wrap.joint_radius_m)
-        arc = path.arc1 if idx == 0 else path.arc2
-        n_pins = max(1.0, arc / cfg.chain.pitch_m)
+        on_arc = rho_all[rho_all < r_joint + 2.0 * abs(cfg.chain.rear_contact_m[1]) + 1e-3]
+        rho = float(np.median(on_arc)) if on_arc.size else r_joint
+        n_pins = max(1.0, float(on_arc.size))
         f_face = area * pressure / (n_pins * math.cos(beta))
         if k.law == "linear":
             delta = f_face / k.linear_stiffness_N_per_m

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .kernel.step import METHOD_RK4, METHOD_SEMI_IMPLICIT
+from .kernel.step import METHOD_LINEAR_IMPLICIT, METHOD_RK4, METHOD_SEMI_IMPLICIT
 
 RK4_IMAGINARY_AXIS_BOUND = 2.8284271247461903   # RK4 stability interval on the imaginary axis: 2 sqrt(2)
 
@@ -50,7 +50,21 @@ class SemiImplicitEuler(Integrator):
         return 2.0 * (math.sqrt(1.0 + z * z) - z)
 
 
-INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler()}
+@dataclass(frozen=True)
+class LinearImplicitEuler(SemiImplicitEuler):
+    """Semi-implicit Euler with the joint spring-dampers linearly implicit (``kernel.step``).
+
+    The joint modes are unconditionally stable, so the step limit comes from the
+    explicit part only (contact, friction, sheaves, pulleys): ``implicit_joints`` tells
+    ``steplimit`` to leave the joint forces out of the Jacobian.
+    """
+
+    name: str = "linear_implicit"
+    code: int = METHOD_LINEAR_IMPLICIT
+    implicit_joints: bool = True
+
+
+INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler(), "linear_implicit": LinearImplicitEuler()}
 
 
 def get_integrator(name: str) -> Integrator:

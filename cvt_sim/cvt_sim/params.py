@@ -23,7 +23,7 @@ CONTACT_LAWS = ("linear", "hertz", "hertz_series")
 FRICTION_LAWS = ("coulomb", "karnopp", "leine", "elastoplastic")
 SHEAVE_MODES = ("fixed", "pressure")
 DRIVE_MODES = ("torque", "speed")
-INTEGRATORS = ("rk4", "semi_implicit")
+INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit")
 
 
 # The listing's contact points are rounded to 0.1 um: |B_b - A_b| = 9.3301 mm for the 9.33 mm pitch.
@@ -376,8 +376,8 @@ def validate(cfg: Config, where: str | None = None) -> None:
            f"beta must lie in (0, 45) deg, got {math.degrees(p.half_angle_rad):.4g} deg")
     for name in ("centre_distance_m", "pin_half_length_m", "inertia_kgm2"):
         _check(getattr(p, name) > 0, f"{w}: pulleys.{name}", "must be > 0")
-    _check(p.z0_ref_m >= 0 and p.z0_ref_m < p.pin_half_length_m, f"{w}: pulleys.z0_ref",
-           "must lie in [0, pin_half_length)")
+    # z0_ref is the half-gap extrapolated to radius 0: negative on large pulleys, but the pins must fit somewhere
+    _check(p.z0_ref_m < p.pin_half_length_m, f"{w}: pulleys.z0_ref", "must be below pin_half_length")
     _check(p.bearing_damping_Nms_per_rad >= 0, f"{w}: pulleys.bearing_damping", "must be >= 0")
     _check(c.n_elements * c.pitch_m > 2.2 * p.centre_distance_m, f"{w}: chain.n_elements",
            f"chain length {c.n_elements * c.pitch_m:.4f} m cannot wrap two pulleys {p.centre_distance_m} m apart "

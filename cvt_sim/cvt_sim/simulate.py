@@ -98,8 +98,10 @@ class Simulator:
         self._gl = np.zeros(L.NG)
         self._el_s = np.zeros((n, L.NEL))
         self._gl_s = np.zeros(L.NG)
-        self._ws = np.zeros((n, 5))
+        self._ws = np.zeros((n, L.NWS))
         self._wy = np.zeros((6, model.state_size))
+        self._wb = np.zeros((4, n, 3, 3))
+        self._wr = np.zeros((n, 3, 4))
         self._refresh()
 
     # ---- construction ----------------------------------------------------------
@@ -126,7 +128,7 @@ class Simulator:
         st = self.state
         done = _advance(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode,
                         self.inputs.u, self.integrator.code, self.dt, int(n_steps), self._el, self._gl,
-                        self._ws, self._wy, self._el_s, self._gl_s)
+                        self._ws, self._wy, self._el_s, self._gl_s, self._wb, self._wr)
         st.steps += int(done)
         st.t = st.steps * self.dt      # not accumulated: identical however the steps are chunked
         if done < n_steps or not np.isfinite(self._gl[L.G_E_KIN]):
@@ -208,7 +210,7 @@ def check_stick_band(model: ChainModel, state: ChainState, dt: float) -> None:
     from .kernel.assembly import deriv
     el = np.zeros((model.n, L.NEL))
     deriv(model.p, model.ip, model.free, model.ext, state.y, state.mode.copy(), Inputs.from_config(cfg).u,
-          False, np.zeros(model.state_size), el, np.zeros(L.NG), np.zeros((model.n, 5)))
+          False, np.zeros(model.state_size), el, np.zeros(L.NG), np.zeros((model.n, L.NWS)))
     n_max = float(el[:, L.E_FN].max())
     m_eff = cfg.chain.mass_kg / (1.0 + cfg.chain.mass_kg * max(abs(c) for c in cfg.chain.pulley_contact_m) ** 2
                                  / cfg.chain.inertia_kgm2)

@@ -58,7 +58,7 @@ def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray
     dy_m = np.zeros(state.y.size)
     el = np.zeros((n, L.NEL))
     gl = np.zeros(L.NG)
-    ws = np.zeros((n, 5))
+    ws = np.zeros((n, L.NWS))
     rate = np.zeros(ny, dtype=bool)
     rate[3 * n:6 * n] = True
     rate[o["pulley_rate"]:o["pulley_rate"] + 2] = True
@@ -79,14 +79,23 @@ def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray
 def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: float | None = None) -> StepLimit:
     """Stability limits of every integrator at ``state``."""
     safety = model.config.integrator.step_safety if safety is None else safety
-    lam = np.linalg.eigvals(jacobian(model, state, inputs))
+    spectra = {False: _spectrum(jacobian(model, state, inputs))}
+    if any(getattr(i, "implicit_joints", False) for i in INTEGRATORS.values()):
+        # joints taken implicitly: only the explicit forces (contact, friction, sheaves) limit the step
+        spectra[True] = _spectrum(jacobian(model.fixture(K=0.0, C=0.0), state, inputs))
+    limits = {}
+    for name, integ in INTEGRATORS.items():
+        om, zeta = spectra[bool(getattr(integ, "implicit_joints", False))]
+        h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
+        limits[name] = float(safety * h.min()) if h.size else float("inf")
+    om, zeta = spectra[False]
+    k = int(np.argmax(om)) if om.size else 0
+    return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)
+
+
+def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    lam = np.linalg.eigvals(jac)
     om = np.abs(lam)
     keep = om > OMEGA_FLOOR
     lam, om = lam[keep], om[keep]
-    zeta = np.clip(-lam.real / om, 0.0, 1.0)
-    limits = {}
-    for name, integ in INTEGRATORS.items():
-        h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
-        limits[name] = float(safety * h.min()) if h.size else float("inf")
-    k = int(np.argmax(om)) if om.size else 0
-    return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)
+    return om, np.clip(-lam.real / om, 0.0, 1.0)

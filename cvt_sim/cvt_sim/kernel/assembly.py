@@ -79,7 +79,8 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     y : float64[NY] state; ``mode`` : int64[N] friction mode per contact (updated when ``decide``).
     u : float64[NU] inputs.  ``decide`` : bool, decide the ``leine`` mode from this state.
     dy : float64[NY] output derivative.  ``el`` : float64[N, NEL], ``gl`` : float64[NG] outputs.
-    ws : float64[N, 5] workspace (cos, sin, force x, force y, moment z).
+    ws : float64[N, NWS] workspace (cos, sin, force x, force y, moment z, then the joint lever arms
+         ``R_i b`` and ``R_{i+1} a`` of joint ``i`` -- used by the linearly implicit step).
     """
     n = free.shape[0]
     oth = 2 * n
@@ -129,6 +130,10 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         ws[j, 2] -= fx
         ws[j, 3] -= fy
         ws[j, 4] -= awx * fy - awy * fx
+        ws[i, 5] = bwx
+        ws[i, 6] = bwy
+        ws[i, 7] = awx
+        ws[i, 8] = awy
         e_pot += 0.5 * k_j * (sx * sx + sy * sy)
         p_damp_j += c_j * (sdx * sdx + sdy * sdy)
         dcx = y[j] - y[i]

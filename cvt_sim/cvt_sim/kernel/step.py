@@ -1,4 +1,5 @@
-"""Fixed-step integrators, compiled: classical RK4 and semi-implicit (symplectic) Euler (model-spec §7).
+"""Fixed-step integrators, compiled: classical RK4, semi-implicit (symplectic) Euler, and semi-implicit
+Euler with linearly implicit joints (model-spec §7; the banded cyclic solve the issue allows).
 
 ``advance`` runs ``n_steps`` steps in compiled code with no allocation; the
 ``leine`` friction mode is decided once per step (first stage) and frozen
@@ -11,16 +12,18 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
-from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC,
-                     G_E_KIN, G_E_POT, I_FRICTION, I_SHEAVE, MODE_FREE, P_BETA, P_KI, P_KT, P_KW, P_MUD, P_MUS,
-                     SHEAVE_PRESSURE)
+from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC, G_E_KIN,
+                     G_E_POT, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, P_BETA, P_C, P_I, P_K, P_KI, P_KT, P_KW,
+                     P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
+METHOD_LINEAR_IMPLICIT = 2
 
 
 @njit(cache=True)
@@ -66,24 +69,23 @@ def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
 
 
 @njit(cache=True)
-def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
-    """Kick (all rates with the forces at ``q_n``) then drift (all coordinates with the new rates)."""
-    n = free.shape[0]
+def _kick_others(ip, y, k1, dt, n):
+    """Kick of the pulley and sheave rates with the rates of ``q_n``."""
+    b = 6 * n
+    for a in range(b + 2, b + 4):
+        y[a] += dt * k1[a]
+    if ip[I_SHEAVE] == SHEAVE_PRESSURE:
+        for a in range(b + 6, b + 8):
+            y[a] += dt * k1[a]
+
+
+@njit(cache=True)
+def _drift(p, ip, free, y, k1, u, dt, el, n):
+    """Drift: every coordinate (and the friction anchors) with the new rates."""
     b = 6 * n
     oanc = b + 10
     oacc = oanc + 2 * n
-    k1 = wy[0]
-    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
-    # kick: element rates, pulley rates, sheave rates
-    for a in range(3 * n, 6 * n):
-        y[a] += dt * k1[a]
-    for a in range(b + 2, b + 4):
-        y[a] += dt * k1[a]
     pressure = ip[I_SHEAVE] == SHEAVE_PRESSURE
-    if pressure:
-        for a in range(b + 6, b + 8):
-            y[a] += dt * k1[a]
-    # drift: coordinates with the new rates
     for i in range(n):
         if free[i] != 0:
             for blk in range(0, 3 * n, n):
@@ -125,7 +127,212 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True)
-def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s):
+def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
+    """Kick (all rates with the forces at ``q_n``) then drift (all coordinates with the new rates)."""
+    n = free.shape[0]
+    k1 = wy[0]
+    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    for a in range(3 * n, 6 * n):
+        y[a] += dt * k1[a]
+    _kick_others(ip, y, k1, dt, n)
+    _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True)
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr):
+    """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
+
+    With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
+    (exact: the involute identity removes the ``phi`` terms), ``K = k sum J^T J`` and
+    ``C = c sum J^T J``, the element rates solve
+
+        (M + h C + h^2 K) dv = h F(q_n, v_n) - h^2 K v_n,   v_{n+1} = v_n + dv,
+        q_{n+1} = q_n + h v_{n+1}
+
+    -- backward Euler for the joint stiffness (unconditionally stable, damping only the
+    unresolved joint modes), semi-implicit Euler for everything else.  ``K`` is block
+    tridiagonal with two corner blocks (the ring); it is solved by block elimination
+    with the last element as a border (Schur complement), O(N).
+    """
+    n = free.shape[0]
+    k1 = wy[0]
+    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    m = p[P_M]
+    inertia = p[P_I]
+    kj = p[P_K]
+    alpha = dt * p[P_C] + dt * dt * kj
+    hk = dt * dt * kj
+    D = wb[0]
+    E = wb[1]
+    Dinv = wb[2]
+    Lm = wb[3]
+    R = wr
+    for i in range(n):
+        for r in range(3):
+            for c in range(3):
+                D[i, r, c] = 0.0
+                E[i, r, c] = 0.0
+            for c in range(4):
+                R[i, r, c] = 0.0
+        D[i, 0, 0] = m
+        D[i, 1, 1] = m
+        D[i, 2, 2] = inertia
+        if free[i] != 0:
+            R[i, 0, 0] = dt * m * k1[3 * n + i]
+            R[i, 1, 0] = dt * m * k1[4 * n + i]
+            R[i, 2, 0] = dt * inertia * k1[5 * n + i]
+    nj = n - 1 if ip[I_OPEN] != 0 else n
+    ji = np.empty((2, 3))
+    jl = np.empty((2, 3))
+    for j in range(nj):
+        i = j
+        l = j + 1 if j + 1 < n else 0
+        bwx = ws[j, 5]
+        bwy = ws[j, 6]
+        awx = ws[j, 7]
+        awy = ws[j, 8]
+        ji[0, 0] = -1.0
+        ji[0, 1] = 0.0
+        ji[0, 2] = bwy
+        ji[1, 0] = 0.0
+        ji[1, 1] = -1.0
+        ji[1, 2] = -bwx
+        jl[0, 0] = 1.0
+        jl[0, 1] = 0.0
+        jl[0, 2] = -awy
+        jl[1, 0] = 0.0
+        jl[1, 1] = 1.0
+        jl[1, 2] = awx
+        w0 = 0.0
+        w1 = 0.0
+        for c in range(3):
+            w0 += ji[0, c] * y[(3 + c) * n + i] + jl[0, c] * y[(3 + c) * n + l]
+            w1 += ji[1, c] * y[(3 + c) * n + i] + jl[1, c] * y[(3 + c) * n + l]
+        fi = free[i] != 0
+        fl = free[l] != 0
+        for r in range(3):
+            if fi:
+                R[i, r, 0] -= hk * (ji[0, r] * w0 + ji[1, r] * w1)
+            if fl:
+                R[l, r, 0] -= hk * (jl[0, r] * w0 + jl[1, r] * w1)
+            for c in range(3):
+                if fi:
+                    D[i, r, c] += alpha * (ji[0, r] * ji[0, c] + ji[1, r] * ji[1, c])
+                if fl:
+                    D[l, r, c] += alpha * (jl[0, r] * jl[0, c] + jl[1, r] * jl[1, c])
+                if fi and fl:
+                    # E[j] = A_{j, j+1}; for the closing joint E[n-1] = A_{n-1, 0}
+                    E[j, r, c] += alpha * (ji[0, r] * jl[0, c] + ji[1, r] * jl[1, c])
+    _solve_ring(D, E, Dinv, Lm, R, n)
+    for i in range(n):
+        if free[i] != 0:
+            y[3 * n + i] += R[i, 0, 0]
+            y[4 * n + i] += R[i, 1, 0]
+            y[5 * n + i] += R[i, 2, 0]
+    _kick_others(ip, y, k1, dt, n)
+    _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True, inline="always")
+def _inv3(a, out):
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    r = 1.0 / det
+    out[0, 0] = c00 * r
+    out[1, 0] = c01 * r
+    out[2, 0] = c02 * r
+    out[0, 1] = (a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]) * r
+    out[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) * r
+    out[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) * r
+    out[0, 2] = (a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]) * r
+    out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) * r
+    out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * r
+
+
+@njit(cache=True)
+def _solve_ring(D, E, Dinv, Lm, R, n):
+    """Solve the symmetric block-tridiagonal ring system in place: the solution overwrites ``R[:, :, 0]``.
+
+    Blocks 0..n-2 form a block-tridiagonal ``T`` (off-diagonals ``E[k] = A_{k,k+1}``);
+    element ``n-1`` is the border, coupled through ``G_0 = E[n-1]^T`` and ``G_{n-2} = E[n-2]``.
+    ``T`` is factored once and applied to the right-hand side and the three columns of ``G``.
+    """
+    nb = n - 1
+    # border coupling columns G into R[:, :, 1:4]
+    for r in range(3):
+        for c in range(3):
+            R[0, r, 1 + c] += E[n - 1, c, r]
+            R[nb - 1, r, 1 + c] += E[nb - 1, r, c]
+    tmp = np.empty((3, 3))
+    _inv3(D[0], Dinv[0])
+    for k in range(1, nb):
+        # L_k = E_{k-1}^T Dinv_{k-1};  Dt_k = D_k - L_k E_{k-1}
+        for r in range(3):
+            for c in range(3):
+                s = 0.0
+                for q in range(3):
+                    s += E[k - 1, q, r] * Dinv[k - 1, q, c]
+                Lm[k, r, c] = s
+        for r in range(3):
+            for c in range(3):
+                s = D[k, r, c]
+                for q in range(3):
+                    s -= Lm[k, r, q] * E[k - 1, q, c]
+                tmp[r, c] = s
+        _inv3(tmp, Dinv[k])
+    # forward substitution z_k = R_k - L_k z_{k-1}
+    for k in range(1, nb):
+        for c in range(4):
+            z0 = R[k - 1, 0, c]
+            z1 = R[k - 1, 1, c]
+            z2 = R[k - 1, 2, c]
+            for r in range(3):
+                R[k, r, c] -= Lm[k, r, 0] * z0 + Lm[k, r, 1] * z1 + Lm[k, r, 2] * z2
+    # back substitution X_k = Dinv_k (z_k - E_k X_{k+1})
+    for k in range(nb - 1, -1, -1):
+        for c in range(4):
+            t0 = R[k, 0, c]
+            t1 = R[k, 1, c]
+            t2 = R[k, 2, c]
+            if k < nb - 1:
+                x0 = R[k + 1, 0, c]
+                x1 = R[k + 1, 1, c]
+                x2 = R[k + 1, 2, c]
+                t0 -= E[k, 0, 0] * x0 + E[k, 0, 1] * x1 + E[k, 0, 2] * x2
+                t1 -= E[k, 1, 0] * x0 + E[k, 1, 1] * x1 + E[k, 1, 2] * x2
+                t2 -= E[k, 2, 0] * x0 + E[k, 2, 1] * x1 + E[k, 2, 2] * x2
+            for r in range(3):
+                R[k, r, c] = Dinv[k, r, 0] * t0 + Dinv[k, r, 1] * t1 + Dinv[k, r, 2] * t2
+    # Schur complement of the border: S = D_b - G^T X_G, t = r_b - G^T X_r
+    for r in range(3):
+        for c in range(3):
+            s = D[nb, r, c]
+            for q in range(3):
+                s -= E[n - 1, r, q] * R[0, q, 1 + c] + E[nb - 1, q, r] * R[nb - 1, q, 1 + c]
+            tmp[r, c] = s
+    tb = np.empty(3)
+    for r in range(3):
+        s = R[nb, r, 0]
+        for q in range(3):
+            s -= E[n - 1, r, q] * R[0, q, 0] + E[nb - 1, q, r] * R[nb - 1, q, 0]
+        tb[r] = s
+    sinv = np.empty((3, 3))
+    _inv3(tmp, sinv)
+    xb0 = sinv[0, 0] * tb[0] + sinv[0, 1] * tb[1] + sinv[0, 2] * tb[2]
+    xb1 = sinv[1, 0] * tb[0] + sinv[1, 1] * tb[1] + sinv[1, 2] * tb[2]
+    xb2 = sinv[2, 0] * tb[0] + sinv[2, 1] * tb[1] + sinv[2, 2] * tb[2]
+    for k in range(nb):
+        for r in range(3):
+            R[k, r, 0] -= R[k, r, 1] * xb0 + R[k, r, 2] * xb1 + R[k, r, 3] * xb2
+    R[nb, 0, 0] = xb0
+    R[nb, 1, 0] = xb1
+    R[nb, 2, 0] = xb2
+
+
+@njit(cache=True)
+def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
 
     Returns the number of steps taken: fewer than ``n_steps`` if the state stopped
@@ -136,6 +343,8 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     for _ in range(n_steps):
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
+        elif method == METHOD_LINEAR_IMPLICIT:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)

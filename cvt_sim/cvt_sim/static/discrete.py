@@ -137,6 +137,7 @@ CLEARANCE_TOL_M = 1e-9
 # flank of a real element exists; such a radius cannot be wrapped.
 MAX_WRAP_JOINT_ROTATION_RAD = 0.5 * math.pi
 
+
 class StaticArgumentError(ValueError):
     """A static-model argument that cannot be used (radius, base radius, step count, ...).
 
@@ -720,7 +721,8 @@ class EntranceSweep:
         Smallest ``|Q_k| - R`` of the free pins over the period, excluding element
         3's impact itself [m]; negative means a pin passed through the circle.
     converged : bool
-        Every solve converged and the impact was found.
+        Every solve converged, the impact was found and no free pin passed
+        inside the contact circle before it.
     max_residual_m : float
         Largest residual norm of all solves, impact search included [m].
     n_solves : int
@@ -746,6 +748,10 @@ class EntranceSweep:
     max_residual_m: float
     n_solves: int
     message: str = ""
+
+
+class _SolveFailed(RuntimeError):
+    """A solve inside the impact search did not converge (carries ``alpha_2``)."""
 
 
 class _Tracker:
@@ -903,10 +909,6 @@ def entrance_sweep(radius_m: float, geom: ElementGeometry, n_rotation_steps: int
     rot = (rot[0] - rot) if solves else rot
     return EntranceSweep(radius_m, geom.base_radius_m, geom, wrap, tuple(solves), rot, imp, polar, dh, inc,
                          amp5, amp5_pin, min_clear, ok and not msgs, tr.max_res, tr.n, "; ".join(msgs))
-
-
-class _SolveFailed(RuntimeError):
-    pass
 
 
 def radius_range(start_m: float, stop_m: float, step_m: float) -> np.ndarray:

@@ -43,7 +43,8 @@ def _by_rb(sweeps: Sequence[EntranceSweep]) -> dict[float, list[EntranceSweep]]:
     return out
 
 
-def _radius_plot(ax, sweeps: Sequence[EntranceSweep], value, ylabel: str, rbs: Sequence[float]) -> None:
+def _radius_plot(ax, sweeps: Sequence[EntranceSweep], value, ylabel: str, rbs: Sequence[float],
+                 suffix: dict[float, str] | None = None) -> None:
     """Plot ``value(sweep)`` against radius for each base radius; crosses for failed sweeps."""
     groups = _by_rb(sweeps)
     failed_r = []
@@ -51,7 +52,7 @@ def _radius_plot(ax, sweeps: Sequence[EntranceSweep], value, ylabel: str, rbs: S
         group = groups.get(rb, [])
         r = np.array([s.radius_m for s in group]) * MM
         v = np.array([value(s) if s.converged else math.nan for s in group])
-        (line,) = ax.plot(r, v, marker="o", ms=3, label=_label(rb))
+        ax.plot(r, v, marker="o", ms=3, label=_label(rb) + (suffix or {}).get(rb, ""))
         failed_r += [s.radius_m * MM for s in group if not s.converged]
     if failed_r:
         ax.plot(failed_r, np.zeros(len(failed_r)), "rx", ms=8, mew=2, label="not converged", clip_on=False)
@@ -99,7 +100,8 @@ def _draw_paths(ax, sweeps: Sequence[EntranceSweep], annotate: bool) -> None:
         xc = np.linspace(x_all.min(), x_all.max(), 600)
         ax.plot(xc * MM, (_circle_y(xc, radius) - radius) * MM, "k-", lw=0.8, label="contact circle")
         pad = 0.15 * max(float(np.ptp(y_all)), 1e-5)
-        ax.set_ylim((y_all.min() - 2.0 * pad) * MM, (max(y_all.max(), 0.0) + pad) * MM)
+        # headroom above the paths for the legend
+        ax.set_ylim((y_all.min() - 2.0 * pad) * MM, (max(y_all.max(), 0.0) + 4.0 * pad) * MM)
         ax.set_xlim(x_all.min() * MM, x_all.max() * MM)
     ax.axhline(0.0, color="k", ls="--", lw=0.8, label="tangent line y = R")
     ax.plot([], [], "o", color="w", markeredgecolor="k", label="impact on the contact circle")
@@ -109,7 +111,7 @@ def _draw_paths(ax, sweeps: Sequence[EntranceSweep], annotate: bool) -> None:
     ax.set_xlabel("x_e, direction of travel [mm]  (pulley centre at x_e = 0)")
     ax.set_ylabel("y_e - R [mm] (vertical axis exaggerated)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="lower left", framealpha=0.9)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
 
 
 def fig_entrance_path(sweeps: Sequence[EntranceSweep]) -> Figure:
@@ -137,16 +139,13 @@ def fig_dh_vs_radius(sweeps: Sequence[EntranceSweep], rbs: Sequence[float], titl
     """Thesis Figs. 11 and 14: ``dh`` (impact below the tangent line) against radius."""
     fig = Figure(figsize=FIG_SIZE_IN, dpi=DPI)
     ax = fig.add_subplot()
-    _radius_plot(ax, sweeps, lambda s: s.dh_m * MM, "dh, impact below tangent line [mm]", rbs)
     groups = _by_rb(sweeps)
-    means = []
+    means = {}
     for rb in rbs:
         g = groups.get(rb, [])
         if g and all(s.converged for s in g):
-            means.append(f"{_label(rb)}: mean {np.mean([s.dh_m for s in g]) * MM:.4f} mm")
-    if means:
-        ax.text(0.98, 0.55, "\n".join(means), transform=ax.transAxes, va="top", ha="right", fontsize=8,
-                bbox={"facecolor": "white", "alpha": 0.9, "edgecolor": "0.8"})
+            means[rb] = f", mean {np.mean([s.dh_m for s in g]) * MM:.4f} mm"
+    _radius_plot(ax, sweeps, lambda s: s.dh_m * MM, "dh, impact below tangent line [mm]", rbs, means)
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
     return fig
