@@ -51,7 +51,10 @@ def ensure_venv() -> None:
             sys.exit("could not create .venv: on Debian/Ubuntu install the python3-venv package")
     _sh([PY, "-m", "pip", "install", "--quiet", "--upgrade", "pip==25.3"])
     _sh([PY, "-m", "pip", "install", "--quiet", "-r", ROOT / "requirements.txt"])
-    _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "-e", ROOT / "cvt_sim"])
+    # compat mode puts cvt_sim/ on sys.path as a plain path entry, so the package dir of the
+    # same name at the repository root can never shadow it as a namespace package
+    _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "--config-settings", "editable_mode=compat",
+         "-e", ROOT / "cvt_sim"])
     STAMP.write_text(want)
 
 

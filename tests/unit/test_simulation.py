@@ -114,3 +114,19 @@ def test_save_and_reload_state(tmp_path, settled_thesis):
     other = ChainModel.from_config(load_config("thesis_pinned"))
     with pytest.raises(ConfigError, match="saved for another model"):
         ChainState.load(p, other)
+
+
+RATIO_SHIFT_MIN = 5e-4    # geometric-ratio change after 0.08 s at +/-30 % secondary clamp (measured ~2e-3)
+
+
+def test_clamp_pressure_moves_the_ratio(settled_physical):
+    """Raising the secondary clamp force against the primary's pulls the chain outward there."""
+    cfg, st = settled_physical
+    ratios = {}
+    for fac in (0.7, 1.0, 1.3):
+        sim = Simulator.from_config(cfg, settled=st, method="linear_implicit")
+        sim.inputs.secondary_pressure_Pa = cfg.drive.secondary_pressure_Pa * fac
+        sim.advance_time(0.08)
+        ratios[fac] = sim.outputs().ratio_geometric
+    assert ratios[1.3] > ratios[1.0] + RATIO_SHIFT_MIN
+    assert ratios[0.7] < ratios[1.0] - RATIO_SHIFT_MIN

@@ -63,6 +63,6 @@ initial:
   settle_time: {value: 0.01, unit: s, assumption: "long enough for the sheaves to find their positions"}
   settle_damping: {value: 2.0, unit: "N*s/m", assumption: "absolute damping while settling only"}
 integrator:
-  method: semi_implicit
-  dt: {value: auto, unit: s, source: "stability limit from the settled state (model-spec §7)"}
+  method: linear_implicit
+  dt: {value: auto, unit: s, source: "stability limit of the explicit forces at the settled state (model-spec §7; joints implicit)"}
   step_safety: {value: 0.9, unit: "-", source: "model-spec §7"}

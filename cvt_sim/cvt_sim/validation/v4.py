@@ -24,8 +24,12 @@ contact, lever ``r = R(theta0) A_bc``, ``(r x n)`` the z-component):
 the contact point, restitution 1.
 
 Measured (free flight before and after the impact): ``M dv . n`` (linear),
-``I dOmega / (r x n)`` (angular), restitution ``-v_c,out . n / v_c,in . n`` of the
-contact point (the lever at separation, interpolated, for the outgoing velocity).
+``I dOmega / (r x n)`` (angular), and Poisson's restitution (the thesis's
+measure) ``P_r / P_c``: the impulse of the kernel's radial contact force
+``E_FRAD`` after / before the maximum approach (where the contact point's
+normal velocity vanishes), the split time interpolated.  Newton's restitution
+of the contact point and the kinetic-energy ratio are reported in the note
+(Newton's drifts with the turn of the lever during a soft impact).
 RK4, ``dt = t_c / steps_per_contact`` with ``t_c`` the Hertz contact time of the
 effective mass ``1 / (1/M + (r x n)^2 / I)``.
 """
@@ -39,7 +43,7 @@ from ..kernel import layout as L
 from ..model import ChainState, Inputs
 from ..simulate import Simulator
 from .base import Case, CaseParamError, Check
-from .v1 import base_model, crossing_times, record, with_laws
+from .v1 import base_model, crossing_times, parabolic_peak, record, with_laws
 from .v3 import HERTZ_TC_CONSTANT, MIN_STEPS_PER_CONTACT
 
 # --- tolerances (validation-targets.md V4) -----------------------------------
@@ -48,6 +52,17 @@ COR_TOL = 5e-3
 IMPULSE_TOL = 5e-3
 APPROACH_STEPS = 20            # free flight before the first contact, in steps
 CONTACT_WINDOW = 3.0           # run for this many Hertz contact times after the approach
+
+
+def split_impulse(t: np.ndarray, f: np.ndarray, t_split: float) -> tuple[float, float]:
+    """Trapezoid integrals of ``f`` over ``t <= t_split`` and ``t >= t_split`` (linear in the split interval)."""
+    k = int(np.searchsorted(t, t_split))
+    f_s = float(np.interp(t_split, t, f))
+    ta = np.append(t[:k], t_split)
+    fa = np.append(f[:k], f_s)
+    tb = np.insert(t[k:], 0, t_split)
+    fb = np.insert(f[k:], 0, f_s)
+    return float(np.trapezoid(fa, ta)), float(np.trapezoid(fb, tb))
 
 
 def _setup(params: dict[str, float]):
@@ -99,10 +114,11 @@ def run(params: dict[str, float]) -> list[Check]:
         th = y[2]
         px = y[0] + math.cos(th) * (-a)
         py = y[1] + math.sin(th) * (-a)
-        return (r0 - math.hypot(px - cx, py), y[2], y[3], y[4], y[5])
+        return (r0 - math.hypot(px - cx, py), y[2], y[3], y[4], y[5], s.element_table[0, L.E_FRAD],
+                s.global_table[L.G_E_KIN])
 
     t, rows = record(sim, n_steps, grab)
-    d, th, vx, vy, om = rows.T
+    d, th, vx, vy, om, fn, ekin = rows.T
     tc = crossing_times(t, d)
     t_contact = float(tc[1] - tc[0]) if tc.size >= 2 else math.nan
     separated = d[-1] < 0.0 and tc.size == 2
@@ -114,11 +130,17 @@ def run(params: dict[str, float]) -> list[Check]:
     th_sep = float(np.interp(tc[-1], t, th)) if tc.size else math.nan
     rx1, ry1 = math.cos(th_sep) * (-a), math.sin(th_sep) * (-a)
     vc_out = (vx[-1] - om[-1] * ry1) * nx + (vy[-1] + om[-1] * rx1) * ny
-    cor = -vc_out / vc_in if separated else math.nan
-    note = (f"r x n = {rxn:.5g} m, m_eff = {m_eff:.5g} kg, t_c = {t_contact:.4g} s (Hertz {t_c:.4g} s), "
-            f"rotation in contact ~ {abs(om[-1]) * t_contact / 2:.3g} rad, dt = {dt:.4g} s")
+    cor_newton = -vc_out / vc_in if separated else math.nan
+    # Poisson: restitution / compression impulse, split at the maximum approach (d' = -v_c . n = 0)
+    t_m, _ = parabolic_peak(t, d)
+    p_c, p_r = split_impulse(t, fn, t_m)
+    cor = p_r / p_c if separated else math.nan
+    note = (f"Poisson (impulse ratio split at max approach); Newton {cor_newton:.6f}, "
+            f"KE out/in {ekin[-1] / ekin[0]:.8f}; r x n = {rxn:.5g} m, m_eff = {m_eff:.5g} kg, "
+            f"t_c = {t_contact:.4g} s (Hertz {t_c:.4g} s), rotation in contact ~ "
+            f"{abs(om[-1]) * t_contact / 2:.3g} rad, dt = {dt:.4g} s")
     return [
-        Check("restitution", cor, 1.0, COR_TOL, note=note),
+        Check("restitution_poisson", cor, 1.0, COR_TOL, note=note),
         Check("impulse_linear_kgm_per_s", p_lin, dp_exp, IMPULSE_TOL, note="M dv . n"),
         Check("impulse_angular_kgm_per_s", p_ang, dp_exp, IMPULSE_TOL, note="I dOmega / (r x n), r at first contact"),
     ]

@@ -1,0 +1,69 @@
+"""The ``cvt-sim`` command line: outputs, and one-line errors (exit 2, no traceback) for bad input."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from cvt_sim.cli import main
+
+
+def test_help_lists_every_subcommand(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for sub in ("run", "validate", "bench", "static", "configs"):
+        assert sub in out
+
+
+def test_run_writes_npz_with_units(tmp_path, capsys):
+    out = tmp_path / "r.npz"
+    rc = main(["run", "--config", "thesis_pinned", "--duration", "0.002", "--record-dt", "1e-4",
+               "--out", str(out), "--json", "--quiet"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["integrator"] == "rk4" and summary["dt_s"] <= summary["dt_limit_s"]["rk4"]
+    with np.load(out) as z:
+        meta = json.loads(str(z["meta"]))
+        assert meta["units"]["tension_N"] == "N"
+        assert z["series/poses"].shape[1:] == (75, 3)
+        assert z["t"].shape[0] == z["series/tension_N"].shape[0] == 21
+        assert meta["step_limit"]["dt_limit_s"]["rk4"] > 0
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["run", "--config", "nope", "--out", "x.npz"], "no such configuration"),
+    (["run", "--set", "chain.mass_kg=-1", "--out", "x.npz"], "chain.mass_kg"),
+    (["run", "--set", "pulleys.half_angle_rad=1.0", "--out", "x.npz"], "pulleys.half_angle"),
+    (["run", "--set", "chain.masss=1", "--out", "x.npz"], "unknown field"),
+    (["run", "--dt", "1e-4", "--out", "x.npz"], "exceeds the rk4 stability limit"),
+    (["run", "--duration", "-1", "--out", "x.npz"], "--duration must be positive"),
+    (["validate", "--case", "V99"], "unknown case"),
+    (["validate", "--case", "V3", "--set", "nonsense=1"], "unknown parameter"),
+])
+def test_bad_input_is_one_line_error(tmp_path, monkeypatch, capsys, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    rc = main(argv)
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert needle in err and "Traceback" not in err
+    assert err.startswith("cvt-sim: error:")
+
+
+def test_bad_yaml_file_is_named(tmp_path, capsys):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("chain: [unclosed\n")
+    assert main(["run", "--config", str(bad), "--out", str(tmp_path / "x.npz")]) == 2
+    assert str(bad) in capsys.readouterr().err
+
+
+def test_bench_json_structure(capsys):
+    assert main(["bench", "--seconds", "0.2", "--no-scaling", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    names = [r["integrator"] for r in doc["integrators"]]
+    assert names == ["linear_implicit", "semi_implicit", "rk4"]
+    for r in doc["integrators"]:
+        assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0
+        assert r["pins_in_contact"] > 20
