@@ -161,18 +161,19 @@ def wrap_chain(model: ChainModel, ratio: float, chain_speed: float) -> Wrap:
     """Place the chain at geometric ratio ``ratio`` (pin radii R_s / R_p), joints at rest length."""
     cfg = model.config
     n = model.n
-    a0 = cfg.chain.rear_contact_m
-    b0 = cfg.chain.front_contact_m
-    rb = cfg.chain.base_radius_m
-    c = cfg.pulleys.centre_distance_m
-    off = cfg.chain.pulley_contact_m[1] - a0[1]        # pin line above the joint line
+    p = model.p            # the model's own geometry (a fixture may differ from its config)
+    a0 = (float(p[L.P_AX]), float(p[L.P_AY]))
+    b0 = (float(p[L.P_BX]), float(p[L.P_BY]))
+    rb = float(p[L.P_RB])
+    c = float(p[L.P_CD])
+    off = float(p[L.P_CY]) - a0[1]                     # pin line above the joint line
     if not (0.3 <= ratio <= 3.0):
         raise WrapError(f"ratio {ratio} outside [0.3, 3]")
 
     def radii(r1: float) -> tuple[float, float]:
         return r1, ratio * (r1 + off) - off
 
-    length = n * cfg.chain.pitch_m
+    length = n * math.hypot(b0[0] - a0[0], b0[1] - a0[1])
     r_guess = max((length - 2.0 * c) / (math.pi * (1.0 + ratio)), 1e-3)
     if r_guess + ratio * (r_guess + off) - off >= 0.98 * c:
         raise WrapError(f"a {n}-element chain at ratio {ratio} needs pulleys that overlap at centre distance {c} m")

@@ -96,8 +96,9 @@ def fixture(params: dict[str, float], amplitude: float) -> tuple[ChainModel, Cha
 def first_mode(model: ChainModel, st: ChainState) -> tuple[float, np.ndarray, np.ndarray, float]:
     """Lowest eigenpair of the kernel's linearised stiffness about ``st``.
 
-    Returns ``(omega_1, phi_1, qidx, transverse_share)``: ``phi_1`` over the free
-    coordinates ``qidx`` (state indices of x, y, theta of the free elements), mass-normalised.
+    Returns ``(omega_1, M phi_1, qidx, transverse_share)``: ``phi_1`` over the free
+    coordinates ``qidx`` (state indices of x, y, theta of the free elements), premultiplied
+    by the mass so that ``(M phi_1) . u`` is the modal coordinate of a displacement ``u``.
     """
     n = model.n
     fr = np.nonzero(model.free)[0]
