@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 
 from . import __version__
+import numpy as np
+
 from .params import ConfigError, load_config, parse_set_args, shipped_configs
 
 EXIT_USAGE = 2
@@ -155,6 +157,9 @@ def cmd_validate(a: argparse.Namespace) -> int:
 
 
 # ---- bench ---------------------------------------------------------------------
+BENCH_REPEATS = 3      # the median of three timed runs: a shared VM's neighbours make single runs noisy
+
+
 def _bench_one(cfg, method: str, seconds: float) -> dict:
     from .simulate import Simulator
     sim = Simulator.from_config(cfg, method=method)
@@ -164,17 +169,21 @@ def _bench_one(cfg, method: str, seconds: float) -> dict:
         t0 = time.perf_counter()
         sim.advance(n)
         w = time.perf_counter() - t0
-        if w > 0.2 * seconds or n > 10_000_000:
+        if w > 0.1 * seconds or n > 10_000_000:
             break
         n *= 4
-    n_meas = max(1, int(n * seconds / max(w, 1e-9)))
-    t0 = time.perf_counter()
-    sim.advance(n_meas)
-    w = time.perf_counter() - t0
+    n_meas = max(1, int(n * seconds / BENCH_REPEATS / max(w, 1e-9)))
+    walls = []
+    for _ in range(BENCH_REPEATS):
+        t0 = time.perf_counter()
+        sim.advance(n_meas)
+        walls.append(time.perf_counter() - t0)
+    w = float(np.median(walls))
     o = sim.outputs()
     return {"config": cfg.name, "n_elements": cfg.chain.n_elements, "integrator": method, "dt_s": sim.dt,
-            "steps": n_meas, "wall_s": w, "steps_per_s": n_meas / w, "us_per_step": 1e6 * w / n_meas,
-            "real_time_factor": n_meas * sim.dt / w,
+            "steps": n_meas, "repeats": BENCH_REPEATS, "wall_s": w, "steps_per_s": n_meas / w,
+            "us_per_step": 1e6 * w / n_meas, "real_time_factor": n_meas * sim.dt / w,
+            "real_time_factor_min": n_meas * sim.dt / max(walls), "real_time_factor_max": n_meas * sim.dt / min(walls),
             "pins_in_contact": int((o.pulley > 0).sum()), "pins_stick": int((o.stick == 2).sum()),
             "pins_slip": int((o.stick == 1).sum()), "chain_speed_m_per_s": o.chain_speed_m_per_s,
             "chain_torque_Nm": o.chain_torque_Nm.tolist()}
@@ -212,7 +221,8 @@ def cmd_bench(a: argparse.Namespace) -> int:
           f"{cfg.friction.law} friction, sheaves {cfg.sheaves.mode}; one core of {machine['cpu']}")
     for r in rows:
         print(f"  {r['integrator']:<14} dt {r['dt_s']:.4g} s  {r['steps_per_s']:>10.0f} steps/s  "
-              f"{r['us_per_step']:.2f} us/step  real-time factor {r['real_time_factor']:.3f}  "
+              f"{r['us_per_step']:.2f} us/step  real-time factor {r['real_time_factor']:.3f} "
+              f"[{r['real_time_factor_min']:.3f}..{r['real_time_factor_max']:.3f}]  "
               f"(pins stick {r['pins_stick']}, slip {r['pins_slip']})")
     if scaling:
         print(f"  element-count scaling ({rows[0]['integrator']}, centre distance, radii, Rb scaled with N/75):")

@@ -102,6 +102,7 @@ class Simulator:
         self._wy = np.zeros((6, model.state_size))
         self._wb = np.zeros((4, n, 3, 3))
         self._wr = np.zeros((n, 3, 4))
+        self._wk = np.zeros((5, 3, 3))
         self._refresh()
 
     # ---- construction ----------------------------------------------------------
@@ -129,7 +130,7 @@ class Simulator:
         st = self.state
         done = _advance(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode,
                         self.inputs.u, self.integrator.code, self.dt, int(n_steps), self._el, self._gl,
-                        self._ws, self._wy, self._el_s, self._gl_s, self._wb, self._wr)
+                        self._ws, self._wy, self._el_s, self._gl_s, self._wb, self._wr, self._wk)
         st.steps += int(done)
         st.t = st.steps * self.dt      # not accumulated: identical however the steps are chunked
         if done < n_steps or not np.isfinite(self._gl[L.G_E_KIN]):

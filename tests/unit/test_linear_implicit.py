@@ -42,7 +42,7 @@ def test_solve_ring_matches_dense(n, open_chain):
     rhs = rng.normal(size=3 * n)
     R = np.zeros((n, 3, 4))
     R[:, :, 0] = rhs.reshape(n, 3)
-    _solve_ring(D, E, np.zeros((n, 3, 3)), np.zeros((n, 3, 3)), R, n)
+    _solve_ring(D, E, np.zeros((n, 3, 3)), np.zeros((n, 3, 3)), R, n, np.zeros((5, 3, 3)))
     x = np.linalg.solve(A, rhs)
     assert np.allclose(R[:, :, 0].ravel(), x, rtol=SOLVE_REL_TOL, atol=SOLVE_REL_TOL * np.abs(x).max())
 

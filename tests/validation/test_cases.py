@@ -84,3 +84,9 @@ def test_unreasonable_params_are_refused():
         run_case(v5.CASE, {"stick_band_m_per_s": 1e-5})                    # DV below one slip step's jump
     with pytest.raises(CaseParamError):
         run_case(v6.CASE, {"not_a_parameter": 1.0})
+
+
+def test_v2_holds_with_linear_implicit_joints():
+    """The real-time integrator (joints implicit) keeps the span mode: at the physical chain's step limit."""
+    res = run_case(v2.CASE, {"integrator": 2, "dt_s": 2.7e-5})
+    assert res.passed, [(c.quantity, c.measured, c.expected, c.error) for c in res.checks]

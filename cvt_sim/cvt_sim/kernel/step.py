@@ -139,7 +139,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr):
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -182,48 +182,55 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             R[i, 1, 0] = dt * m * k1[4 * n + i]
             R[i, 2, 0] = dt * inertia * k1[5 * n + i]
     nj = n - 1 if ip[I_OPEN] != 0 else n
-    ji = np.empty((2, 3))
-    jl = np.empty((2, 3))
     for j in range(nj):
         i = j
         l = j + 1 if j + 1 < n else 0
+        # J_i = [[-1, 0, bwy], [0, -1, -bwx]],  J_l = [[1, 0, -awy], [0, 1, awx]]  (ds/dv_i, ds/dv_l)
         bwx = ws[j, 5]
         bwy = ws[j, 6]
         awx = ws[j, 7]
         awy = ws[j, 8]
-        ji[0, 0] = -1.0
-        ji[0, 1] = 0.0
-        ji[0, 2] = bwy
-        ji[1, 0] = 0.0
-        ji[1, 1] = -1.0
-        ji[1, 2] = -bwx
-        jl[0, 0] = 1.0
-        jl[0, 1] = 0.0
-        jl[0, 2] = -awy
-        jl[1, 0] = 0.0
-        jl[1, 1] = 1.0
-        jl[1, 2] = awx
-        w0 = 0.0
-        w1 = 0.0
-        for c in range(3):
-            w0 += ji[0, c] * y[(3 + c) * n + i] + jl[0, c] * y[(3 + c) * n + l]
-            w1 += ji[1, c] * y[(3 + c) * n + i] + jl[1, c] * y[(3 + c) * n + l]
-        fi = free[i] != 0
-        fl = free[l] != 0
-        for r in range(3):
-            if fi:
-                R[i, r, 0] -= hk * (ji[0, r] * w0 + ji[1, r] * w1)
-            if fl:
-                R[l, r, 0] -= hk * (jl[0, r] * w0 + jl[1, r] * w1)
-            for c in range(3):
-                if fi:
-                    D[i, r, c] += alpha * (ji[0, r] * ji[0, c] + ji[1, r] * ji[1, c])
-                if fl:
-                    D[l, r, c] += alpha * (jl[0, r] * jl[0, c] + jl[1, r] * jl[1, c])
-                if fi and fl:
-                    # E[j] = A_{j, j+1}; for the closing joint E[n-1] = A_{n-1, 0}
-                    E[j, r, c] += alpha * (ji[0, r] * jl[0, c] + ji[1, r] * jl[1, c])
-    _solve_ring(D, E, Dinv, Lm, R, n)
+        vxi = y[3 * n + i]
+        vyi = y[4 * n + i]
+        omi = y[5 * n + i]
+        vxl = y[3 * n + l]
+        vyl = y[4 * n + l]
+        oml = y[5 * n + l]
+        w0 = -vxi + bwy * omi + vxl - awy * oml       # s' = J_i v_i + J_l v_l
+        w1 = -vyi - bwx * omi + vyl + awx * oml
+        if free[i] != 0:
+            # R_i -= h^2 k J_i^T s';  D_i += alpha J_i^T J_i
+            R[i, 0, 0] += hk * w0
+            R[i, 1, 0] += hk * w1
+            R[i, 2, 0] -= hk * (bwy * w0 - bwx * w1)
+            D[i, 0, 0] += alpha
+            D[i, 1, 1] += alpha
+            D[i, 0, 2] -= alpha * bwy
+            D[i, 2, 0] -= alpha * bwy
+            D[i, 1, 2] += alpha * bwx
+            D[i, 2, 1] += alpha * bwx
+            D[i, 2, 2] += alpha * (bwx * bwx + bwy * bwy)
+        if free[l] != 0:
+            R[l, 0, 0] -= hk * w0
+            R[l, 1, 0] -= hk * w1
+            R[l, 2, 0] -= hk * (-awy * w0 + awx * w1)
+            D[l, 0, 0] += alpha
+            D[l, 1, 1] += alpha
+            D[l, 0, 2] -= alpha * awy
+            D[l, 2, 0] -= alpha * awy
+            D[l, 1, 2] += alpha * awx
+            D[l, 2, 1] += alpha * awx
+            D[l, 2, 2] += alpha * (awx * awx + awy * awy)
+        if free[i] != 0 and free[l] != 0:
+            # E[j] = alpha J_i^T J_l = A_{j, j+1}; for the closing joint E[n-1] = A_{n-1, 0}
+            E[j, 0, 0] -= alpha
+            E[j, 0, 2] += alpha * awy
+            E[j, 1, 1] -= alpha
+            E[j, 1, 2] -= alpha * awx
+            E[j, 2, 0] += alpha * bwy
+            E[j, 2, 1] -= alpha * bwx
+            E[j, 2, 2] -= alpha * (bwy * awy + bwx * awx)
+    _solve_ring(D, E, Dinv, Lm, R, n, wk)
     for i in range(n):
         if free[i] != 0:
             y[3 * n + i] += R[i, 0, 0]
@@ -252,12 +259,13 @@ def _inv3(a, out):
 
 
 @njit(cache=True)
-def _solve_ring(D, E, Dinv, Lm, R, n):
+def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     """Solve the symmetric block-tridiagonal ring system in place: the solution overwrites ``R[:, :, 0]``.
 
     Blocks 0..n-2 form a block-tridiagonal ``T`` (off-diagonals ``E[k] = A_{k,k+1}``);
     element ``n-1`` is the border, coupled through ``G_0 = E[n-1]^T`` and ``G_{n-2} = E[n-2]``.
     ``T`` is factored once and applied to the right-hand side and the three columns of ``G``.
+    ``wk`` is a (>= 5, 3, 3) scratch array (no allocation per step).
     """
     nb = n - 1
     # border coupling columns G into R[:, :, 1:4]
@@ -265,7 +273,7 @@ def _solve_ring(D, E, Dinv, Lm, R, n):
         for c in range(3):
             R[0, r, 1 + c] += E[n - 1, c, r]
             R[nb - 1, r, 1 + c] += E[nb - 1, r, c]
-    tmp = np.empty((3, 3))
+    tmp = wk[2]
     _inv3(D[0], Dinv[0])
     for k in range(1, nb):
         # L_k = E_{k-1}^T Dinv_{k-1};  Dt_k = D_k - L_k E_{k-1}
@@ -312,13 +320,13 @@ def _solve_ring(D, E, Dinv, Lm, R, n):
             for q in range(3):
                 s -= E[n - 1, r, q] * R[0, q, 1 + c] + E[nb - 1, q, r] * R[nb - 1, q, 1 + c]
             tmp[r, c] = s
-    tb = np.empty(3)
+    tb = wk[3, 0]
     for r in range(3):
         s = R[nb, r, 0]
         for q in range(3):
             s -= E[n - 1, r, q] * R[0, q, 0] + E[nb - 1, q, r] * R[nb - 1, q, 0]
         tb[r] = s
-    sinv = np.empty((3, 3))
+    sinv = wk[4]
     _inv3(tmp, sinv)
     xb0 = sinv[0, 0] * tb[0] + sinv[0, 1] * tb[1] + sinv[0, 2] * tb[2]
     xb1 = sinv[1, 0] * tb[0] + sinv[1, 1] * tb[1] + sinv[1, 2] * tb[2]
@@ -332,7 +340,7 @@ def _solve_ring(D, E, Dinv, Lm, R, n):
 
 
 @njit(cache=True)
-def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr):
+def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr, wk):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
 
     Returns the number of steps taken: fewer than ``n_steps`` if the state stopped
@@ -344,7 +352,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
         elif method == METHOD_LINEAR_IMPLICIT:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)

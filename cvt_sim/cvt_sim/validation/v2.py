@@ -116,6 +116,9 @@ def first_mode(model: ChainModel, st: ChainState) -> tuple[float, np.ndarray, np
     return math.sqrt(w2[j]), phi * mass, qidx, float(wy)
 
 
+INTEGRATOR_CODES = {0: "rk4", 1: "semi_implicit", 2: "linear_implicit"}
+
+
 def run(params: dict[str, float]) -> list[Check]:
     """Run V2 with ``params`` (SI) and return its checks."""
     n_free, p, m, _, tension, _ = _layout(params)
@@ -130,11 +133,20 @@ def run(params: dict[str, float]) -> list[Check]:
     frac = params["dt_fraction"]
     if not 0.0 < frac <= 1.0:
         raise CaseParamError("V2: dt_fraction must be in (0, 1]")
-    dt = frac * lim.dt_limit_s["rk4"]
+    code = int(params["integrator"])
+    if code not in INTEGRATOR_CODES or code != params["integrator"]:
+        raise CaseParamError(f"V2: integrator must be one of {INTEGRATOR_CODES}")
+    method = INTEGRATOR_CODES[code]
+    if params["dt_s"] > 0.0:
+        dt = params["dt_s"]
+        if dt > lim.dt_limit_s[method]:
+            raise CaseParamError(f"V2: dt_s = {dt:.4g} s exceeds the {method} limit {lim.dt_limit_s[method]:.4g} s")
+    else:
+        dt = frac * lim.dt_limit_s["rk4"]
 
     _, st = fixture(params, params["amplitude_m"])
     q0 = st0.y[qidx].copy()
-    sim = Simulator(model, st, Inputs(), "rk4", dt, lim)
+    sim = Simulator(model, st, Inputs(), method, dt, lim)
     n_steps = int(math.ceil(params["n_periods"] * t_eig / dt))
     every = max(1, int(t_eig / (SAMPLES_PER_PERIOD * dt)))
 
@@ -143,8 +155,8 @@ def run(params: dict[str, float]) -> list[Check]:
 
     t, rows = record(sim, n_steps, grab, every)
     per, ncross = period_from_crossings(t, rows[:, 0])
-    note = (f"{ncross} zero crossings of the first modal coordinate; dt = {dt:.4g} s "
-            f"({frac:g} x RK4 limit, omega_max = {lim.omega_max_rad_per_s:.4g} rad/s); l = N p = {length:.5g} m, "
+    note = (f"{ncross} zero crossings of the first modal coordinate; {method}, dt = {dt:.4g} s "
+            f"({frac:g} x RK4 limit unless dt_s is set, omega_max = {lim.omega_max_rad_per_s:.4g} rad/s); l = N p = {length:.5g} m, "
             f"rho = {rho:.5g} kg/m")
     return [
         Check("period_vs_string_s", per, t_string, STRING_TOL, note=note),
@@ -166,6 +178,8 @@ CASE = Case(
         "joint_stiffness_N_per_m": 2.0761e9,  # thesis k (model-spec §3)
         "amplitude_m": 1.0e-6,              # small: the stretch T/k is only ~0.1 um per joint
         "dt_fraction": 1.0,                 # of the kernel's RK4 step limit (which includes the 0.9 safety)
+        "integrator": 0.0,                  # 0 rk4, 1 semi_implicit, 2 linear_implicit (joints implicit)
+        "dt_s": 0.0,                        # > 0: a fixed step instead of dt_fraction x RK4 limit
         "n_periods": 3.0,
     },
     run=run,
