@@ -106,7 +106,8 @@ def cmd_run(a: argparse.Namespace) -> int:
         print(f"  integrator {sim.integrator.name}, dt = {sim.dt:.4g} s (limit {lim.get('dt_limit_s')}, "
               f"omega_max = {lim.get('omega_max_rad_per_s', float('nan')):.4g} rad/s)")
         print(f"  simulated {sim.state.t:.4f} s in {sim.state.steps} steps, wall {wall:.2f} s "
-              f"(setup {t_setup:.2f} s), real-time factor {summary['real_time_factor']:.3f}")
+              f"(setup {t_setup:.2f} s), real-time factor {summary['real_time_factor']:.3f} including "
+              f"{len(res.t)} records (cvt-sim bench measures stepping alone)")
         print(f"  chain speed {o.chain_speed_m_per_s:.4f} m/s, speed ratio {o.ratio_speed:.4f}, "
               f"geometric ratio {o.ratio_geometric:.4f}")
         print(f"  pulley speeds {o.pulley_speed_rad_per_s.round(3).tolist()} rad/s, chain torques "

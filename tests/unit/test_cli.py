@@ -67,3 +67,19 @@ def test_bench_json_structure(capsys):
     for r in doc["integrators"]:
         assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0
         assert r["pins_in_contact"] > 20
+
+
+def test_validate_json_document(capsys):
+    rc = main(["validate", "--case", "V6", "--set", "spring_N_per_m=80", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(doc) == 1
+    case = doc[0]
+    assert case["id"] == "V6" and case["params"]["spring_N_per_m"] == 80.0
+    for key in ("measured", "expected", "error", "tolerance", "passed"):
+        assert key in case
+    assert set(case["measured"]) == set(case["expected"]) == set(case["tolerance"])
+    # the analytical answer follows the overridden parameters: x = (M g / sin b) (mu_s / K)
+    import math
+    p = case["params"]
+    want = p["mass_kg"] * p["gravity_m_per_s2"] / math.sin(p["half_angle_rad"]) * p["mu_s"] / p["spring_N_per_m"]
+    assert case["expected"]["breakaway_position_m"] == pytest.approx(want, rel=1e-12)
