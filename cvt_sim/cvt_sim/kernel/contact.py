@@ -56,8 +56,10 @@ def elastic_face_force(law, delta, k_lin, kappa, k_pin, k13=-1.0, k23=-1.0):
 def face_normal_force(law, delta, delta_rate, k_lin, kappa, k_pin, c_n, k13=-1.0, k23=-1.0):
     """Unilateral normal force per face ``F_n = max(0, F_el(delta) + c_n delta')`` (never pulls).
 
-    Returns ``(F_n, F_el, U_el)``.
+    Returns ``(F_n, F_el, U_el)``; no approach, no force (damping cannot act across a gap).
     """
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0
     f_el, u_el = elastic_face_force(law, delta, k_lin, kappa, k_pin, k13, k23)
     fn = f_el + c_n * delta_rate
     if fn < 0.0:
