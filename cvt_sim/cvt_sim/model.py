@@ -86,10 +86,13 @@ class ChainModel:
 
     def fixture(self, *, n: int | None = None, open_chain: bool | None = None, contact: bool | None = None,
                 kinematic_pulleys: bool | None = None, free: np.ndarray | None = None,
-                ext: np.ndarray | None = None, **param_overrides: float) -> "ChainModel":
+                ext: np.ndarray | None = None, contact_law: int | None = None, friction_law: int | None = None,
+                sheave_mode: int | None = None, **param_overrides: float) -> "ChainModel":
         """A variant of this model for validation fixtures and tests (same kernel, other switches).
 
-        ``param_overrides`` take ``kernel.layout`` names without the ``P_`` prefix, e.g. ``K=3e12``.
+        ``param_overrides`` take ``kernel.layout`` names without the ``P_`` prefix, e.g. ``K=3e12``;
+        law codes are ``kernel.layout`` constants.  What is not given is kept from this model
+        (``free``/``ext`` too, unless ``n`` changes the element count).
         """
         p = self.p.copy()
         for name, val in param_overrides.items():
@@ -104,9 +107,19 @@ class ChainModel:
             ip[L.I_CONTACT_ON] = int(contact)
         if kinematic_pulleys is not None:
             ip[L.I_PULLEY_KINEMATIC] = int(kinematic_pulleys)
+        for idx, code in ((L.I_CONTACT, contact_law), (L.I_FRICTION, friction_law), (L.I_SHEAVE, sheave_mode)):
+            if code is not None:
+                ip[idx] = int(code)
         nn = self.n if n is None else n
-        fr = np.ones(nn, dtype=np.int64) if free is None else np.asarray(free, dtype=np.int64).copy()
-        ex = np.zeros((nn, 3)) if ext is None else np.asarray(ext, dtype=float).copy()
+        same_n = nn == self.n
+        if free is None:
+            fr = self.free.copy() if same_n else np.ones(nn, dtype=np.int64)
+        else:
+            fr = np.asarray(free, dtype=np.int64).copy()
+        if ext is None:
+            ex = self.ext.copy() if same_n else np.zeros((nn, 3))
+        else:
+            ex = np.asarray(ext, dtype=float).copy()
         if fr.shape != (nn,) or ex.shape != (nn, 3):
             raise ValueError("free must have shape (n,) and ext (n, 3)")
         return replace(self, n=nn, p=_ro(p), ip=_ro(ip), free=_ro(fr), ext=_ro(ex))

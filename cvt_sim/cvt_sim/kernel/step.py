@@ -198,29 +198,11 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
         oml = y[5 * n + l]
         w0 = -vxi + bwy * omi + vxl - awy * oml       # s' = J_i v_i + J_l v_l
         w1 = -vyi - bwx * omi + vyl + awx * oml
+        # R -= h^2 k J^T s';  D += alpha J^T J  -- J = sign [[1, 0, -ly], [0, 1, lx]] with the lever l
         if free[i] != 0:
-            # R_i -= h^2 k J_i^T s';  D_i += alpha J_i^T J_i
-            R[i, 0, 0] += hk * w0
-            R[i, 1, 0] += hk * w1
-            R[i, 2, 0] -= hk * (bwy * w0 - bwx * w1)
-            D[i, 0, 0] += alpha
-            D[i, 1, 1] += alpha
-            D[i, 0, 2] -= alpha * bwy
-            D[i, 2, 0] -= alpha * bwy
-            D[i, 1, 2] += alpha * bwx
-            D[i, 2, 1] += alpha * bwx
-            D[i, 2, 2] += alpha * (bwx * bwx + bwy * bwy)
+            _add_joint_side(D, R, i, -1.0, bwx, bwy, w0, w1, alpha, hk)
         if free[l] != 0:
-            R[l, 0, 0] -= hk * w0
-            R[l, 1, 0] -= hk * w1
-            R[l, 2, 0] -= hk * (-awy * w0 + awx * w1)
-            D[l, 0, 0] += alpha
-            D[l, 1, 1] += alpha
-            D[l, 0, 2] -= alpha * awy
-            D[l, 2, 0] -= alpha * awy
-            D[l, 1, 2] += alpha * awx
-            D[l, 2, 1] += alpha * awx
-            D[l, 2, 2] += alpha * (awx * awx + awy * awy)
+            _add_joint_side(D, R, l, 1.0, awx, awy, w0, w1, alpha, hk)
         if free[i] != 0 and free[l] != 0:
             # E[j] = alpha J_i^T J_l = A_{j, j+1}; for the closing joint E[n-1] = A_{n-1, 0}
             E[j, 0, 0] -= alpha
@@ -238,6 +220,21 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
     _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True, inline="always")
+def _add_joint_side(D, R, k, sign, lx, ly, w0, w1, alpha, hk):
+    """One element's share of a joint in the implicit system, ``J_k = sign [[1, 0, -ly], [0, 1, lx]]``."""
+    R[k, 0, 0] -= hk * sign * w0
+    R[k, 1, 0] -= hk * sign * w1
+    R[k, 2, 0] -= hk * sign * (-ly * w0 + lx * w1)
+    D[k, 0, 0] += alpha
+    D[k, 1, 1] += alpha
+    D[k, 0, 2] -= alpha * ly
+    D[k, 2, 0] -= alpha * ly
+    D[k, 1, 2] += alpha * lx
+    D[k, 2, 1] += alpha * lx
+    D[k, 2, 2] += alpha * (lx * lx + ly * ly)
 
 
 @njit(cache=True, inline="always")

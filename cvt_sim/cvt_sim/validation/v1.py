@@ -31,7 +31,6 @@ This module also holds the small helpers that the other case modules share
 """
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from typing import Callable
@@ -68,15 +67,7 @@ def base_model() -> ChainModel:
 def with_laws(model: ChainModel, *, contact_law: int | None = None, friction_law: int | None = None,
               sheave_mode: int | None = None) -> ChainModel:
     """Copy of ``model`` with other contact / friction / sheave law codes (``kernel.layout``)."""
-    ip = model.ip.copy()
-    if contact_law is not None:
-        ip[L.I_CONTACT] = int(contact_law)
-    if friction_law is not None:
-        ip[L.I_FRICTION] = int(friction_law)
-    if sheave_mode is not None:
-        ip[L.I_SHEAVE] = int(sheave_mode)
-    ip.setflags(write=False)            # same array type as ChainModel's: reuses the compiled kernel
-    return dataclasses.replace(model, ip=ip)
+    return model.fixture(contact_law=contact_law, friction_law=friction_law, sheave_mode=sheave_mode)
 
 
 def crossing_times(t: np.ndarray, f: np.ndarray, level: float = 0.0) -> np.ndarray:
