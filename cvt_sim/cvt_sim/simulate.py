@@ -19,6 +19,7 @@ import numpy as np
 from .initial import wrapped_state
 from .integrators import Integrator, get_integrator
 from .kernel import layout as L
+from .kernel.step import V_CHAIN_DIVERGED
 from .kernel.step import advance as _advance
 from .model import ChainModel, ChainState, Inputs
 from .params import Config
@@ -133,10 +134,11 @@ class Simulator:
                         self._ws, self._wy, self._el_s, self._gl_s, self._wb, self._wr, self._wk)
         st.steps += int(done)
         st.t = st.steps * self.dt      # not accumulated: identical however the steps are chunked
-        if done < n_steps or not np.isfinite(self._gl[L.G_E_KIN]):
+        if done < n_steps or not np.isfinite(self._gl[L.G_E_KIN]) or self._gl[L.G_V_CHAIN] > V_CHAIN_DIVERGED:
             raise SimulationDiverged(
-                f"state became non-finite at t = {st.t:.6g} s (step {st.steps}); dt = {self.dt:.3g} s with "
-                f"{self.integrator.name}: reduce dt or check the inputs")
+                f"state diverged (non-finite, or mean element speed above {V_CHAIN_DIVERGED:g} m/s) at "
+                f"t = {st.t:.6g} s (step {st.steps}); dt = {self.dt:.3g} s with {self.integrator.name}: "
+                "reduce dt or check the inputs")
 
     def advance_time(self, duration: float) -> int:
         n = int(round(duration / self.dt))

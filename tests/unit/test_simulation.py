@@ -130,3 +130,14 @@ def test_clamp_pressure_moves_the_ratio(settled_physical):
         ratios[fac] = sim.outputs().ratio_geometric
     assert ratios[1.3] > ratios[1.0] + RATIO_SHIFT_MIN
     assert ratios[0.7] < ratios[1.0] - RATIO_SHIFT_MIN
+
+
+def test_divergence_is_reported_not_silently_integrated(settled_physical):
+    """Past the computed limit the run blows up; that must raise, not return huge finite numbers."""
+    from cvt_sim.simulate import SimulationDiverged
+    cfg, st = settled_physical
+    model = ChainModel.from_config(cfg)
+    lim = step_limit(model, st, Inputs.from_config(cfg))
+    sim = Simulator(model, st.copy(), Inputs.from_config(cfg), "linear_implicit", 4 * lim.dt_limit_s["linear_implicit"])
+    with pytest.raises(SimulationDiverged, match="diverged"):
+        sim.advance_time(0.2)

@@ -18,12 +18,13 @@ from numba import njit
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC, G_E_KIN,
-                     G_E_POT, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, P_BETA, P_C, P_I, P_K, P_KI, P_KT, P_KW,
-                     P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+                     G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, P_BETA, P_C, P_I, P_K, P_KI,
+                     P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
 METHOD_LINEAR_IMPLICIT = 2
+V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
 @njit(cache=True)
@@ -353,8 +354,9 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
-        # energies sum every coordinate and rate of the step's start state: a NaN anywhere shows here
-        if not (math.isfinite(gl[G_E_KIN]) and math.isfinite(gl[G_E_POT])):
+        # energies sum every coordinate and rate of the step's start state: a NaN anywhere shows here;
+        # a finite blow-up shows as a mean element speed no chain drive reaches
+        if not (math.isfinite(gl[G_E_KIN]) and math.isfinite(gl[G_E_POT])) or gl[G_V_CHAIN] > V_CHAIN_DIVERGED:
             break
         done += 1
     deriv(p, ip, free, ext, y, mode, u, False, wy[5], el, gl, ws)
