@@ -256,7 +256,7 @@ _KEYS: dict[str, dict[str, tuple[str, Any]]] = {
 def _coerce_override(key: str, typ: Any, value: Any) -> Any:
     if isinstance(value, str):
         try:
-            value = yaml.safe_load(value)
+            value = _as_num(yaml.safe_load(value))
         except yaml.YAMLError as exc:
             raise ConfigError(f"--set {key}: cannot parse {value!r}: {exc}") from None
     t = str(typ)
@@ -364,6 +364,11 @@ def validate(cfg: Config, where: str | None = None) -> None:
     w = where or cfg.source_file or cfg.name
     c, p, k, f, s, d, i, g = (cfg.chain, cfg.pulleys, cfg.contact, cfg.friction, cfg.sheaves,
                               cfg.drive, cfg.initial, cfg.integrator)
+    for where_key, val, allowed in (("contact.law", k.law, CONTACT_LAWS), ("friction.law", f.law, FRICTION_LAWS),
+                                    ("sheaves.mode", s.mode, SHEAVE_MODES), ("drive.primary_mode", d.primary_mode, DRIVE_MODES),
+                                    ("drive.secondary_mode", d.secondary_mode, DRIVE_MODES),
+                                    ("integrator.method", g.method, INTEGRATORS)):
+        _check(val in allowed, f"{w}: {where_key}", f"{val!r} is not one of {', '.join(allowed)}")
     _check(c.n_elements >= 12, f"{w}: chain.n_elements", f"{c.n_elements} is too few to wrap two pulleys (>= 12)")
     for name in ("pitch_m", "mass_kg", "inertia_kgm2", "joint_stiffness_N_per_m"):
         _check(getattr(c, name) > 0, f"{w}: chain.{name}", f"must be > 0, got {getattr(c, name)}")

@@ -119,7 +119,7 @@ class Simulator:
         limit = step_limit(model, state, inputs)
         req = dt if dt is not None else cfg.integrator.dt_s
         dt_use = limit.dt_limit_s[method] if req is None else req
-        limit.check(method, dt_use)
+        limit.check(method, dt_use, where="--dt" if dt is not None else f"{cfg.source_file}: integrator.dt")
         check_stick_band(model, state, dt_use)
         return cls(model, state, inputs, method, dt_use, limit)
 

@@ -78,3 +78,19 @@ def test_unit_conversion():
     assert cfg.drive.secondary_pressure_Pa == pytest.approx(243 * 6894.757293168361)
     assert cfg.sheaves.piston_area_secondary_m2 == pytest.approx(60e-4)
     assert cfg.integrator.dt_s is None
+
+
+@pytest.mark.parametrize("key, value, pattern", [
+    ("integrator.method", "euler", r"integrator.method: 'euler' is not one of"),
+    ("friction.law", "sticky", r"friction.law: 'sticky' is not one of"),
+    ("integrator.dt_s", "-1e-6", r"integrator.dt: must be > 0"),
+    ("chain.n_elements", "7.5", r"expected an integer"),
+])
+def test_bad_overrides_name_the_key(key, value, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        load_config("thesis_involute", {key: value})
+
+
+def test_numeric_string_overrides_in_exponent_form():
+    cfg = load_config("thesis_involute", {"integrator.dt_s": "1e-6", "chain.joint_stiffness_N_per_m": "3e9"})
+    assert cfg.integrator.dt_s == 1e-6 and cfg.chain.joint_stiffness_N_per_m == 3e9
