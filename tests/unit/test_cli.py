@@ -83,3 +83,17 @@ def test_validate_json_document(capsys):
     p = case["params"]
     want = p["mass_kg"] * p["gravity_m_per_s2"] / math.sin(p["half_angle_rad"]) * p["mu_s"] / p["spring_N_per_m"]
     assert case["expected"]["breakaway_position_m"] == pytest.approx(want, rel=1e-12)
+
+
+def test_save_then_load_settled_state(tmp_path, capsys):
+    st = tmp_path / "settled.npz"
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    assert main(["run", "--config", "thesis_pinned", "--duration", "0.0005", "--save-state", str(st),
+                 "--out", str(a), "--quiet", "--json"]) == 0
+    assert main(["run", "--config", "thesis_pinned", "--duration", "0.0005", "--load-state", str(st),
+                 "--out", str(b), "--quiet", "--json"]) == 0
+    with np.load(a) as za, np.load(b) as zb:       # same settled start, same inputs: bit-identical
+        assert np.array_equal(za["series/poses"], zb["series/poses"])
+    capsys.readouterr()
+    assert main(["run", "--config", "thesis_involute", "--load-state", str(st), "--out", str(b)]) == 2
+    assert "saved for another model" in capsys.readouterr().err
