@@ -60,15 +60,16 @@ def cmd_run(a: argparse.Namespace) -> int:
     cfg = load_config(a.config, parse_set_args(a.set))
     if a.duration <= 0 or not math.isfinite(a.duration):
         return _err(f"--duration must be positive, got {a.duration}")
-    settled = None
+    settled = inputs = None
     if a.load_state:
         from .model import ChainModel
         settled = ChainState.load(a.load_state, ChainModel.from_config(cfg))
+        inputs = ChainState.load_inputs(a.load_state)
     t0 = time.perf_counter()
-    sim = Simulator.from_config(cfg, ratio=a.ratio, dt=a.dt, method=a.method, settled=settled)
+    sim = Simulator.from_config(cfg, ratio=a.ratio, dt=a.dt, method=a.method, settled=settled, inputs=inputs)
     t_setup = time.perf_counter() - t0
     if a.save_state:
-        sim.state.save(a.save_state, sim.model)
+        sim.state.save(a.save_state, sim.model, sim.inputs)
     n_steps = int(round(a.duration / sim.dt))
     cb, close = _progress("simulating", n_steps >= PROGRESS_MIN_STEPS and not a.quiet)
     t0 = time.perf_counter()

@@ -6,9 +6,10 @@ around the pulley centres and the two external tangent spans.  Each element's
 chord -- from its rear contact ``a(phi_rear)`` to its front contact
 ``b(phi_front)`` in its body frame -- must span consecutive joint points, and
 the relative angles ``phi`` follow from the element angles, so the placement is
-a fixed point (iterated to round-off).  Loop closure is reached by adjusting the
-primary radius (the ratio held), as in the thesis's ``chain_init``: no joint is
-pre-loaded.  Velocities come from sliding the whole configuration along its path.
+one nonlinear system: a march with uncurved chords closed by the primary radius
+(the ratio held, as in the thesis's ``chain_init``) is the starting guess, and a
+Levenberg-Marquardt polish of every chord, the radius and the element angles
+closes the loop to round-off.  No joint is pre-loaded.  Velocities come from sliding the whole configuration along its path.
 """
 from __future__ import annotations
 
@@ -22,8 +23,6 @@ from .geometry import involute_offsets, wrap_angle
 from .kernel import layout as L
 from .model import ChainModel, ChainState
 
-FIXED_POINT_ITERATIONS = 6         # relaxed passes for the starting guess (the plain iteration is unstable)
-FIXED_POINT_RELAXATION = 0.5
 CLOSURE_XTOL_M = 1e-13             # primary-radius tolerance of the loop-closure root find
 CLOSURE_TOL_M = 1e-11              # max chord residual accepted after the Newton polish
 DS_VELOCITY_M = 1e-6               # path shift for the central-difference velocities
@@ -115,18 +114,6 @@ def _angles(pts: np.ndarray, phis: np.ndarray, a0, b0, rb) -> np.ndarray:
     return np.unwrap(th)
 
 
-def _fixed_point(path: BeltPath, s0: float, n: int, a0, b0, rb, phis: np.ndarray | None = None):
-    """A few relaxed passes of march -> angles -> joint angles (a starting guess, not the solution)."""
-    phis = np.zeros(n) if phis is None else phis.copy()
-    for _ in range(FIXED_POINT_ITERATIONS):
-        pts, s_end = _march(path, s0, phis, a0, b0, rb)
-        th = _angles(pts, phis, a0, b0, rb)
-        new = np.array([wrap_angle(th[k - 1] - th[k]) for k in range(n)])
-        phis = phis + FIXED_POINT_RELAXATION * (new - phis)
-    pts, s_end = _march(path, s0, phis, a0, b0, rb)
-    return pts, s_end, phis
-
-
 def _residual(z: np.ndarray, n: int, c: float, ratio: float, off: float, s0: float, a0, b0, rb) -> np.ndarray:
     """Closure residual: for every element the world chord equals ``R(theta_k) (b(phi_front) - a(phi_rear))``.
 
@@ -186,12 +173,9 @@ def wrap_chain(model: ChainModel, ratio: float, chain_speed: float) -> Wrap:
         return s_end - (s0 + path.length)
 
     try:
+        # starting guess: the chain marched with uncurved chords (phi = 0), closed by the radius;
+        # the Newton polish below then brings in the involute offsets of the curved joints
         r1 = brentq(closure, 0.7 * r_guess, 1.3 * r_guess, xtol=CLOSURE_XTOL_M)
-        # starting guess with the joint angles of the wrapped chain, then a Newton polish of the whole loop
-        for _ in range(2):
-            path = BeltPath(c, *radii(r1))
-            _, _, phis = _fixed_point(path, 0.5 * path.span, n, a0, b0, rb, phis)
-            r1 = brentq(closure, 0.9 * r1, 1.1 * r1, xtol=CLOSURE_XTOL_M)
     except (ValueError, WrapError) as exc:
         raise WrapError(f"cannot close a {n}-element chain at ratio {ratio} and centre distance {c} m "
                         f"({exc})") from None

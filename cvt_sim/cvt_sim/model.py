@@ -81,13 +81,15 @@ class ChainModel:
         ip[L.I_OPEN] = 0
         ip[L.I_CONTACT_ON] = 1
         ip[L.I_PULLEY_KINEMATIC] = 0
+        ip[L.I_SHEAVE_HOLD] = 0
         n = c.n_elements
         return cls(cfg, n, _ro(p), _ro(ip), _ro(np.ones(n, dtype=np.int64)), _ro(np.zeros((n, 3))))
 
     def fixture(self, *, n: int | None = None, open_chain: bool | None = None, contact: bool | None = None,
                 kinematic_pulleys: bool | None = None, free: np.ndarray | None = None,
                 ext: np.ndarray | None = None, contact_law: int | None = None, friction_law: int | None = None,
-                sheave_mode: int | None = None, **param_overrides: float) -> "ChainModel":
+                sheave_mode: int | None = None, sheave_hold: int | None = None,
+                **param_overrides: float) -> "ChainModel":
         """A variant of this model for validation fixtures and tests (same kernel, other switches).
 
         ``param_overrides`` take ``kernel.layout`` names without the ``P_`` prefix, e.g. ``K=3e12``;
@@ -107,7 +109,8 @@ class ChainModel:
             ip[L.I_CONTACT_ON] = int(contact)
         if kinematic_pulleys is not None:
             ip[L.I_PULLEY_KINEMATIC] = int(kinematic_pulleys)
-        for idx, code in ((L.I_CONTACT, contact_law), (L.I_FRICTION, friction_law), (L.I_SHEAVE, sheave_mode)):
+        for idx, code in ((L.I_CONTACT, contact_law), (L.I_FRICTION, friction_law), (L.I_SHEAVE, sheave_mode),
+                          (L.I_SHEAVE_HOLD, sheave_hold)):
             if code is not None:
                 ip[idx] = int(code)
         nn = self.n if n is None else n
@@ -257,10 +260,18 @@ class ChainState:
         if velocities is not None:
             self.y[3 * n:6 * n] = np.asarray(velocities, dtype=float).T.reshape(-1)
 
-    def save(self, path: str | Path, model: ChainModel) -> None:
-        """Save a (settled) state with the digest of the model it belongs to."""
+    def save(self, path: str | Path, model: ChainModel, inputs: "Inputs | None" = None) -> None:
+        """Save a (settled) state with the digest of the model it belongs to (and the inputs it was run with)."""
+        u = inputs.u if inputs is not None else np.full(L.NU, np.nan)
         np.savez(path, y=self.y, mode=self.mode, t=self.t, steps=self.steps, n=self.n,
-                 model_digest=model.digest(), config=model.config.name)
+                 model_digest=model.digest(), config=model.config.name, inputs=u)
+
+    @staticmethod
+    def load_inputs(path: str | Path) -> "Inputs | None":
+        """The inputs saved with a state (None if it was saved without)."""
+        with np.load(path, allow_pickle=False) as z:
+            u = z["inputs"] if "inputs" in z.files else None
+        return Inputs(u) if u is not None and np.all(np.isfinite(u)) else None
 
     @classmethod
     def load(cls, path: str | Path, model: ChainModel) -> "ChainState":

@@ -109,13 +109,21 @@ class Simulator:
     # ---- construction ----------------------------------------------------------
     @classmethod
     def from_config(cls, cfg: Config, *, ratio: float | None = None, dt: float | None = None,
-                    method: str | None = None, settled: ChainState | None = None,
+                    method: str | None = None, settled: ChainState | None = None, inputs: Inputs | None = None,
                     progress: Callable[[float], None] | None = None) -> "Simulator":
-        """Wrap, settle (unless a settled state is given), compute the step limit, check ``dt``."""
+        """Wrap, settle (unless a settled state is given), compute the step limit, check ``dt``.
+
+        ``inputs`` default to the ones settling balanced (pressure-driven sheaves: the primary
+        pressure that holds the ratio), or to the configuration's with a given settled state.
+        """
         model = ChainModel.from_config(cfg)
-        inputs = Inputs.from_config(cfg)
         method = method or cfg.integrator.method
-        state = settled.copy() if settled is not None else settle(cfg, ratio=ratio, progress=progress)
+        if settled is not None:
+            state = settled.copy()
+            inputs = inputs.copy() if inputs is not None else Inputs.from_config(cfg)
+        else:
+            state, balanced = settle_with_inputs(cfg, ratio=ratio, progress=progress)
+            inputs = inputs.copy() if inputs is not None else balanced
         limit = step_limit(model, state, inputs)
         req = dt if dt is not None else cfg.integrator.dt_s
         dt_use = limit.dt_limit_s[method] if req is None else req
@@ -231,29 +239,55 @@ def check_stick_band(model: ChainModel, state: ChainState, dt: float) -> None:
 
 def settle(cfg: Config, *, ratio: float | None = None, progress: Callable[[float], None] | None = None
            ) -> ChainState:
-    """Wrapped state settled for ``initial.settle_time`` with extra joint damping; ``t`` and energies reset."""
+    """Settled initial state (see :func:`settle_with_inputs`; the inputs it balanced are dropped)."""
+    return settle_with_inputs(cfg, ratio=ratio, progress=progress)[0]
+
+
+def settle_with_inputs(cfg: Config, *, ratio: float | None = None,
+                       progress: Callable[[float], None] | None = None) -> tuple[ChainState, Inputs]:
+    """Wrapped state settled for ``initial.settle_time`` with extra joint damping; ``t`` and energies reset.
+
+    Pressure-driven sheaves: the clamp pressures decide the ratio, and equal pressures
+    hold only about 1:1.  So the first half of the settling holds the primary sheave at
+    its wrapped position while the secondary one clamps under the configured pressure,
+    which sets the chain tension; the mean axial force the pins then put on the held
+    primary sheave over the last third of that phase gives the primary pressure that
+    holds the ratio, ``p_p = F_p / A_p``.  The second half lets both sheaves move under
+    that pressure pair.  The returned inputs carry it.
+    """
     model = ChainModel.from_config(cfg, extra_joint_damping=cfg.initial.settle_damping_Ns_per_m)
     inputs = Inputs.from_config(cfg)
     state = wrapped_state(model, ratio=ratio)
     if cfg.initial.settle_time_s > 0:
         lim = step_limit(model, state, inputs)
-        dt = SETTLE_DT_FRACTION * min(lim.dt_limit_s.values())
-        sim = Simulator(model, state, inputs, cfg.integrator.method, dt)
+        dt = SETTLE_DT_FRACTION * min(lim.dt_limit_s["semi_implicit"], lim.dt_limit_s["rk4"])
         n = int(math.ceil(cfg.initial.settle_time_s / dt))
-        chunk = max(1, n // 20)
+        phases = [(model, n)]
+        pressure = cfg.sheaves.mode == "pressure"
+        if pressure:
+            phases = [(model.fixture(sheave_hold=1), n // 2), (model, n - n // 2)]
         done = 0
-        while done < n:
-            k = min(chunk, n - done)
-            sim.advance(k)
-            done += k
-            if progress:
-                progress(done / n)
-        state = sim.state
+        for k, (m, steps) in enumerate(phases):
+            sim = Simulator(m, state, inputs, "semi_implicit", dt)
+            chunk = max(1, steps // 30)
+            left = steps
+            f_primary = []
+            while left > 0:
+                sim.advance(min(chunk, left))
+                left -= min(chunk, left)
+                done = min(n, done + chunk)
+                if left < steps // 3:
+                    f_primary.append(sim.global_table[L.G_CLAMP_P])
+                if progress:
+                    progress(done / n)
+            state = sim.state
+            if pressure and k == 0 and f_primary and np.mean(f_primary) > 0:
+                inputs.primary_pressure_Pa = float(np.mean(f_primary)) / cfg.sheaves.piston_area_primary_m2
     state.t = 0.0
     state.steps = 0
     o = L.state_offsets(model.n)
     state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
-    return state
+    return state, inputs
 
 
 @dataclass

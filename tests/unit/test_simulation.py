@@ -28,12 +28,32 @@ def test_wrap_at_rest_length(name, r_joint_mm):
     assert np.max(np.abs(sim.outputs().tension_N)) < WRAP_TENSION_TOL_N
 
 
-def test_wrap_other_ratio():
-    cfg = load_config("thesis_involute")
+@pytest.mark.parametrize("name", ["thesis_involute", "thesis_pinned"])
+@pytest.mark.parametrize("ratio", [0.45, 0.7, 1.6, 2.2])
+def test_wrap_over_the_ratio_range(name, ratio):
+    """Pin radii 34.9-78 mm, the thesis's range, wrap and close to round-off."""
+    cfg = load_config(name)
     model = ChainModel.from_config(cfg)
-    wr = wrap_chain(model, 1.6, 2.0)
+    wr = wrap_chain(model, ratio, 2.0)
+    assert wr.closure_error_m < 1e-11
     off = cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1]
-    assert (wr.joint_radius_m[1] + off) / (wr.joint_radius_m[0] + off) == pytest.approx(1.6, rel=1e-12)
+    assert (wr.joint_radius_m[1] + off) / (wr.joint_radius_m[0] + off) == pytest.approx(ratio, rel=1e-12)
+
+
+RATIO_HOLD_TOL = 0.02     # relative drift of the geometric ratio over 0.1 s after settling (measured <= 0.5 %)
+
+
+@pytest.mark.parametrize("ratio", [0.5, 2.0])
+def test_physical_set_holds_a_wrapped_ratio(ratio):
+    """Settling finds the pressure pair that holds the ratio and the sheaves stay inside their stops."""
+    cfg = load_config("physical_involute")
+    sim = Simulator.from_config(cfg, ratio=ratio)
+    r0 = sim.outputs().ratio_geometric
+    assert r0 == pytest.approx(ratio, rel=0.05)
+    sim.advance_time(0.1)
+    out = sim.outputs()
+    assert out.ratio_geometric == pytest.approx(r0, rel=RATIO_HOLD_TOL)
+    assert cfg.sheaves.travel_min_m < out.sheave_travel_m.min() and out.sheave_travel_m.max() < cfg.sheaves.travel_max_m
 
 
 def test_step_limit_matches_spec(settled_physical):

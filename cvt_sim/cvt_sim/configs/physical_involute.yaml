@@ -41,8 +41,8 @@ sheaves:
   mode: pressure
   mass: {value: 1.5, unit: kg, assumption: "movable sheave mass of a 2 L CVT pulley"}
   damping: {value: 3000, unit: "N*s/m", assumption: "hydraulic damping of the piston chamber"}
-  travel_min: {value: -4, unit: mm, assumption: "travel stops"}
-  travel_max: {value: 4, unit: mm, assumption: "travel stops"}
+  travel_min: {value: -8, unit: mm, assumption: "travel stops: pin radius up to 78 mm (thesis range) needs -7.2 mm"}
+  travel_max: {value: 10, unit: mm, assumption: "travel stops: pin radius down to 34.9 mm needs +9.5 mm"}
   stop_stiffness: {value: 1.0e8, unit: N/m, assumption: "stiff end stops"}
   piston_area_primary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
   piston_area_secondary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}

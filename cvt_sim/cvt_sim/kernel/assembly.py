@@ -27,7 +27,7 @@ from .layout import (
     FRICTION_LEINE, G_CLAMP_P, G_CLAMP_S, G_E_KIN, G_E_POT, G_N_CONTACT_P, G_N_CONTACT_S, G_P_BEARING,
     G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_SHEAVE,
     G_TQ_APPLIED_P, G_TQ_APPLIED_S, G_TQ_CHAIN_P, G_TQ_CHAIN_S, G_V_CHAIN, G_VGRADV, I_CONTACT,
-    I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC, I_SHEAVE, MODE_FREE, NEL, P_AP, P_AS,
+    I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC, I_SHEAVE, I_SHEAVE_HOLD, MODE_FREE, NEL, P_AP, P_AS,
     P_AX, P_AY, P_BETA, P_BP, P_BX, P_BY, P_C, P_CD, P_CN, P_CS, P_CT, P_CX, P_CY, P_DV, P_I, P_JP,
     P_K, P_KH, P_KI, P_KLIN, P_KPIN, P_KSTOP, P_KT, P_KW, P_M, P_MS, P_MUD, P_MUS, P_RB, P_TAUS, P_W,
     P_Z0REF, P_ZMAX, P_ZMIN, SHEAVE_PRESSURE, U_MODE_PRIMARY, U_MODE_SECONDARY, U_P_PRIMARY,
@@ -356,6 +356,13 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
         dy[b + 5] = zd1
         dy[b + 6] = (clamp0 - fp0 - cs * zd0 + fs0) / ms
         dy[b + 7] = (clamp1 - fp1 - cs * zd1 + fs1) / ms
+        hold = ip[I_SHEAVE_HOLD]
+        if hold & 1:
+            dy[b + 4] = 0.0
+            dy[b + 6] = 0.0
+        if hold & 2:
+            dy[b + 5] = 0.0
+            dy[b + 7] = 0.0
         e_kin += 0.5 * ms * (zd0 * zd0 + zd1 * zd1)
         e_pot += us0 + us1
         p_press = -(fp0 * zd0 + fp1 * zd1)

@@ -22,7 +22,8 @@ from __future__ import annotations
  P_KW, P_KI, NP) = range(37)
 
 # ---- integer switches -------------------------------------------------------
-I_CONTACT, I_FRICTION, I_SHEAVE, I_OPEN, I_CONTACT_ON, I_PULLEY_KINEMATIC, NI = range(7)
+I_CONTACT, I_FRICTION, I_SHEAVE, I_OPEN, I_CONTACT_ON, I_PULLEY_KINEMATIC, I_SHEAVE_HOLD, NI = range(8)
+# I_SHEAVE_HOLD (pressure mode): bit 0 holds the primary sheave at its travel, bit 1 the secondary
 
 CONTACT_LINEAR, CONTACT_HERTZ, CONTACT_HERTZ_SERIES = 0, 1, 2
 FRICTION_COULOMB, FRICTION_KARNOPP, FRICTION_LEINE, FRICTION_ELASTOPLASTIC = 0, 1, 2, 3
