@@ -30,6 +30,8 @@ from .params import ConfigError, load_config, parse_set_args, shipped_configs
 
 EXIT_USAGE = 2
 PROGRESS_MIN_STEPS = 20000        # show a progress bar for runs longer than this
+RECORD_EVERY_STEP_MAX = 20000     # longer runs record at DEFAULT_RECORD_DT_S unless --record-dt is given
+DEFAULT_RECORD_DT_S = 1e-4        # 10 kHz: polygonal orders up to ~20 at 2.3 m/s, ~7 kB a record
 
 
 def _err(msg: str) -> int:
@@ -71,11 +73,14 @@ def cmd_run(a: argparse.Namespace) -> int:
     if a.save_state:
         sim.state.save(a.save_state, sim.model, sim.inputs)
     n_steps = int(round(a.duration / sim.dt))
+    record_dt = a.record_dt
+    if record_dt is None and n_steps > RECORD_EVERY_STEP_MAX:
+        record_dt = DEFAULT_RECORD_DT_S
+    every = max(1, int(round(record_dt / sim.dt))) if record_dt else 1
     cb, close = _progress("simulating", n_steps >= PROGRESS_MIN_STEPS and not a.quiet)
     t0 = time.perf_counter()
     try:
-        res = simulate(sim, a.duration, record_every=max(1, int(round(a.record_dt / sim.dt))) if a.record_dt else 1,
-                       progress=cb, elements=not a.no_elements)
+        res = simulate(sim, a.duration, record_every=every, progress=cb, elements=not a.no_elements)
     finally:
         close()
     wall = time.perf_counter() - t0
@@ -84,6 +89,10 @@ def cmd_run(a: argparse.Namespace) -> int:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     res.save_npz(out)
+    if res.meta.get("interrupted"):
+        print(f"cvt-sim: interrupted at t = {sim.state.t:.6g} s; wrote the {len(res.t)} records so far to {out}",
+              file=sys.stderr)
+        return 130
     o = sim.outputs()
     lim = sim.limit.as_dict() if sim.limit else {}
     summary = {
@@ -266,7 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a config value (SI)")
     r.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default=None, help="integrator (default: config)")
     r.add_argument("--dt", type=float, default=None, help="step [s]; refused above the stability limit")
-    r.add_argument("--record-dt", type=float, default=None, help="record interval [s] (default: every step)")
+    r.add_argument("--record-dt", type=float, default=None,
+                   help=f"record interval [s] (default: every step up to {RECORD_EVERY_STEP_MAX} steps, "
+                        f"else {DEFAULT_RECORD_DT_S:g} s)")
     r.add_argument("--no-elements", action="store_true", help="record global series only")
     r.add_argument("--save-state", help="save the settled initial state (.npz)")
     r.add_argument("--load-state", help="start from a saved settled state instead of settling")

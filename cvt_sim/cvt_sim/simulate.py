@@ -303,10 +303,16 @@ class Result:
     meta: dict[str, object] = field(default_factory=dict)
 
     def save_npz(self, path) -> None:
+        """Write atomically (temporary file, then rename): an interrupted write never leaves a broken file."""
         import json
+        import os
+        from pathlib import Path
+        path = Path(path)
         arrays = {f"series/{k}": v for k, v in self.series.items()}
         meta = dict(self.meta, config=self.config, integrator=self.integrator, dt_s=self.dt, units=self.units)
-        np.savez_compressed(path, t=self.t, meta=np.array(json.dumps(meta)), **arrays)
+        tmp = path.with_name(path.name + ".partial.npz")
+        np.savez_compressed(tmp, t=self.t, meta=np.array(json.dumps(meta, default=float)), **arrays)
+        os.replace(tmp, path)
 
 
 SERIES_UNITS = {
@@ -346,20 +352,27 @@ def simulate(sim: Simulator, duration: float, record_every: int = 1,
     times = [sim.state.t]
     grab()
     done = 0
-    for r in range(1, n_rec):
-        sim.advance(record_every)
-        done += record_every
-        times.append(sim.state.t)
-        grab()
-        if progress:
-            progress(done / n_steps)
-    if done < n_steps:
-        sim.advance(n_steps - done)
+    interrupted = False
+    try:
+        for r in range(1, n_rec):
+            sim.advance(record_every)
+            done += record_every
+            times.append(sim.state.t)
+            grab()
+            if progress:
+                progress(done / n_steps)
+        if done < n_steps:
+            sim.advance(n_steps - done)
+    except KeyboardInterrupt:         # keep what was recorded: the caller saves it and reports the stop
+        interrupted = True
     units = dict(SERIES_UNITS)
     units.update({k: "W" for k in rec if k.startswith("power_")})
     units.update({k: "J" for k in rec if k.startswith("energy_")})
     units["t"] = "s"
     series = {k: np.asarray(v) for k, v in rec.items()}
-    return Result(sim.model.config.name, sim.integrator.name, sim.dt, np.asarray(times), series,
+    n_ok = min(len(times), *(len(v) for v in rec.values()))   # an interrupt may land between the two appends
+    series = {k: v[:n_ok] for k, v in series.items()}
+    return Result(sim.model.config.name, sim.integrator.name, sim.dt, np.asarray(times[:n_ok]), series,
                   {k: units[k] for k in list(series) + ["t"]},
-                  {"step_limit": sim.limit.as_dict() if sim.limit else None, "n_elements": sim.model.n})
+                  {"step_limit": sim.limit.as_dict() if sim.limit else None, "n_elements": sim.model.n,
+                   "interrupted": interrupted})

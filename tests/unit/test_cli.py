@@ -97,3 +97,32 @@ def test_save_then_load_settled_state(tmp_path, capsys):
     capsys.readouterr()
     assert main(["run", "--config", "thesis_involute", "--load-state", str(st), "--out", str(b)]) == 2
     assert "saved for another model" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_a_readable_recording(tmp_path):
+    """SIGINT during a long run: exit 130 and the records so far in a valid .npz, no partial file left."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "long.npz"
+    log = tmp_path / "err.txt"
+    cmd = [sys.executable, "-m", "cvt_sim.cli", "run", "--config", "physical_pinned", "--duration", "600",
+           "--record-dt", "1e-3", "--no-elements", "--out", str(out)]
+    with open(log, "w") as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
+        deadline = time.monotonic() + 120
+        # wait until the progress bar shows it is stepping (settling and compiling come first)
+        while "simulating" not in log.read_text() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        time.sleep(1.0)
+        os.killpg(proc.pid, signal.SIGINT)
+        rc = proc.wait(timeout=max(1, deadline - time.monotonic()))
+    assert rc == 130, log.read_text()
+    assert "interrupted" in log.read_text()
+    with np.load(out) as z:
+        meta = json.loads(str(z["meta"]))
+        assert meta["interrupted"] is True
+        assert z["t"].size >= 2 and z["series/chain_speed_m_per_s"].shape == z["t"].shape
+    assert not list(tmp_path.glob("*.partial.npz"))
