@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .util import FASTMATH
 from .util import norm2 as _norm2
 
 from .contact import face_normal_force, groove_approach
@@ -35,7 +36,7 @@ from .layout import (
 )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def applied_pulley_torque(k, omega_z, pi_int, u, kw, ki):
     """z-up torque applied to pulley ``k`` (0 primary, 1 secondary) and the speed error (speed mode).
 
@@ -57,7 +58,7 @@ def applied_pulley_torque(k, omega_z, pi_int, u, kw, ki):
     return t_cmd, 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def stop_force(z, zmin, zmax, kstop):
     """End-stop force on the sheave travel and its stored energy."""
     if z < zmin:
@@ -69,7 +70,7 @@ def stop_force(z, zmin, zmax, kstop):
     return 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     """Evaluate ``dy = f(y)`` and every per-step output.
 

@@ -3,10 +3,12 @@ from __future__ import annotations
 
 from numba import njit
 
+from .util import FASTMATH
+
 from ..geometry import involute_offsets, wrap_angle
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def joint_levers(th_i, c_i, s_i, th_j, c_j, s_j, ax0, ay0, bx0, by0, rb):
     """World-frame lever arms of the joint between element ``i`` (behind) and ``j = i+1`` (ahead).
 
@@ -28,7 +30,7 @@ def joint_levers(th_i, c_i, s_i, th_j, c_j, s_j, ax0, ay0, bx0, by0, rb):
     return bwx, bwy, awx, awy, phi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def joint_force(xi, yi, vxi, vyi, omi, xj, yj, vxj, vyj, omj, bwx, bwy, awx, awy, k, c):
     """Spring-damper force ``F = k s + c s'`` of a joint, acting ``+F`` on ``i`` and ``-F`` on ``j``.
 

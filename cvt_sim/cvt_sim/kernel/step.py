@@ -15,6 +15,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .util import FASTMATH
+
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC, G_E_KIN,
@@ -27,7 +29,7 @@ METHOD_LINEAR_IMPLICIT = 2
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _post_step(p, ip, y, mode, el, n):
     """Anchor bookkeeping after a step: reset free contacts, project elastoplastic anchors."""
     oanc = 6 * n + 10
@@ -45,7 +47,7 @@ def _post_step(p, ip, y, mode, el, n):
             mode[i] = md
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
     ny = y.shape[0]
     k1 = wy[0]
@@ -69,7 +71,7 @@ def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
         y[a] += h6 * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _kick_others(ip, y, k1, dt, n):
     """Kick of the pulley and sheave rates with the rates of ``q_n``."""
     b = 6 * n
@@ -80,7 +82,7 @@ def _kick_others(ip, y, k1, dt, n):
             y[a] += dt * k1[a]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _drift(p, ip, free, y, k1, u, dt, el, n):
     """Drift: every coordinate (and the friction anchors) with the new rates."""
     b = 6 * n
@@ -127,7 +129,7 @@ def _drift(p, ip, free, y, k1, u, dt, el, n):
         y[a] += dt * k1[a]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     """Kick (all rates with the forces at ``q_n``) then drift (all coordinates with the new rates)."""
     n = free.shape[0]
@@ -139,7 +141,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     _drift(p, ip, free, y, k1, u, dt, el, n)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
@@ -223,7 +225,7 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     _drift(p, ip, free, y, k1, u, dt, el, n)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _add_joint_side(D, R, k, sign, lx, ly, w0, w1, alpha, hk):
     """One element's share of a joint in the implicit system, ``J_k = sign [[1, 0, -ly], [0, 1, lx]]``."""
     R[k, 0, 0] -= hk * sign * w0
@@ -238,7 +240,7 @@ def _add_joint_side(D, R, k, sign, lx, ly, w0, w1, alpha, hk):
     D[k, 2, 2] += alpha * (lx * lx + ly * ly)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, fastmath=FASTMATH, inline="always")
 def _inv3(a, out):
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
@@ -256,7 +258,7 @@ def _inv3(a, out):
     out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * r
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     """Solve the symmetric block-tridiagonal ring system in place: the solution overwrites ``R[:, :, 0]``.
 
@@ -337,7 +339,7 @@ def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     R[nb, 2, 0] = xb2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr, wk):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
 
