@@ -169,23 +169,30 @@ def cmd_validate(a: argparse.Namespace) -> int:
 
 # ---- bench ---------------------------------------------------------------------
 BENCH_REPEATS = 3      # the median of three timed runs: a shared VM's neighbours make single runs noisy
+BENCH_MAX_SIM_S = 0.5  # each timed run restarts from the settled state and simulates at most this long: with
+                       # constant clamp pressures and no ratio controller the ratio creeps towards a stop
 
 
 def _bench_one(cfg, method: str, seconds: float) -> dict:
     from .simulate import Simulator
     sim = Simulator.from_config(cfg, method=method)
+    start = sim.state.copy()
+    n_cap = max(1, int(BENCH_MAX_SIM_S / sim.dt))
     sim.advance(200)                       # warm caches; compiled code is loaded already
     n = 2000
     while True:                            # calibrate a run of about `seconds`
+        sim.reset(start)
         t0 = time.perf_counter()
-        sim.advance(n)
+        sim.advance(min(n, n_cap))
         w = time.perf_counter() - t0
-        if w > 0.1 * seconds or n > 10_000_000:
+        if w > 0.1 * seconds or n >= n_cap:
+            n = min(n, n_cap)
             break
         n *= 4
-    n_meas = max(1, int(n * seconds / BENCH_REPEATS / max(w, 1e-9)))
+    n_meas = max(1, min(n_cap, int(n * seconds / BENCH_REPEATS / max(w, 1e-9))))
     walls = []
     for _ in range(BENCH_REPEATS):
+        sim.reset(start)
         t0 = time.perf_counter()
         sim.advance(n_meas)
         walls.append(time.perf_counter() - t0)
@@ -219,7 +226,9 @@ def cmd_bench(a: argparse.Namespace) -> int:
                                     "drive.primary_pressure_Pa": cfg.drive.primary_pressure_Pa * s,
                                     "drive.secondary_pressure_Pa": cfg.drive.secondary_pressure_Pa * s,
                                     "drive.load_torque_Nm": cfg.drive.load_torque_Nm * s * s,
-                                    "drive.primary_speed_rad_per_s": cfg.drive.primary_speed_rad_per_s / s})
+                                    "drive.primary_speed_rad_per_s": cfg.drive.primary_speed_rad_per_s / s,
+                                    "sheaves.travel_min_m": cfg.sheaves.travel_min_m * s,
+                                    "sheaves.travel_max_m": cfg.sheaves.travel_max_m * s})
             r = _bench_one(c, rows[0]["integrator"], a.seconds / 2)
             r["cost_ratio_vs_75"] = r["us_per_step"] / base
             scaling.append(r)

@@ -208,6 +208,13 @@ class Simulator:
             chain_speed_m_per_s=v_chain, power_W=power, energy_J=energy, efficiency=eff,
         )
 
+    def reset(self, state: ChainState) -> None:
+        """Continue from a copy of ``state`` (e.g. the settled initial state); inputs are kept."""
+        if state.n != self.model.n:
+            raise ValueError(f"state has {state.n} elements, the model {self.model.n}")
+        self.state = state.copy()
+        self._refresh()
+
     def reset_accumulators(self) -> None:
         o = self.model.offsets
         self.state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
