@@ -128,7 +128,7 @@ class Simulator:
         req = dt if dt is not None else cfg.integrator.dt_s
         dt_use = limit.dt_limit_s[method] if req is None else req
         limit.check(method, dt_use, where="--dt" if dt is not None else f"{cfg.source_file}: integrator.dt")
-        check_stick_band(model, state, dt_use)
+        check_stick_band(model, state, dt_use, inputs)
         return cls(model, state, inputs, method, dt_use, limit)
 
     # ---- stepping --------------------------------------------------------------
@@ -221,27 +221,34 @@ class Simulator:
         self._refresh()
 
 
-def check_stick_band(model: ChainModel, state: ChainState, dt: float) -> None:
-    """Refuse a stick band ``DV`` below the velocity jump one slip step can cause (model-spec §5)."""
-    cfg = model.config
-    if cfg.friction.law not in ("karnopp", "leine"):
+def check_stick_band(model: ChainModel, state: ChainState, dt: float, inputs: Inputs | None = None) -> None:
+    """Refuse a stick band ``DV`` below the velocity jump one slip step can cause (model-spec §5).
+
+    Uses the model's own friction values and the largest total normal force at ``state``;
+    the pin point's effective mass is ``1 / (1/m + |A_bc|^2 / I)``.
+    """
+    p = model.p
+    law = int(model.ip[L.I_FRICTION])
+    if law not in (L.FRICTION_KARNOPP, L.FRICTION_LEINE):
         return
     from .kernel.assembly import deriv
+    u = (inputs or Inputs.from_config(model.config)).u
     el = np.zeros((model.n, L.NEL))
-    deriv(model.p, model.ip, model.free, model.ext, state.y, state.mode.copy(), Inputs.from_config(cfg).u,
-          False, np.zeros(model.state_size), el, np.zeros(L.NG), np.zeros((model.n, L.NWS)))
+    deriv(p, model.ip, model.free, model.ext, state.y, state.mode.copy(), u, False, np.zeros(model.state_size),
+          el, np.zeros(L.NG), np.zeros((model.n, L.NWS)))
     n_max = float(el[:, L.E_FN].max())
-    m_eff = cfg.chain.mass_kg / (1.0 + cfg.chain.mass_kg * max(abs(c) for c in cfg.chain.pulley_contact_m) ** 2
-                                 / cfg.chain.inertia_kgm2)
-    jump = cfg.friction.mu_dynamic * n_max * dt / m_eff
-    if cfg.friction.stick_velocity_m_per_s < jump:
+    m, inertia = p[L.P_M], p[L.P_I]
+    m_eff = 1.0 / (1.0 / m + (p[L.P_CX] ** 2 + p[L.P_CY] ** 2) / inertia)
+    jump = p[L.P_MUD] * n_max * dt / m_eff
+    where = model.config.source_file
+    if p[L.P_DV] < jump:
         raise ValueError(
-            f"{cfg.source_file}: friction.stick_velocity = {cfg.friction.stick_velocity_m_per_s:.3g} m/s is below "
-            f"the velocity jump of one slip step, mu_d N dt / m_eff = {jump:.3g} m/s (N = {n_max:.4g} N, "
-            f"dt = {dt:.3g} s): raise stick_velocity or lower dt")
-    if cfg.friction.law == "leine" and cfg.friction.stick_time_constant_s < 4 * dt:
-        raise ValueError(f"{cfg.source_file}: friction.stick_time_constant = {cfg.friction.stick_time_constant_s:.3g} s "
-                         f"must be >= 4 dt = {4 * dt:.3g} s")
+            f"{where}: friction.stick_velocity = {p[L.P_DV]:.3g} m/s is below the velocity jump of one slip "
+            f"step, mu_d N dt / m_eff = {jump:.3g} m/s (N = {n_max:.4g} N, dt = {dt:.3g} s): raise "
+            "stick_velocity or lower dt")
+    if law == L.FRICTION_LEINE and p[L.P_TAUS] < 4 * dt:
+        raise ValueError(f"{where}: friction.stick_time_constant = {p[L.P_TAUS]:.3g} s must be >= 4 dt = "
+                         f"{4 * dt:.3g} s")
 
 
 def settle(cfg: Config, *, ratio: float | None = None, progress: Callable[[float], None] | None = None
