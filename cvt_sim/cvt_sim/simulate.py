@@ -208,6 +208,15 @@ class Simulator:
             chain_speed_m_per_s=v_chain, power_W=power, energy_J=energy, efficiency=eff,
         )
 
+    def current_step_limit(self) -> StepLimit:
+        """Stability limits at the current state and inputs (the set-up limit is the settled state's).
+
+        Loads far from the settled ones stiffen the Hertz contacts a little (4x the clamp
+        pressure lowered the linear-implicit limit by 5 %, still inside the safety margin);
+        call this after large input changes to check ``dt`` against it.
+        """
+        return step_limit(self.model, self.state, self.inputs)
+
     def reset(self, state: ChainState) -> None:
         """Continue from a copy of ``state`` (e.g. the settled initial state); inputs are kept."""
         if state.n != self.model.n:

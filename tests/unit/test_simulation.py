@@ -161,3 +161,14 @@ def test_divergence_is_reported_not_silently_integrated(settled_physical):
     sim = Simulator(model, st.copy(), Inputs.from_config(cfg), "linear_implicit", 4 * lim.dt_limit_s["linear_implicit"])
     with pytest.raises(SimulationDiverged, match="diverged"):
         sim.advance_time(0.2)
+
+
+def test_step_limit_can_be_rechecked_under_new_loads(settled_physical):
+    cfg, st = settled_physical
+    sim = Simulator.from_config(cfg, settled=st)
+    sim.inputs.primary_pressure_Pa *= 4
+    sim.inputs.secondary_pressure_Pa *= 4
+    sim.advance_time(0.05)
+    lim = sim.current_step_limit()
+    # stiffer contacts lower the limit a little; the run at the settled state's step stays stable
+    assert 0.8 * sim.dt < lim.dt_limit_s["linear_implicit"] < 1.2 * sim.dt
