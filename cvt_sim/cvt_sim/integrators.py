@@ -19,6 +19,7 @@ class Integrator:
     code: int
     order: int
     stages: int
+    implicit_joints: bool = False       # joint forces solved implicitly: they do not limit the step
 
     def stable_h_omega(self, zeta: float) -> float:
         """Largest ``h * omega`` that is linearly stable for a mode of damping ratio ``zeta``."""

@@ -127,9 +127,6 @@ class ChainModel:
             raise ValueError("free must have shape (n,) and ext (n, 3)")
         return replace(self, n=nn, p=_ro(p), ip=_ro(ip), free=_ro(fr), ext=_ro(ex))
 
-    def with_params(self, **param_overrides: float) -> "ChainModel":
-        return self.fixture(**param_overrides)
-
     @property
     def state_size(self) -> int:
         return L.state_size(self.n)

@@ -293,8 +293,6 @@ def _quantity(where: str, raw: Any, dim: str) -> Any:
     if dim == "T|auto" and value == "auto":
         return None
     value = [_as_num(v) for v in value] if isinstance(value, list) else _as_num(value)
-    if False:
-        return None
     if unit not in _UNITS:
         raise ConfigError(f"{where}: unknown unit {unit!r}")
     udim, factor = _UNITS[unit]

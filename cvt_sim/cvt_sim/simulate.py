@@ -10,8 +10,11 @@ Typical use::
 """
 from __future__ import annotations
 
+import json
 import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -19,6 +22,7 @@ import numpy as np
 from .initial import wrapped_state
 from .integrators import Integrator, get_integrator
 from .kernel import layout as L
+from .kernel.assembly import deriv
 from .kernel.step import V_CHAIN_DIVERGED
 from .kernel.step import advance as _advance
 from .model import ChainModel, ChainState, Inputs
@@ -154,7 +158,6 @@ class Simulator:
         return n
 
     def _refresh(self) -> None:
-        from .kernel.assembly import deriv
         st = self.state
         deriv(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode, self.inputs.u,
               False, self._wy[5], self._el, self._gl, self._ws)
@@ -240,7 +243,6 @@ def check_stick_band(model: ChainModel, state: ChainState, dt: float, inputs: In
     law = int(model.ip[L.I_FRICTION])
     if law not in (L.FRICTION_KARNOPP, L.FRICTION_LEINE):
         return
-    from .kernel.assembly import deriv
     u = (inputs or Inputs.from_config(model.config)).u
     el = np.zeros((model.n, L.NEL))
     deriv(p, model.ip, model.free, model.ext, state.y, state.mode.copy(), u, False, np.zeros(model.state_size),
@@ -327,9 +329,6 @@ class Result:
 
     def save_npz(self, path) -> None:
         """Write atomically (temporary file, then rename): an interrupted write never leaves a broken file."""
-        import json
-        import os
-        from pathlib import Path
         path = Path(path)
         arrays = {f"series/{k}": v for k, v in self.series.items()}
         meta = dict(self.meta, config=self.config, integrator=self.integrator, dt_s=self.dt, units=self.units)

@@ -80,12 +80,12 @@ def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: flo
     """Stability limits of every integrator at ``state``."""
     safety = model.config.integrator.step_safety if safety is None else safety
     spectra = {False: _spectrum(jacobian(model, state, inputs))}
-    if any(getattr(i, "implicit_joints", False) for i in INTEGRATORS.values()):
+    if any(i.implicit_joints for i in INTEGRATORS.values()):
         # joints taken implicitly: only the explicit forces (contact, friction, sheaves) limit the step
         spectra[True] = _spectrum(jacobian(model.fixture(K=0.0, C=0.0), state, inputs))
     limits = {}
     for name, integ in INTEGRATORS.items():
-        om, zeta = spectra[bool(getattr(integ, "implicit_joints", False))]
+        om, zeta = spectra[integ.implicit_joints]
         h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
         limits[name] = float(safety * h.min()) if h.size else float("inf")
     om, zeta = spectra[False]
