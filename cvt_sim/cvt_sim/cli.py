@@ -3,7 +3,7 @@
 Subcommands::
 
     cvt-sim run --config NAME|FILE [--duration S] [--ratio R] [--set key=value ...] --out FILE.npz
-    cvt-sim validate [--case V3] [--set name=value ...] [--json]
+    cvt-sim validate [--case V3] [--set name=value ...] [--json]   # V1-V7 and conservation
     cvt-sim bench [--json] [--seconds S] [--no-scaling]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR
     cvt-sim configs            # list the shipped parameter sets
@@ -134,36 +134,48 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 # ---- validate ------------------------------------------------------------------
 def cmd_validate(a: argparse.Namespace) -> int:
-    from .validation import CaseParamError, all_cases, run_case
+    """Run the implemented cases (default: every one); specified but missing cases are reported as such."""
+    from .validation import CaseParamError, all_cases, json_safe, missing_cases, not_implemented_json, run_case
     cases = all_cases()
-    ids = [c.upper() for c in a.case] if a.case else list(cases)
+    missing = missing_cases()
+    ids = [c.upper() if c.upper() in cases or c.upper() in missing else c for c in a.case] if a.case else list(cases)
+    not_impl = [c for c in ids if c in missing]
+    if not_impl:
+        return _err(f"case(s) {', '.join(not_impl)} are specified in validation-targets.md but not implemented yet")
     unknown = [c for c in ids if c not in cases]
     if unknown:
         return _err(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(cases)}")
     overrides = parse_set_args(a.set)
+    stray = set(overrides) - set().union(*(cases[c].defaults for c in ids))
+    if stray and len(ids) > 1:
+        return _err(f"--set {', '.join(sorted(stray))}: no selected case has such a parameter")
     results = []
     for cid in ids:
         case = cases[cid]
-        mine = {k: v for k, v in overrides.items() if k in case.defaults}
-        if len(ids) == 1:
-            mine = overrides
+        mine = overrides if len(ids) == 1 else {k: v for k, v in overrides.items() if k in case.defaults}
         try:
             results.append(run_case(case, mine))
         except CaseParamError as exc:
             return _err(str(exc))
-    stray = set(overrides) - set().union(*(cases[c].defaults for c in ids))
-    if stray:
-        return _err(f"--set {', '.join(sorted(stray))}: no selected case has such a parameter")
     ok = all(r.passed for r in results)
+    # without --case every specified case is accounted for: the missing ones are listed, never implied
+    absent = missing if not a.case else {}
     if a.json:
-        print(json.dumps([r.to_json() for r in results], indent=2))
+        doc = [r.to_json() for r in results] + [not_implemented_json(cid, t) for cid, t in absent.items()]
+        print(json.dumps(json_safe(doc), indent=2, allow_nan=False))
     else:
         for r in results:
             print(f"{r.id}  {r.title}: {'PASS' if r.passed else 'FAIL'}")
             for c in r.checks:
                 kind = "rel" if c.relative else "abs"
-                print(f"    {c.quantity:<34} measured {c.measured:<12.6g} expected {c.expected:<12.6g} "
+                print(f"    {c.quantity:<44} measured {c.measured:<12.6g} expected {c.expected:<12.6g} "
                       f"error {c.error:.3g} ({kind}, tol {c.tolerance:.3g})  {'ok' if c.passed else 'FAIL'}")
+        for cid, title in absent.items():
+            print(f"{cid}  {title}: NOT IMPLEMENTED (not run)")
+        ran = ", ".join(r.id for r in results)
+        verdict = "all passed" if ok else "FAILED"
+        tail = f"; not implemented: {', '.join(absent)}" if absent else ""
+        print(f"cvt-sim validate: {len(results)} case(s) run ({ran}): {verdict}{tail}")
     return 0 if ok else 1
 
 
@@ -295,8 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
-    v = sub.add_parser("validate", help="run the thesis validation cases V1-V7")
-    v.add_argument("--case", action="append", help="case id (repeatable); default: all")
+    v = sub.add_parser("validate", help="run the validation cases (V1-V7, conservation; V8 not implemented)")
+    v.add_argument("--case", action="append",
+                   help="case id (repeatable); default: every implemented case, the missing ones listed")
     v.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a case parameter (SI)")
     v.add_argument("--json", action="store_true", help="machine-readable results")
     v.set_defaults(func=cmd_validate)

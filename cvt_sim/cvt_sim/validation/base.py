@@ -57,11 +57,17 @@ class CaseResult:
         return bool(self.checks) and all(c.passed for c in self.checks)
 
     def to_json(self) -> dict[str, Any]:
-        """The ``cvt-sim validate --json`` record of this case (validation-targets.md, last section)."""
+        """The ``cvt-sim validate --json`` record of this case (validation-targets.md, last section).
+
+        Standard JSON: a non-finite number is written as ``null`` (NaN) or the string
+        ``"inf"`` / ``"-inf"``, never as the non-standard ``NaN`` / ``Infinity`` tokens.
+        Quantity keys are fixed names; the set-up parameters are in ``params``.
+        """
         q = [c.quantity for c in self.checks]
-        return {
+        return json_safe({
             "id": self.id,
             "title": self.title,
+            "status": "run",
             "params": self.params,
             "measured": {c.quantity: c.measured for c in self.checks},
             "expected": {c.quantity: c.expected for c in self.checks},
@@ -70,8 +76,36 @@ class CaseResult:
             "tolerance": {c.quantity: c.tolerance for c in self.checks},
             "passed": self.passed,
             "passed_by_quantity": {c.quantity: c.passed for c in self.checks},
+            "notes": {c.quantity: c.note for c in self.checks},
             "quantities": q,
-        }
+        })
+
+
+def not_implemented_json(case_id: str, title: str) -> dict[str, Any]:
+    """The ``--json`` record of a specified case that the project does not implement yet: ``passed`` is null."""
+    return {"id": case_id, "title": title, "status": "not_implemented", "params": {}, "measured": {},
+            "expected": {}, "error": {}, "error_kind": {}, "tolerance": {}, "passed": None,
+            "passed_by_quantity": {}, "notes": {}, "quantities": []}
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced: NaN -> None, +-inf -> "inf" / "-inf" (standard JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, (int, float)) or hasattr(obj, "__float__"):
+        if isinstance(obj, int):
+            return obj
+        v = float(obj)
+        if math.isnan(v):
+            return None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    return obj
 
 
 class CaseParamError(ValueError):

@@ -63,7 +63,7 @@ from ..model import ChainModel, ChainState, Inputs
 from ..params import load_config
 from ..simulate import Simulator, settle
 from ..steplimit import jacobian, step_limit
-from .base import Check
+from .base import Case, CaseParamError, Check
 from .v1 import record
 
 # --- tolerances (validation-targets.md, Conservation) -------------------------
@@ -195,9 +195,15 @@ def relative_drift(t: np.ndarray, e: np.ndarray) -> float:
     return float(abs(slope) * (t[-1] - t[0]))
 
 
-def run(params: dict[str, float] | None = None) -> list[Check]:
-    """The conservation checks: RK4 energy; semi-implicit modified energy and its drift."""
+def run_details(params: dict[str, float] | None = None) -> tuple[list[Check], dict[str, float]]:
+    """The conservation checks and the numbers that show the run is not trivially quiet.
+
+    Diagnostics: pins in contact (min, max over each run), the plain-energy excursion under
+    semi-implicit Euler (O(omega h), so it must be far above the modified energy's), ``E0``.
+    """
     prm = dict(DEFAULTS, **(params or {}))
+    if prm["v_rms_m_per_s"] <= 0.0 or not 0.0 < prm["band_fraction"] <= 1.0:
+        raise CaseParamError("conservation: need v_rms_m_per_s > 0 and 0 < band_fraction <= 1")
     rk = energy_run("rk4", RK4_STEPS, prm, band_limited=True)
     si = energy_run("semi_implicit", SI_STEPS, prm, band_limited=False)
 
@@ -209,7 +215,7 @@ def run(params: dict[str, float] | None = None) -> list[Check]:
                f"{contacts(rk)}")
     note_si = (f"white-noise start, {SI_STEPS} steps, dt = {si['dt']:.4g} s (half the semi-implicit limit), "
                f"E0 = {si['E'][0]:.4g} J; plain energy moves {relative_excursion(si['E']):.3g}; {contacts(si)}")
-    return [
+    checks = [
         Check("rk4_energy_rel_excursion", relative_excursion(rk["E"]), 0.0, RK4_ENERGY_TOL, relative=False,
               note=note_rk),
         Check("semi_implicit_modified_energy_rel_excursion", relative_excursion(si["E_mod"]), 0.0,
@@ -217,7 +223,28 @@ def run(params: dict[str, float] | None = None) -> list[Check]:
         Check("semi_implicit_modified_energy_rel_drift", relative_drift(si["t"], si["E_mod"]), 0.0, SI_DRIFT_TOL,
               relative=False, note="|least-squares slope of E~/E~0| x run time"),
     ]
+    diag = {"rk4_contacts_min": float(rk["n_contact"].min()), "rk4_contacts_max": float(rk["n_contact"].max()),
+            "si_contacts_min": float(si["n_contact"].min()), "si_contacts_max": float(si["n_contact"].max()),
+            "si_plain_energy_rel_excursion": relative_excursion(si["E"]),
+            "si_modified_energy_rel_excursion": relative_excursion(si["E_mod"]),
+            "rk4_E0_J": float(rk["E"][0]), "si_E0_J": float(si["E"][0]),
+            "rk4_omega_max_rad_per_s": float(rk["omega_max"])}
+    return checks, diag
 
 
-__all__ = ["run", "energy_run", "conservative_model", "settled_start", "random_velocities", "relative_excursion",
+def run(params: dict[str, float] | None = None) -> list[Check]:
+    """The conservation checks: RK4 energy; semi-implicit modified energy and its drift."""
+    return run_details(params)[0]
+
+
+CASE = Case(
+    id="conservation",
+    title="Energy conservation of the undamped, frictionless 75-element chain (validation-targets.md)",
+    defaults=dict(DEFAULTS),
+    run=run,
+    description=__doc__.split("\n\n")[0],
+)
+
+
+__all__ = ["CASE", "run", "run_details", "energy_run", "conservative_model", "settled_start", "random_velocities", "relative_excursion",
            "relative_drift", "DEFAULTS"]

@@ -25,7 +25,7 @@ import numpy as np
 from ..params import load_config
 from ..static.discrete import (CONVERGED_RESIDUAL_M, ElementGeometry, EntranceSweep, entrance_sweep,
                                pinned_static_geometry, radius_range, wrap_pose)
-from .base import Case, Check
+from .base import Case, CaseParamError, Check
 
 # --- tolerances (validation-targets.md V7) -----------------------------------
 # Involute chain at the smallest radius: the thesis reads dh ~ 0 off a plot whose
@@ -46,6 +46,8 @@ MEAN_DH_REDUCTION_TOL_PCT = 10.0
 AMPLITUDE_GROWTH_TOL_M = 0.25e-6
 # Qualitative statements are pass/fail indicators: exact.
 INDICATOR_TOL = 0.0
+# "Falls with radius" needs a trend: at least three radii (two differences).
+MIN_RADII = 3
 
 _THESIS = load_config("thesis_involute")
 _ch = _THESIS.chain
@@ -73,6 +75,9 @@ def _indicator(quantity: str, holds: bool, note: str) -> Check:
 def run(params: dict[str, float]) -> list[Check]:
     """Run V7 with ``params`` (SI) and return its checks."""
     radii = radius_range(params["radius_min_m"], params["radius_max_m"], params["radius_step_m"])
+    if radii.size < MIN_RADII:
+        raise CaseParamError(f"V7: the radius range gives {radii.size} radii; the statements about trends with "
+                             f"radius need at least {MIN_RADII}")
     rb_inv, rb_big = params["rb_involute_m"], params["rb_large_m"]
     pinned = _sweeps(params, 0.0, radii)
     inv = _sweeps(params, rb_inv, radii)
@@ -88,45 +93,45 @@ def run(params: dict[str, float]) -> list[Check]:
     r_mm = radii * 1e3
     checks = []
 
-    checks.append(Check(f"involute dh at R = {r_mm[0]:.4g} mm [m]", float(dh_i[0]), 0.0, INVOLUTE_DH_TOL_M,
-                        relative=False, note=f"impact at y_e = {inv[0].impact_m[1] * 1e3:.4f} mm "
+    checks.append(Check("involute_dh_at_min_radius_m", float(dh_i[0]), 0.0, INVOLUTE_DH_TOL_M,
+                        relative=False, note=f"R = {r_mm[0]:.4g} mm: impact at y_e = {inv[0].impact_m[1] * 1e3:.4f} mm "
                                              f"(thesis 34.9 mm), Rb = {rb_inv * 1e3:.5g} mm"))
-    checks.append(Check(f"pinned dh at R = {r_mm[0]:.4g} mm [m]", float(dh_p[0]), PINNED_DH_EXPECTED_M,
+    checks.append(Check("pinned_dh_at_min_radius_m", float(dh_p[0]), PINNED_DH_EXPECTED_M,
                         PINNED_DH_TOL_M, relative=False,
-                        note=f"impact at y_e = {pinned[0].impact_m[1] * 1e3:.4f} mm (thesis 34.6 mm); "
+                        note=f"R = {r_mm[0]:.4g} mm: impact at y_e = {pinned[0].impact_m[1] * 1e3:.4f} mm (thesis 34.6 mm); "
                              f"chordal closed form R - sqrt(R^2 - p^2/4) = "
                              f"{(radii[0] - math.sqrt(radii[0] ** 2 - params['pitch_m'] ** 2 / 4)) * 1e3:.4f} mm"))
     reduction = 100.0 * (1.0 - float(np.mean(dh_b)) / float(np.mean(dh_i)))
-    checks.append(Check(f"mean-dh reduction Rb = {rb_big * 1e3:.4g} vs {rb_inv * 1e3:.4g} mm [%]", reduction,
+    checks.append(Check("mean_dh_reduction_large_vs_involute_rb_pct", reduction,
                         MEAN_DH_REDUCTION_EXPECTED_PCT, MEAN_DH_REDUCTION_TOL_PCT, relative=False,
-                        note=f"mean dh {np.mean(dh_b) * 1e3:.5f} vs {np.mean(dh_i) * 1e3:.5f} mm over "
+                        note=f"Rb = {rb_big * 1e3:.4g} vs {rb_inv * 1e3:.4g} mm: mean dh {np.mean(dh_b) * 1e3:.5f} vs {np.mean(dh_i) * 1e3:.5f} mm over "
                              f"{len(radii)} radii {r_mm[0]:.4g}-{r_mm[-1]:.4g} mm"))
 
     margin = dh_p - dh_i
-    checks.append(_indicator("dh involute < dh pinned at all radii", bool(np.all(margin > 0.0)),
+    checks.append(_indicator("dh_involute_below_pinned_all_radii", bool(np.all(margin > 0.0)),
                              f"smallest margin {margin.min() * 1e3:.4f} mm at R = {r_mm[np.argmin(margin)]:.4g} mm"))
     for name, inc in (("pinned", inc_p), ("involute", inc_i)):
         d = np.diff(inc)
-        checks.append(_indicator(f"incidence falls with radius ({name})", bool(len(d) == 0 or np.all(d < 0.0)),
+        checks.append(_indicator(f"incidence_falls_with_radius_{name}", bool(np.all(d < 0.0)),
                                  f"{math.degrees(inc[0]):.3f} -> {math.degrees(inc[-1]):.3f} deg; largest step "
-                                 f"{math.degrees(d.max()) if len(d) else 0.0:.4f} deg"))
+                                 f"{math.degrees(d.max()):.4f} deg over {len(inc)} radii"))
     margin = inc_p - inc_i
-    checks.append(_indicator("incidence involute < pinned at all radii", bool(np.all(margin > 0.0)),
+    checks.append(_indicator("incidence_involute_below_pinned_all_radii", bool(np.all(margin > 0.0)),
                              f"smallest margin {math.degrees(margin.min()):.3f} deg"))
     growth = np.maximum(amp_i - amp_p, amp_b - amp_i)
-    checks.append(_indicator("element-5 amplitude does not grow with Rb", bool(np.all(growth <= AMPLITUDE_GROWTH_TOL_M)),
+    checks.append(_indicator("element5_amplitude_does_not_grow_with_rb", bool(np.all(growth <= AMPLITUDE_GROWTH_TOL_M)),
                              f"largest growth {growth.max() * 1e6:.3f} um (tolerance {AMPLITUDE_GROWTH_TOL_M * 1e6:.2f} um) "
                              f"over Rb = 0, {rb_inv * 1e3:.4g}, {rb_big * 1e3:.4g} mm; at R = {r_mm[0]:.4g} mm: "
                              + ", ".join(f"{a * 1e3:.4f}" for a in (amp_p[0], amp_i[0], amp_b[0])) + " mm"))
 
     n_solves = sum(s.n_solves for s in everything)
     bad = [s for s in everything if not s.converged]
-    checks.append(_indicator("every sweep converged", not bad,
+    checks.append(_indicator("every_sweep_converged", not bad,
                              f"{len(everything)} sweeps, {n_solves} solves"
                              + (f"; first failure Rb = {bad[0].base_radius_m}, R = {bad[0].radius_m}: {bad[0].message}"
                                 if bad else "")))
     max_res = max(s.max_residual_m for s in everything)
-    checks.append(Check("max residual norm over all solves [m]", float(max_res), 0.0, CONVERGED_RESIDUAL_M,
+    checks.append(Check("max_residual_norm_m", float(max_res), 0.0, CONVERGED_RESIDUAL_M,
                         relative=False, note=f"{n_solves} solves, each reports its residual"))
     return checks
 
