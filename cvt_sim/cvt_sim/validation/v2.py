@@ -25,9 +25,12 @@ consistent mass, whose first mode converges to the string's from above as
 Expected values (from ``params``):
 * string: ``T1 = 2 l sqrt(rho / T)``, ``l = N p``, ``rho = M / p``;
 * discrete: ``2 pi / omega_1`` with ``omega_1^2`` the lowest eigenvalue of
-  ``K x = omega^2 M x``, where ``K = -M dA/dq`` is the kernel's own stiffness:
-  the acceleration rows of ``steplimit.jacobian`` (central differences of the
-  compiled ``deriv``) about the pre-tensioned state, symmetrised.
+  ``K x = omega^2 M x``, where ``K`` is the Hessian of the joints' potential
+  ``V = k/2 sum |s_j|^2`` (model-spec §3) about the pre-tensioned state, assembled
+  here in closed form from the poses and the contact points -- not from the kernel,
+  so a wrong force law moves the measured period and leaves this one where it is:
+  ``K = k sum_j (J_j^T J_j + sum_c s_jc d2 s_jc / dq2)``, the second term being the
+  tension (geometric) stiffness; for constant offsets ``d2 (R b) / d theta2 = -R b``.
 
 Measured: period of the modal coordinate ``phi_1^T M u(t)`` (projection of the
 free displacement on the first eigenvector) from its zero crossings.
@@ -42,7 +45,7 @@ from scipy.linalg import eigh
 from ..kernel import layout as L
 from ..model import ChainModel, ChainState, Inputs
 from ..simulate import Simulator
-from ..steplimit import jacobian, step_limit
+from ..steplimit import step_limit
 from .base import Case, CaseParamError, Check
 from .v1 import base_model, period_from_crossings, record
 
@@ -93,8 +96,41 @@ def fixture(params: dict[str, float], amplitude: float) -> tuple[ChainModel, Cha
     return model, st
 
 
+def joint_hessian(model: ChainModel, st: ChainState) -> np.ndarray:
+    """Stiffness ``d2 V / dq2`` of the open chain's pinned joints (``Rb = 0``) at ``st``, over all (x, y, theta).
+
+    Order of the coordinates: x of every element, then y, then theta (the state's order).
+    """
+    n = model.n
+    p = model.p
+    if p[L.P_RB] != 0.0:
+        raise CaseParamError("V2: the closed-form span stiffness is for the pinned chain (Rb = 0)")
+    k = p[L.P_K]
+    a0 = np.array([p[L.P_AX], p[L.P_AY]])
+    b0 = np.array([p[L.P_BX], p[L.P_BY]])
+    pose = st.poses
+    h = np.zeros((3 * n, 3 * n))
+    for i in range(n - 1):
+        l = i + 1
+
+        def rot(t):
+            return np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]])
+
+        bw = rot(pose[i, 2]) @ b0
+        aw = rot(pose[l, 2]) @ a0
+        s = pose[l, :2] + aw - pose[i, :2] - bw
+        idx = [i, n + i, 2 * n + i, l, n + l, 2 * n + l]
+        jac = np.array([[-1.0, 0.0, bw[1], 1.0, 0.0, -aw[1]],
+                        [0.0, -1.0, -bw[0], 0.0, 1.0, aw[0]]])
+        blk = k * jac.T @ jac
+        blk[2, 2] += k * float(s @ bw)
+        blk[5, 5] -= k * float(s @ aw)
+        h[np.ix_(idx, idx)] += blk
+    return h
+
+
 def first_mode(model: ChainModel, st: ChainState) -> tuple[float, np.ndarray, np.ndarray, float]:
-    """Lowest eigenpair of the kernel's linearised stiffness about ``st``.
+    """Lowest eigenpair of the closed-form joint stiffness (:func:`joint_hessian`) about ``st``.
 
     Returns ``(omega_1, M phi_1, qidx, transverse_share)``: ``phi_1`` over the free
     coordinates ``qidx`` (state indices of x, y, theta of the free elements), premultiplied
@@ -103,12 +139,9 @@ def first_mode(model: ChainModel, st: ChainState) -> tuple[float, np.ndarray, np
     n = model.n
     fr = np.nonzero(model.free)[0]
     qidx = np.concatenate([fr, n + fr, 2 * n + fr])
-    aidx = 3 * n + qidx
     mass = np.concatenate([np.full(fr.size, model.p[L.P_M]), np.full(fr.size, model.p[L.P_M]),
                            np.full(fr.size, model.p[L.P_I])])
-    jac = jacobian(model, st, Inputs())
-    kmat = -mass[:, None] * jac[np.ix_(aidx, qidx)]
-    kmat = 0.5 * (kmat + kmat.T)
+    kmat = joint_hessian(model, st)[np.ix_(qidx, qidx)]
     w2, vec = eigh(kmat, np.diag(mass))
     j = int(np.argmax(w2 > 0.0))
     phi = vec[:, j]
@@ -186,4 +219,4 @@ CASE = Case(
     description=__doc__.split("\n\n")[0],
 )
 
-__all__ = ["CASE", "run", "fixture", "first_mode"]
+__all__ = ["CASE", "run", "fixture", "first_mode", "joint_hessian"]
