@@ -1,6 +1,8 @@
 """Wrapped initial state, determinism, inputs, energy balance, save/reload, step-limit refusal."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -16,16 +18,63 @@ ENERGY_BALANCE_REL_TOL = 2e-3   # RK4 integrates the power terms with the state;
                                 # friction-mode switching inside steps (leine), small against E_in
 
 
-@pytest.mark.parametrize("name, r_joint_mm", [("thesis_pinned", 57.96), ("thesis_involute", 58.41)])
+# Joint-line radius at 1:1 (75 x 9.33 mm, c = 167.99 mm), the exact rest-length closure:
+# pinned 57.959 mm (every chord is the pitch: the uniform-arc count gives the same 57.9585);
+# involute 58.407 mm.  model-spec §7 quotes 58.45 mm "[computed]": that is the uniform-arc
+# estimate -- every arc joint at the full angular pitch gamma = 2 pi / (N - 2c/p), chord
+# p + Rb (sin g - g cos g) = 9.4082 mm, radius chord / (2 sin(g/2)) = 58.444 mm -- which
+# ignores that the involute chain's joint angle tapers from gamma to 0 over ~8 joints at each
+# arc end (their chords are shorter), so the loop closes 0.037 mm further in.  The closure
+# below is checked independently of the wrap code (test_wrap_joints_at_rest_length_by_the_spec).
+JOINT_RADIUS_TOL_MM = 1e-3        # the figures to the micrometre; the closure is exact to 1e-11 m
+
+
+@pytest.mark.parametrize("name, r_joint_mm", [("thesis_pinned", 57.959), ("thesis_involute", 58.407)])
 def test_wrap_at_rest_length(name, r_joint_mm):
     cfg = load_config(name)
     model = ChainModel.from_config(cfg)
     wr = wrap_chain(model, 1.0, 0.0)
     assert wr.closure_error_m < 1e-11
-    assert wr.joint_radius_m[0] * 1e3 == pytest.approx(r_joint_mm, abs=0.01)   # model-spec §7 [computed]
+    assert wr.joint_radius_m[0] * 1e3 == pytest.approx(r_joint_mm, abs=JOINT_RADIUS_TOL_MM)
     st = wrapped_state(model, chain_speed=0.0)
     sim = Simulator(model.fixture(contact=False), st, Inputs(), "rk4", 1e-7)
     assert np.max(np.abs(sim.outputs().tension_N)) < WRAP_TENSION_TOL_N
+
+
+def _spec_offsets(phi, rb):
+    """model-spec §2 involute offsets (a - A_b, b - B_b) for phi > 0."""
+    if phi <= 0:
+        return 0.0, 0.0, 0.0
+    return -rb * (math.sin(phi) - phi * math.cos(phi)), rb * (math.cos(phi) + phi * math.sin(phi) - 1), 0.5 * rb * phi ** 2
+
+
+def test_wrap_joints_at_rest_length_by_the_spec():
+    """Every joint separation of the involute wrap, evaluated here from model-spec §2, is zero; arc joints on the circle."""
+    cfg = load_config("thesis_involute")
+    ch = cfg.chain
+    wr = wrap_chain(ChainModel.from_config(cfg), 1.0, 0.0)
+    (ax, ay), (bx, by), rb = ch.rear_contact_m, ch.front_contact_m, ch.base_radius_m
+    pose, n, half_c = wr.poses, ch.n_elements, 0.5 * cfg.pulleys.centre_distance_m
+    r_arc = []
+    for i in range(n):
+        l = (i + 1) % n
+        phi = math.remainder(pose[i, 2] - pose[l, 2], 2 * math.pi)
+        dax, day, dby = _spec_offsets(phi, rb)
+        ci, si, cl, sl = math.cos(pose[i, 2]), math.sin(pose[i, 2]), math.cos(pose[l, 2]), math.sin(pose[l, 2])
+        b = np.array([pose[i, 0] + ci * bx - si * (by + dby), pose[i, 1] + si * bx + ci * (by + dby)])
+        a = np.array([pose[l, 0] + cl * (ax + dax) - sl * (ay + day), pose[l, 1] + sl * (ax + dax) + cl * (ay + day)])
+        assert np.linalg.norm(a - b) < 1e-13, (i, a - b)
+        centre = np.array([half_c if b[0] >= 0 else -half_c, 0.0])
+        if abs(b[0]) >= half_c:                             # beyond the axis: on the arc
+            r_arc.append(np.linalg.norm(b - centre))
+    assert np.ptp(r_arc) < 1e-12 and r_arc[0] == pytest.approx(wr.joint_radius_m[0], abs=1e-12)
+    # the joint angle tapers at the arc ends (what the uniform-arc estimate of model-spec §7 ignores)
+    gamma = 2 * math.pi / (n - 2 * cfg.pulleys.centre_distance_m / ch.pitch_m)
+    phis = np.sort(wr.phis)[::-1]
+    assert phis[0] == pytest.approx(gamma, rel=1e-3) and np.sum((phis > 0.01 * gamma) & (phis < 0.9 * gamma)) >= 8
+    chord = ch.pitch_m + rb * (math.sin(gamma) - gamma * math.cos(gamma))
+    uniform = math.hypot(chord, rb * gamma ** 4 / 8) / (2 * math.sin(gamma / 2))
+    assert uniform * 1e3 == pytest.approx(58.444, abs=1e-3) and wr.joint_radius_m[0] < uniform - 3e-5
 
 
 @pytest.mark.parametrize("name", ["thesis_involute", "thesis_pinned"])
@@ -40,7 +89,12 @@ def test_wrap_over_the_ratio_range(name, ratio):
     assert (wr.joint_radius_m[1] + off) / (wr.joint_radius_m[0] + off) == pytest.approx(ratio, rel=1e-12)
 
 
-RATIO_HOLD_TOL = 0.02     # relative drift of the geometric ratio over 0.1 s after settling (measured <= 0.5 %)
+# Relative drift of the geometric ratio over 0.1 s after settling, open loop under the 20 N m load:
+# measured 1.23 % at ratio 0.5 and 0.10 % at 2.0 (the open-loop creep, README "Speed"); +30 %.
+RATIO_HOLD_TOL = 0.016
+# Settled ratio against the wrapped one: settling under load moves the contact radii (pins pressed
+# into the groove, chain stretch); measured -2.95 % at 0.5 and +3.17 % at 2.0; +25 %.
+RATIO_SETTLE_TOL = 0.04
 
 
 @pytest.mark.parametrize("ratio", [0.5, 2.0])
@@ -49,7 +103,7 @@ def test_physical_set_holds_a_wrapped_ratio(ratio):
     cfg = load_config("physical_involute")
     sim = Simulator.from_config(cfg, ratio=ratio)
     r0 = sim.outputs().ratio_geometric
-    assert r0 == pytest.approx(ratio, rel=0.05)
+    assert r0 == pytest.approx(ratio, rel=RATIO_SETTLE_TOL)
     sim.advance_time(0.1)
     out = sim.outputs()
     assert out.ratio_geometric == pytest.approx(r0, rel=RATIO_HOLD_TOL)
@@ -91,11 +145,14 @@ def test_inputs_change_between_steps_and_reject_nan(settled_physical):
     cfg, st = settled_physical
     sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit", 2.5e-6)
     sim.advance(200)
-    before = sim.outputs().applied_torque_Nm[1]
+    # drive-positive outputs (model-spec §1): the load torque resists the secondary, so the applied
+    # torque on it reads -T_load; z-up internally it is +T_load
+    assert sim.outputs().applied_torque_Nm[1] == -cfg.drive.load_torque_Nm
+    assert cfg.drive.load_torque_Nm != 55.0
     sim.inputs.load_torque_Nm = 55.0
     sim.advance(1)
-    assert sim.outputs().applied_torque_Nm[1] == pytest.approx(-55.0) or before != 55.0
-    assert sim.global_table[L.G_TQ_APPLIED_S] == pytest.approx(55.0)
+    assert sim.outputs().applied_torque_Nm[1] == -55.0
+    assert sim.global_table[L.G_TQ_APPLIED_S] == 55.0
     with pytest.raises(ValueError, match="must be finite"):
         sim.inputs.primary_pressure_Pa = float("nan")
     assert np.isfinite(sim.inputs.u).all()
