@@ -1,27 +1,56 @@
 """The real-time integrator (linearly implicit joints) keeps the polygonal spectrum of the explicit one.
 
 Same settled physical chain, no transmitted torque, primary held at speed: the y-force
-spectrum of span elements at the polygonal orders with semi-implicit Euler at its
-(explicit) limit and with the linearly implicit joints at its ~10x larger limit.
+spectrum of span elements at three points of the top span (mid-span and +-0.04 m, as V8)
+with semi-implicit Euler at its (explicit) limit and with the linearly implicit joints at
+its ~10x larger limit.  The polygonal frequency is counted: elements passing mid-span per
+second (validation-targets.md V8: the mean element speed is biased by 1-2 %; measured 1.2 %).
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
-from cvt_sim.analysis import order_amplitude, span_force_spectrum
+from cvt_sim.analysis import span_force_spectrum
 from cvt_sim.params import load_config
 from cvt_sim.simulate import Simulator, settle, simulate
 
-PEAK_FREQ_REL_TOL = 0.01     # both runs resolve the same lines to the 3.3 Hz bin of a 0.3 s window
-ORDER_AMP_REL_TOL = 0.20     # measured -8 % / -9 % at orders 1 / 2: the implicit joints damp the
-                             # unresolved joint modes that ride on the span force
-POLYGONAL_REL_TOL = 0.02     # validation-targets V8: peak within 2 % of v/p
+POLYGONAL_REL_TOL = 0.02     # validation-targets V8: a line within 2 % of f_p ...
+POLYGONAL_SEARCH_BAND = 0.03  # ... searched in a +-3 % band (measured offsets <= 0.5 %)
+PEAK_FREQ_REL_TOL = 0.005    # both runs resolve the same lines to the 1.7 Hz bin of a 0.6 s window
+# Geometric mean over the three points of the order amplitude, implicit vs explicit joints.
+# Two reasons for a band: (1) the estimate itself -- consecutive 0.3 s windows of the same
+# explicit run differ by 3 % (order 1) and 16 % (order 2), measured; over 0.6 s and three
+# points about half that; (2) backward Euler's numerical damping omega^2 h / 2 (33 1/s at order 1,
+# 130 1/s at order 2 at h = 2.7e-5 s) lowers the resonant span response.  Measured -0.4 % / -10 %;
+# 15 % is that plus the estimate's scatter.
+ORDER_AMP_REL_TOL = 0.15
 RECORD_DT_S = 1e-4
-WINDOW_S = 0.3
+WINDOW_S = 0.6
+OBSERVATION_POINTS_M = (-0.04, 0.0, 0.04)
+
+
+def counted_polygonal_Hz(res, x_obs_m: float = 0.0) -> float:
+    """Elements crossing ``x_obs`` on the top span per second (crossing times interpolated)."""
+    x, y, t = res.series["poses"][:, :, 0], res.series["poses"][:, :, 1], res.t
+    times = []
+    for e in range(x.shape[1]):
+        g = x[:, e] - x_obs_m
+        k = np.nonzero((g[:-1] < 0) & (g[1:] >= 0) & (y[:-1, e] > 0))[0]
+        times.extend(t[k] + (t[k + 1] - t[k]) * (-g[k]) / (g[k + 1] - g[k]))
+    times = np.sort(times)
+    return (times.size - 1) / (times[-1] - times[0])
+
+
+def line(spec, f0: float) -> tuple[float, float]:
+    """Largest amplitude and its frequency within +-POLYGONAL_SEARCH_BAND of ``f0``."""
+    m = np.abs(spec.freq_Hz / f0 - 1.0) < POLYGONAL_SEARCH_BAND
+    k = int(np.argmax(spec.amplitude_N[m]))
+    return float(spec.amplitude_N[m][k]), float(spec.freq_Hz[m][k])
 
 
 @pytest.fixture(scope="module")
-def spectra():
+def runs():
     cfg = load_config("physical_involute", {"drive.load_torque_Nm": "0"})
     st = settle(cfg)
     out = {}
@@ -29,14 +58,22 @@ def spectra():
         sim = Simulator.from_config(cfg, settled=st, method=method)
         sim.advance_time(0.05)
         res = simulate(sim, WINDOW_S, record_every=max(1, round(RECORD_DT_S / sim.dt)))
-        out[method] = span_force_spectrum(res, cfg.chain.pitch_m)
+        fp = counted_polygonal_Hz(res)
+        specs = [span_force_spectrum(res, cfg.chain.pitch_m, x_obs_m=xo) for xo in OBSERVATION_POINTS_M]
+        out[method] = (fp, specs)
     return out
 
 
 @pytest.mark.parametrize("order", [1, 2])
-def test_orders_match(spectra, order):
-    a_ex, f_ex = order_amplitude(spectra["semi_implicit"], order)
-    a_li, f_li = order_amplitude(spectra["linear_implicit"], order)
-    assert f_li == pytest.approx(f_ex, rel=PEAK_FREQ_REL_TOL)
-    assert a_li == pytest.approx(a_ex, rel=ORDER_AMP_REL_TOL)
-    assert f_ex == pytest.approx(order * spectra["semi_implicit"].polygonal_Hz, rel=POLYGONAL_REL_TOL)
+def test_orders_match(runs, order):
+    fp_ex, sp_ex = runs["semi_implicit"]
+    fp_li, sp_li = runs["linear_implicit"]
+    assert fp_li == pytest.approx(fp_ex, rel=PEAK_FREQ_REL_TOL)
+    ex = [line(s, order * fp_ex) for s in sp_ex]
+    li = [line(s, order * fp_li) for s in sp_li]
+    for (_, f_e), (_, f_l) in zip(ex, li):
+        assert f_e == pytest.approx(order * fp_ex, rel=POLYGONAL_REL_TOL)
+        assert f_l == pytest.approx(f_e, rel=PEAK_FREQ_REL_TOL)
+    a_ex = float(np.exp(np.mean(np.log([a for a, _ in ex]))))
+    a_li = float(np.exp(np.mean(np.log([a for a, _ in li]))))
+    assert a_li == pytest.approx(a_ex, rel=ORDER_AMP_REL_TOL), f"order {order}: {a_li:.4g} vs {a_ex:.4g} N"
