@@ -130,12 +130,21 @@ OVERDAMPED_SH = 1e-2
 OVERDAMPED_RATE_REL_TOL = 2e-3
 
 
-def _creep_rate(dt: float) -> float:
+def _creep(dt: float) -> tuple[float, np.ndarray]:
+    """Creep rate from log x(t), and v / x at every step after the first few."""
     model, st, _ = _oscillator(100, "linear_implicit", x0=(1e-6, 0.0, 0.0), C=OVERDAMPED_C_NS_PER_M)
     sim = Simulator(model, st, Inputs(), "linear_implicit", dt)
-    t, rows = record(sim, int(round(2.0 / OVERDAMPED_SH)), lambda s: (s.state.y[1],))
+    t, rows = record(sim, int(round(2.0 / OVERDAMPED_SH)), lambda s: (s.state.y[1], s.state.y[3 * 3 + 1]))
     keep = slice(5, None)                 # the fast mode is gone after the first step
-    return -float(np.polyfit(t[keep], np.log(rows[keep, 0]), 1)[0])
+    rate = -float(np.polyfit(t[keep], np.log(rows[keep, 0]), 1)[0])
+    return rate, rows[keep, 1] / rows[keep, 0]
+
+
+# On the slow manifold the velocity is locked to the position, v = s x: backward Euler gives
+# v_{n+1} = -s' x_{n+1} with s' = s (1 + O(s h)), so v / x is within 2 s h of -s at every step.
+# A scheme that leaves the fast mode undamped (e.g. the damping only half implicit) shows a
+# step-to-step sawtooth of v about the manifold instead.
+SLOW_MANIFOLD_REL_TOL = 2 * OVERDAMPED_SH
 
 
 def test_overdamped_joint_creeps_at_the_slow_root_under_linear_implicit():
@@ -144,10 +153,12 @@ def test_overdamped_joint_creeps_at_the_slow_root_under_linear_implicit():
     s_slow = (c - math.sqrt(c * c - 2 * k * m)) / m
     dt = OVERDAMPED_SH / s_slow
     assert dt * c / m > 100                      # the fast mode is far from resolved
-    r1, r2 = _creep_rate(dt), _creep_rate(dt / 2)
+    (r1, vx1), (r2, _) = _creep(dt), _creep(dt / 2)
     rate = 2 * r2 - r1
     assert rate == pytest.approx(s_slow, rel=OVERDAMPED_RATE_REL_TOL), (
         f"creep rate {rate:.6g} 1/s (h: {r1:.6g}, h/2: {r2:.6g}), physics {s_slow:.6g} 1/s")
+    dev = np.max(np.abs(vx1 / -s_slow - 1.0))
+    assert dev <= SLOW_MANIFOLD_REL_TOL, f"v / x leaves the slow manifold v = -s x by {dev:.3g} (relative)"
 
 
 # ============================================================================
