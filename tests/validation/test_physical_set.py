@@ -10,6 +10,12 @@
   so the balance holds to the integration error; no numerical-dissipation term is needed
   for an explicit method.  (Semi-implicit Euler's accounting is first order: its residual is
   3e-4 of the gross flow at its step limit, falling with h -- measured, not asserted here.)
+* Sheave axial force balance.  Over a run at the clamp pressures, each movable sheave obeys
+  ``m_s dz'/dt = F_ax - p A - c_s z'`` (inside its stops), so its momentum change equals the
+  impulse ``int (F_ax - p A) dt - c_s (z_end - z_0)``.  ``F_ax`` is rebuilt here from the pins'
+  published normal and radial forces by the face geometry (model-spec §4): per pin
+  ``F_ax = (N/2) cos b - (F_g/2) sin b`` with the generatrix friction recovered from
+  ``F_rad = N sin b + F_g cos b`` -- the pins' own forces, not the kernel's clamp sum.
 * Stiffest mode.  ``omega_max`` of the kernel's finite-difference Jacobian against the
   joint stiffness ``K = k sum J^T J`` assembled here from the element poses and the
   model-spec §2 offsets, with the element mass matrix: the joints set the top of the
@@ -45,6 +51,12 @@ TERM_MIN_SHARE = 1e-7
 # tension stiffen the top mode slightly); 1 % leaves a factor 5.
 OMEGA_MAX_REL_TOL = 0.01
 STEP_LIMIT_REL_TOL = 1e-12        # dt = safety x 2 sqrt(2) / omega_max is arithmetic on omega_max
+# Sheave impulse balance, residual relative to p A x T: Simpson's rule on every RK4 step's
+# forces; measured 1.2e-6 (primary) and 1.6e-7 (secondary).  1e-4 is far below the generatrix
+# friction's share of the axial force (4-6 %, asserted >= SHEAVE_FRICTION_SHARE_MIN).
+SHEAVE_IMPULSE_REL_TOL = 1e-4
+SHEAVE_FRICTION_SHARE_MIN = 0.01
+SHEAVE_STEPS = 2000
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +90,41 @@ def test_power_balance_exercises_every_term(balance_run):
     for k in ("E_in", "E_out") + DISSIPATIONS:
         assert d[k] > TERM_MIN_SHARE * gross, f"{k} = {d[k]:.3g} J is not exercised (gross {gross:.3g} J)"
     assert abs(d["E_pressure"]) > TERM_MIN_SHARE * gross
+
+
+def test_sheave_axial_force_balance_against_the_clamp_pressure(settled_physical):
+    """Impulse of (pins' axial force - p A - c_s z') on each sheave = its momentum change (RK4 run)."""
+    from scipy.integrate import simpson
+    cfg, st = settled_physical
+    sim = Simulator.from_config(cfg, settled=st, method="rk4")
+    sh, beta = cfg.sheaves, cfg.pulleys.half_angle_rad
+    p_area = np.array([sim.inputs.primary_pressure_Pa * sh.piston_area_primary_m2,
+                       sim.inputs.secondary_pressure_Pa * sh.piston_area_secondary_m2])
+    t, f_ax, f_fric, z, zd = [], [], [], [], []
+    for _ in range(SHEAVE_STEPS + 1):
+        o = sim.outputs()
+        row, fr_row = [], []
+        for pulley in (1, 2):
+            m = o.pulley == pulley
+            n_tot, f_rad = o.normal_force_N[m], o.force_radial_N[m]
+            f_g = (f_rad - n_tot * math.sin(beta)) / math.cos(beta)
+            row.append(np.sum(0.5 * n_tot * math.cos(beta) - 0.5 * f_g * math.sin(beta)))
+            fr_row.append(abs(np.sum(f_g)) * math.sin(beta))
+        t.append(o.t)
+        f_ax.append(row)
+        f_fric.append(fr_row)
+        z.append(o.sheave_travel_m.copy())
+        zd.append(sim.state.sheave_rate_m_per_s.copy())
+        assert np.all((sh.travel_min_m < o.sheave_travel_m) & (o.sheave_travel_m < sh.travel_max_m))
+        sim.advance(1)
+    t, f_ax, f_fric, z, zd = map(np.asarray, (t, f_ax, f_fric, z, zd))
+    span = t[-1] - t[0]
+    for k, name in enumerate(("primary", "secondary")):
+        impulse = simpson(f_ax[:, k] - p_area[k], x=t) - sh.damping_Ns_per_m * (z[-1, k] - z[0, k])
+        momentum = sh.mass_kg * (zd[-1, k] - zd[0, k])
+        assert abs(impulse - momentum) <= SHEAVE_IMPULSE_REL_TOL * p_area[k] * span, (
+            f"{name}: impulse {impulse:.6g} N s vs momentum change {momentum:.6g} N s (p A T = {p_area[k] * span:.4g})")
+        assert np.mean(f_fric[:, k]) >= SHEAVE_FRICTION_SHARE_MIN * p_area[k]      # friction's share is tested
 
 
 def _spec_offsets(phi: float, rb: float) -> tuple[float, float, float]:
