@@ -204,6 +204,28 @@ def test_stick_holds_an_applied_force_below_mu_s_n(law):
     assert -out.friction_circ_N[0] == pytest.approx(-f_app, rel=STICK_FORCE_REL_TOL)
 
 
+LEVER_M = 5e-3
+
+
+@pytest.mark.parametrize("law", [L.FRICTION_KARNOPP, L.FRICTION_LEINE])
+def test_stick_force_through_a_lever_is_the_pivoting_reaction(law):
+    """Physics: contact point h below the CG, force F at the CG; sticking, the element pivots about the
+    contact point, and the friction force is f = -F I / (I + M h^2) (here -F/2): -G^-1 a_free with the lever."""
+    m = FLAT["mass_kg"]
+    inertia = m * LEVER_M ** 2                     # I = M h^2 -> f = -F / 2
+    sim0, n_tot, prm = _flat(law, 0.0)
+    f_app = 0.6 * prm["mu_s"] * n_tot
+    sim, _, _ = _flat(law, f_app, inertia_kgm2=inertia)
+    model = sim.model.fixture(CY=-LEVER_M)
+    st = sim.state.copy()
+    st.y[model.n] += LEVER_M                       # the contact point (not the CG) at the equilibrium depth
+    sim = Simulator(model, st, Inputs(), "rk4", prm["dt_s"])
+    out = sim.outputs()
+    want = -f_app * inertia / (inertia + m * LEVER_M ** 2)
+    assert out.stick[0] == L.MODE_STICK
+    assert -out.friction_circ_N[0] == pytest.approx(want, rel=STICK_FORCE_REL_TOL)   # e_t = (-1, 0)
+
+
 @pytest.mark.parametrize("law", [L.FRICTION_KARNOPP, L.FRICTION_LEINE])
 def test_applied_force_above_mu_s_n_accelerates_at_newtons_rate(law):
     """Physics: past breakaway the block accelerates at (F - mu_d N) / M once it slips."""
