@@ -70,3 +70,10 @@ def test_asking_for_a_missing_case_is_an_error(monkeypatch, capsys):
     assert main(["validate", "--case", "V8"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("cvt-sim: error:") and "not implemented" in err
+
+
+def test_json_safe_keeps_numpy_types_standard():
+    import numpy as np
+    out = validation.json_safe({"b": np.True_, "i": np.int64(3), "f": np.float64("nan"), "g": np.float32(0.5)})
+    assert out == {"b": True, "i": 3, "f": None, "g": 0.5} and type(out["b"]) is bool and type(out["i"]) is int
+    json.dumps(out, allow_nan=False)
