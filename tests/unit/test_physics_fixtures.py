@@ -440,3 +440,48 @@ def test_linear_implicit_ring_energy_never_grows_far_above_the_explicit_limit(ri
     e = np.array(e)
     assert np.all(np.diff(e) <= RING_ENERGY_GROWTH_TOL * e[0]), f"energy grew: max step {np.diff(e).max() / e[0]:.3g} E0"
     assert e[-1] < e[0]
+
+
+# Newton's third law, translational and rotational: the free ring (joints only, involute offsets,
+# circulating at 2 m/s plus random rates) keeps its linear momentum and its angular momentum
+# about the origin, sum(M r x v + I omega).  Linear momentum: every joint force acts equal and
+# opposite, so all integrators keep it to round-off.  Angular momentum: kick-drift Euler is a
+# variational integrator (exact for the rotation-invariant joint potential, round-off ~3e-13
+# measured); RK4 to O(h^4) (2e-12 measured); the linearly implicit step assembles its matrix with
+# the levers of q_n (2.4e-10 measured).  Each bound is ~30x the measurement; a moment with a
+# wrong lever would change L at O(1).
+MOMENTUM_REL_TOL = {"semi_implicit": (1e-13, 1e-11), "rk4": (1e-13, 1e-10), "linear_implicit": (1e-13, 1e-8)}
+
+
+@pytest.fixture(scope="module")
+def spinning_ring(ring):
+    model, _ = ring
+    st = wrapped_state(model, chain_speed=2.0)
+    n = model.n
+    rng = np.random.default_rng(3)
+    st.y[3 * n:6 * n] += rng.normal(size=3 * n) * np.repeat([1e-2, 1e-2, 2.0], n)
+    return model, st, step_limit(model, st, Inputs())
+
+
+@pytest.mark.parametrize("method", list(MOMENTUM_REL_TOL))
+def test_free_ring_keeps_linear_and_angular_momentum(spinning_ring, method):
+    model, st, lim = spinning_ring
+    st = st.copy()
+    n, m, inertia = model.n, model.p[L.P_M], model.p[L.P_I]
+    dt = 0.5 * (lim.dt_limit_s[method] if method != "linear_implicit" else 10 * lim.dt_limit_s["semi_implicit"])
+
+    def momenta(y):
+        x, yy, vx, vy, om = (y[k * n:(k + 1) * n] for k in (0, 1, 3, 4, 5))
+        lin = np.array([m * vx.sum(), m * vy.sum()])
+        ang = np.sum(m * (x * vy - yy * vx) + inertia * om)
+        scale_l = m * np.sum(np.hypot(vx, vy))
+        scale_a = np.sum(np.abs(m * (x * vy - yy * vx)) + inertia * np.abs(om))
+        return lin, ang, scale_l, scale_a
+
+    p0, l0, sp, sa = momenta(st.y)
+    sim = Simulator(model, st, Inputs(), method, dt)
+    sim.advance(1000)
+    p1, l1, _, _ = momenta(sim.state.y)
+    tol_p, tol_l = MOMENTUM_REL_TOL[method]
+    assert np.max(np.abs(p1 - p0)) <= tol_p * sp, f"linear momentum moved {(p1 - p0) / sp}"
+    assert abs(l1 - l0) <= tol_l * sa, f"angular momentum moved {(l1 - l0) / sa:.3g} (relative)"
