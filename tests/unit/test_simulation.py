@@ -110,13 +110,23 @@ def test_physical_set_holds_a_wrapped_ratio(ratio):
     assert cfg.sheaves.travel_min_m < out.sheave_travel_m.min() and out.sheave_travel_m.max() < cfg.sheaves.travel_max_m
 
 
+# model-spec §7 [computed]: omega_max ~ 6.1e5 rad/s for the physical inertia; measured 6.26e5 (2.6 %
+# above: the settled chain's contacts and tension); 5 % is the spec's two quoted digits plus that.
+# The spec's step figures (RK4 4.6e-6 s, semi-implicit 3.3e-6 / 3.1e-6 s) are 2.83/omega and
+# 2/omega *without* the 0.9 safety factor its own formula applies; the kernel's limits are
+# checked exactly against safety x bound / omega here and in tests/unit/test_physics_fixtures.py.
+SPEC_OMEGA_MAX_RAD_PER_S = 6.1e5
+SPEC_OMEGA_MAX_REL_TOL = 0.05
+
+
 def test_step_limit_matches_spec(settled_physical):
     cfg, st = settled_physical
     lim = step_limit(ChainModel.from_config(cfg), st, Inputs.from_config(cfg))
-    # model-spec §7 [computed]: physical inertia -> omega_max ~ 6.1e5 rad/s, RK4 ~ 4.6e-6 s, s-i ~ 3.1e-6 s (x0.9)
-    assert 5.5e5 < lim.omega_max_rad_per_s < 7.0e5
-    assert 3.5e-6 < lim.dt_limit_s["rk4"] < 4.6e-6
-    assert 2.4e-6 < lim.dt_limit_s["semi_implicit"] < 3.1e-6
+    om, safety = lim.omega_max_rad_per_s, cfg.integrator.step_safety
+    assert om == pytest.approx(SPEC_OMEGA_MAX_RAD_PER_S, rel=SPEC_OMEGA_MAX_REL_TOL)
+    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * 2.8284271247461903 / om, rel=1e-12)
+    z = lim.zeta_at_max
+    assert lim.dt_limit_s["semi_implicit"] <= safety * 2 * (math.sqrt(1 + z * z) - z) / om * (1 + 1e-12)
     with pytest.raises(StepTooLargeError, match="exceeds the semi_implicit stability limit"):
         Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit",
                   1.01 * lim.dt_limit_s["semi_implicit"], lim)
