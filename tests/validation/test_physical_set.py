@@ -8,8 +8,9 @@
   elastoplastic anchors) - joint damping - contact damping - bearings - sheave damping.
   RK4 integrates the power terms with the state (the accumulators are state components),
   so the balance holds to the integration error; no numerical-dissipation term is needed
-  for an explicit method.  (Semi-implicit Euler's accounting is first order: its residual is
-  3e-4 of the gross flow at its step limit, falling with h -- measured, not asserted here.)
+  for an explicit method.  Semi-implicit Euler's accounting is first order (the power terms
+  are integrated with the rates at the start of each step): its residual, 4e-4 of the gross
+  flow at its step limit, must halve with h -- discretisation, not a missing term.
 * Sheave axial force balance.  Over a run at the clamp pressures, each movable sheave obeys
   ``m_s dz'/dt = F_ax - p A - c_s z'`` (inside its stops), so its momentum change equals the
   impulse ``int (F_ax - p A) dt - c_s (z_end - z_0)``.  ``F_ax`` is rebuilt here from the pins'
@@ -80,6 +81,39 @@ def test_power_balance_of_the_physical_set(balance_run):
     terms = ", ".join(f"{k} {v:.6g}" for k, v in d.items())
     assert abs(d_mech - net) <= POWER_BALANCE_REL_TOL * gross, (
         f"residual {d_mech - net:.3g} J of a gross flow {gross:.4g} J; dE_mech {d_mech:.6g} J; {terms}")
+
+
+# Semi-implicit: residual(h) / residual(h/2) for first-order accounting is 2 (measured 1.96, 1.97
+# for h, h/2, h/4 at its limit); 0.2 covers the O(h^2) part.  The extrapolated residual
+# 2 r(h/2) - r(h) (measured 9e-6 of the gross flow) must be below 5e-5: a term missing from the
+# balance at >= 1e-4 of the gross flow (pressure work, friction, bearings) would not scale with h.
+SI_RESIDUAL_ORDER_RATIO = 2.0
+SI_RESIDUAL_RATIO_TOL = 0.2
+SI_EXTRAPOLATED_REL_TOL = 5e-5
+SI_BALANCE_STEPS = 8000
+
+
+def _balance_residual(sim: Simulator, steps: int) -> tuple[float, float]:
+    e0 = sim.outputs().energy_J
+    sim.advance(steps)
+    e1 = sim.outputs().energy_J
+    d = {k: e1[k] - e0[k] for k in L.ACC_NAMES}
+    d_mech = (e1["E_kin"] + e1["E_pot"]) - (e0["E_kin"] + e0["E_pot"])
+    net = d["E_in"] - d["E_out"] + d["E_pressure"] - sum(d[k] for k in DISSIPATIONS)
+    return d_mech - net, sum(abs(v) for v in d.values()) + abs(d_mech)
+
+
+def test_semi_implicit_balance_residual_is_first_order(settled_physical):
+    cfg, st = settled_physical
+    ref = Simulator.from_config(cfg, settled=st, method="semi_implicit")
+    res = []
+    for div in (1, 2):
+        sim = Simulator(ref.model, st.copy(), ref.inputs.copy(), "semi_implicit", ref.dt / div, ref.limit)
+        sim.inputs.secondary_pressure_Pa *= SECONDARY_PRESSURE_FACTOR
+        res.append(_balance_residual(sim, SI_BALANCE_STEPS * div))
+    (r1, g1), (r2, _) = res
+    assert r1 / r2 == pytest.approx(SI_RESIDUAL_ORDER_RATIO, abs=SI_RESIDUAL_RATIO_TOL), (r1, r2)
+    assert abs(2 * r2 - r1) <= SI_EXTRAPOLATED_REL_TOL * g1, (r1, r2, g1)
 
 
 def test_power_balance_exercises_every_term(balance_run):
