@@ -12,7 +12,9 @@ the groove at ``v0``.  The centre distance is large (10 m) only so that the
 element stays in the primary's half-plane however far it slides.
 
 The same set-up runs with each friction law (``coulomb``, ``karnopp``,
-``leine``) through the same kernel (``kernel.friction``), RK4.
+``leine``, ``elastoplastic`` with its tangential stiffness and damping -- in slip
+``k_t z + c_t u`` exceeds the cap, which must then be ``mu_d N``) through the same
+kernel (``kernel.friction``), RK4.
 
 Closed form (from ``params``): Coulomb deceleration ``a = mu_d N / M = mu_d g / sin(beta)``,
 ``v(t) = v0 - a t`` until ``|v|`` enters the stick band ``DV``; there Leine's
@@ -46,7 +48,8 @@ LEINE_FINAL_SPEED_TOL_M_PER_S = 1e-6
 # step of Coulomb deceleration (the step that crossed DV), so |v - DV| <= 1 x a dt.
 KARNOPP_BAND_STEPS = 1.0
 
-LAWS = (("coulomb", L.FRICTION_COULOMB), ("karnopp", L.FRICTION_KARNOPP), ("leine", L.FRICTION_LEINE))
+LAWS = (("coulomb", L.FRICTION_COULOMB), ("karnopp", L.FRICTION_KARNOPP), ("leine", L.FRICTION_LEINE),
+        ("elastoplastic", L.FRICTION_ELASTOPLASTIC))
 
 
 def groove_model(params: dict[str, float], n: int = 1, free: np.ndarray | None = None,
@@ -102,7 +105,8 @@ def run(params: dict[str, float]) -> list[Check]:
     n_steps = int(math.ceil((v0 / a + params["settle_time_s"]) / dt))
     checks = []
     for name, code in LAWS:
-        model, rho_eq, cx = groove_model(params)
+        model, rho_eq, cx = groove_model(params, KT=params["tangential_stiffness_N_per_m"],
+                                         CT=params["tangential_damping_Ns_per_m"])
         model = with_laws(model, friction_law=code)
         st = ChainState(1)
         st.set_poses(np.array([[cx, rho_eq, 0.0]]), np.array([[v0, 0.0, 0.0]]))
@@ -130,7 +134,7 @@ def run(params: dict[str, float]) -> list[Check]:
 
 CASE = Case(
     id="V5",
-    title="Slide to a stop on a pulley of infinite radius: Coulomb, Karnopp, Leine (thesis Figs. 26-27)",
+    title="Slide to a stop on a pulley of infinite radius: Coulomb, Karnopp, Leine, elastoplastic (thesis Figs. 26-27)",
     defaults={
         "mass_kg": 1.0,                       # as the thesis's friction oscillator (Table 4)
         "gravity_m_per_s2": 9.81,
@@ -142,6 +146,8 @@ CASE = Case(
         "stick_time_constant_s": 1e-3,        # Leine tau_s (>= 4 dt)
         "contact_stiffness_N_per_m": 5.0e5,   # linear law, thesis listing K_link
         "contact_damping_Ns_per_m": 0.0,
+        "tangential_stiffness_N_per_m": 2.0e7,  # elastoplastic k_t, c_t: the physical set's values
+        "tangential_damping_Ns_per_m": 200.0,
         "inertia_kgm2": 1.0e-3,               # irrelevant (no moment); any positive value
         "pin_half_length_m": 15e-3,
         "contact_radius_m": 1.0e3,            # "infinite" radius
