@@ -28,7 +28,7 @@ from .layout import (
     FRICTION_LEINE, G_CLAMP_P, G_CLAMP_S, G_E_KIN, G_E_POT, G_N_CONTACT_P, G_N_CONTACT_S, G_P_BEARING,
     G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_SHEAVE,
     G_TQ_APPLIED_P, G_TQ_APPLIED_S, G_TQ_CHAIN_P, G_TQ_CHAIN_S, G_V_CHAIN, G_VGRADV, I_CONTACT,
-    I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC, I_SHEAVE, I_SHEAVE_HOLD, MODE_FREE, NEL, P_AP, P_AS,
+    I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC, I_SHEAVE, I_SHEAVE_HOLD, MODE_FREE, MODE_STICK, MODE_TRANSITION, NEL, P_AP, P_AS,
     P_AX, P_AY, P_BETA, P_BP, P_BX, P_BY, P_C, P_CD, P_CN, P_CS, P_CT, P_CX, P_CY, P_DV, P_I, P_JP,
     P_K, P_KH, P_KI, P_KLIN, P_KPIN, P_KSTOP, P_KT, P_KW, P_M, P_MS, P_MUD, P_MUS, P_RB, P_TAUS, P_W,
     P_Z0REF, P_ZMAX, P_ZMIN, SHEAVE_PRESSURE, U_MODE_PRIMARY, U_MODE_SECONDARY, U_P_PRIMARY,
@@ -68,6 +68,67 @@ def stop_force(z, zmin, zmax, kstop):
         d = z - zmax
         return -kstop * d, 0.5 * kstop * d * d
     return 0.0, 0.0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _pulley_accel_with_stuck_pins(ws, el, mode, decide, law_f, n, sin_b, z0dd0, z0dd1, tnet0, tnet1, jp,
+                                  mus, mud, dv, taus):
+    """Angular accelerations of the two pulleys with the pins that stick to them (``leine``/``karnopp``).
+
+    A stuck pin's friction force is ``F = F0 + omega_dot rho G^-1 e_c`` (``F0`` the force that stops its
+    slip on a pulley that does not accelerate, ``e_c`` the circumferential direction), so the pulley
+    and its stuck pins accelerate together:
+    ``omega_dot = (T_net - sum_stuck rho F0_c - sum_other rho F_c) / (J + sum_stuck rho^2 (G^-1)_cc)``.
+    Pins in the stick band count as stuck; the others carry their slip (or frozen transition) force.
+    A stuck candidate that then exceeds its cap makes this an estimate (its force is capped in pass 2).
+    """
+    num0 = tnet0
+    num1 = tnet1
+    den0 = jp
+    den1 = jp
+    for i in range(n):
+        if el[i, E_INC] == 0.0:
+            continue
+        k = int(el[i, E_PULLEY]) - 1
+        n_tot = el[i, E_FN]
+        uc = el[i, E_UC]
+        ug = el[i, E_UG]
+        rho = el[i, E_RHO]
+        g11 = ws[i, 11]
+        g12 = ws[i, 12]
+        g22 = ws[i, 13]
+        det = g11 * g22 - g12 * g12
+        if det <= 0.0 or n_tot <= 0.0:
+            continue
+        ac = ws[i, 9]
+        ag = ws[i, 10] - (z0dd1 if k == 1 else z0dd0) * sin_b
+        f0c = (g22 * (-ac) - g12 * (-ag)) / det
+        f0g = (g11 * (-ag) - g12 * (-ac)) / det
+        v = _norm2(uc, ug)
+        if law_f == FRICTION_LEINE and not decide and mode[i] != MODE_FREE:
+            cand = mode[i] == MODE_STICK
+            if mode[i] == MODE_TRANSITION:
+                m0 = _norm2(f0c, f0g)
+                fc = mus * n_tot * f0c / m0 if m0 > 0.0 else 0.0
+            else:
+                fc = -mud * n_tot * uc / v if v > 0.0 else 0.0
+        else:
+            cand = v < dv if law_f == FRICTION_KARNOPP else v <= dv
+            fc = -mud * n_tot * uc / v if v > 0.0 else 0.0
+        if cand:
+            if law_f == FRICTION_LEINE:
+                f0c -= (g22 * uc - g12 * ug) / (det * taus)
+            fc = f0c
+            s = rho * rho * g22 / det
+            if k == 0:
+                den0 += s
+            else:
+                den1 += s
+        if k == 0:
+            num0 -= rho * fc
+        else:
+            num1 -= rho * fc
+    return num0 / den0, num1 / den1
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -196,6 +257,9 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     p_fric = 0.0
     p_damp_c = 0.0
     contact_on = ip[I_CONTACT_ON] != 0
+    # pass 1: contact geometry, normal forces and the wedge push; for the stick laws the pin
+    # point's relative acceleration under every non-friction force (``ws[:, 9:11]``) and its
+    # effective inverse mass without the pulley (``ws[:, 11:14]``)
     for i in range(n):
         dy[oanc + 2 * i] = 0.0
         dy[oanc + 2 * i + 1] = 0.0
@@ -213,14 +277,12 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
             om_k = om_p1
             z0 = z0ref + 0.5 * zs1
             z0d = 0.5 * zd1
-            t_app_k = t_app1
         else:
             k = 0
             dx = px + half_cd
             om_k = om_p0
             z0 = z0ref + 0.5 * zs0
             z0d = 0.5 * zd0
-            t_app_k = t_app0
         rho = _norm2(dx, py)
         if rho <= 0.0:
             mode[i] = MODE_FREE
@@ -239,14 +301,10 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
             continue
         fn, fel, uel = face_normal_force(law_c, delta, drate, k_lin, kappa, k_pin, c_n, k13, k23)
         n_tot = 2.0 * fn
-        uc = etx * vpx + ety * vpy - om_k * rho
+        vt = etx * vpx + ety * vpy
+        uc = vt - om_k * rho
         ug = rhod * cos_b - z0d * sin_b
         fr_n = n_tot * sin_b        # in-plane push of the wedge, along +e_r
-        ac = 0.0
-        ag = 0.0
-        g11 = 0.0
-        g12 = 0.0
-        g22 = 0.0
         if need_g:
             fxn = ws[i, 2] + fr_n * erx
             fyn = ws[i, 3] + fr_n * ery
@@ -254,54 +312,110 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
             alpha = tzn / inertia
             apx = fxn / m - alpha * ly - om * om * lx
             apy = fyn / m + alpha * lx - om * om * ly
-            omd = 0.0 if kinematic else (t_app_k - bp * om_k) / jp
-            ac = etx * apx + ety * apy - omd * rho
-            ag = cos_b * (erx * apx + ery * apy)
+            # time derivative of the slip (uc, ug) in the frame turning with the pin about the
+            # pulley axis: centripetal term in the generatrix, Coriolis terms in the circumferential
+            # component; the pulley's and the sheave's accelerations enter in pass 2
+            ws[i, 9] = etx * apx + ety * apy - vt * rhod / rho - om_k * rhod
+            ws[i, 10] = cos_b * (erx * apx + ery * apy + vt * vt / rho)
             lt = -ly * etx + lx * ety
             lr = -ly * erx + lx * ery
-            g11 = 1.0 / m + lt * lt / inertia + (0.0 if kinematic else rho * rho / jp)
-            g12 = cos_b * lt * lr / inertia
-            g22 = cos_b * cos_b * (1.0 / m + lr * lr / inertia)
-        fc, fg, md = friction_force(law_f, mode[i], decide, uc, ug, n_tot, ac, ag, g11, g12, g22,
-                                    y[oanc + 2 * i], y[oanc + 2 * i + 1], mus, mud, dv, taus, kt, ct)
-        mode[i] = md
-        frad = fr_n + fg * cos_b
-        fx = frad * erx + fc * etx
-        fy = frad * ery + fc * ety
-        ws[i, 2] += fx
-        ws[i, 3] += fy
-        ws[i, 4] += lx * fy - ly * fx
-        ax_face = fn * cos_b - 0.5 * fg * sin_b
+            ws[i, 11] = 1.0 / m + lt * lt / inertia
+            ws[i, 12] = cos_b * lt * lr / inertia
+            ws[i, 13] = cos_b * cos_b * (1.0 / m + lr * lr / inertia)
+        ws[i, 2] += fr_n * erx
+        ws[i, 3] += fr_n * ery
+        ws[i, 4] += lx * fr_n * ery - ly * fr_n * erx
         if k == 0:
-            tq0 -= rho * fc
-            clamp0 += ax_face
+            clamp0 += fn * cos_b
             nc0 += 1.0
         else:
-            tq1 -= rho * fc
-            clamp1 += ax_face
+            clamp1 += fn * cos_b
             nc1 += 1.0
-        p_fric -= fc * uc + fg * ug
         p_damp_c += 2.0 * (fn - fel) * drate
         e_pot += 2.0 * uel
-        dy[oanc + 2 * i] = uc
-        dy[oanc + 2 * i + 1] = ug
         el[i, E_FN] = n_tot
-        el[i, E_FCIRC] = fc
-        el[i, E_FRAD] = frad
-        el[i, E_SLIP] = _norm2(uc, ug)
-        el[i, E_STICK] = md
         el[i, E_PULLEY] = k + 1
         el[i, E_UC] = uc
         el[i, E_UG] = ug
-        el[i, E_FTC] = fc
-        el[i, E_FTG] = fg
         el[i, E_ETX] = etx
         el[i, E_ETY] = ety
         el[i, E_LX] = lx
         el[i, E_LY] = ly
         el[i, E_RHO] = rho
         el[i, E_DELTA] = delta
+        el[i, E_SLIP] = _norm2(uc, ug)
         el[i, E_INC] = 1.0
+
+    # accelerations of the pulleys and half-gaps seen by the stick laws (their frame moves with both)
+    omd0 = 0.0
+    omd1 = 0.0
+    z0dd0 = 0.0
+    z0dd1 = 0.0
+    if need_g and contact_on:
+        if pressure_mode:
+            # sheave acceleration from the normal clamp forces (the generatrix friction's share,
+            # -fg sin(beta)/2 per face on a 1.5 kg sheave, is left out: < 1e-3 of the pin's own term)
+            hold = ip[I_SHEAVE_HOLD]
+            if not hold & 1:
+                fs0, _ = stop_force(zs0, p[P_ZMIN], p[P_ZMAX], p[P_KSTOP])
+                z0dd0 = 0.5 * (clamp0 - u[U_P_PRIMARY] * p[P_AP] - p[P_CS] * zd0 + fs0) / p[P_MS]
+            if not hold & 2:
+                fs1, _ = stop_force(zs1, p[P_ZMIN], p[P_ZMAX], p[P_KSTOP])
+                z0dd1 = 0.5 * (clamp1 - u[U_P_SECONDARY] * p[P_AS] - p[P_CS] * zd1 + fs1) / p[P_MS]
+        if not kinematic:
+            omd0, omd1 = _pulley_accel_with_stuck_pins(ws, el, mode, decide, law_f, n, sin_b, z0dd0, z0dd1,
+                                                       t_app0 - bp * om_p0, t_app1 - bp * om_p1, jp,
+                                                       mus, mud, dv, taus)
+
+    # pass 2: friction, and the forces and torques it adds
+    for i in range(n):
+        if el[i, E_INC] == 0.0:
+            continue
+        k = int(el[i, E_PULLEY]) - 1
+        n_tot = el[i, E_FN]
+        uc = el[i, E_UC]
+        ug = el[i, E_UG]
+        rho = el[i, E_RHO]
+        etx = el[i, E_ETX]
+        ety = el[i, E_ETY]
+        erx = ety
+        ery = -etx
+        lx = el[i, E_LX]
+        ly = el[i, E_LY]
+        ac = 0.0
+        ag = 0.0
+        g11 = 0.0
+        g12 = 0.0
+        g22 = 0.0
+        if need_g:
+            ac = ws[i, 9] - (omd1 if k == 1 else omd0) * rho
+            ag = ws[i, 10] - (z0dd1 if k == 1 else z0dd0) * sin_b
+            g11 = ws[i, 11]
+            g12 = ws[i, 12]
+            g22 = ws[i, 13]
+        fc, fg, md = friction_force(law_f, mode[i], decide, uc, ug, n_tot, ac, ag, g11, g12, g22,
+                                    y[oanc + 2 * i], y[oanc + 2 * i + 1], mus, mud, dv, taus, kt, ct)
+        mode[i] = md
+        fgr = fg * cos_b
+        fx = fgr * erx + fc * etx
+        fy = fgr * ery + fc * ety
+        ws[i, 2] += fx
+        ws[i, 3] += fy
+        ws[i, 4] += lx * fy - ly * fx
+        if k == 0:
+            tq0 -= rho * fc
+            clamp0 -= 0.5 * fg * sin_b
+        else:
+            tq1 -= rho * fc
+            clamp1 -= 0.5 * fg * sin_b
+        p_fric -= fc * uc + fg * ug
+        dy[oanc + 2 * i] = uc
+        dy[oanc + 2 * i + 1] = ug
+        el[i, E_FCIRC] = fc
+        el[i, E_FRAD] = n_tot * sin_b + fgr
+        el[i, E_STICK] = md
+        el[i, E_FTC] = fc
+        el[i, E_FTG] = fg
 
     # ---- element accelerations -------------------------------------------------
     e_kin = 0.0

@@ -37,7 +37,7 @@ SHEAVE_CODES = {"fixed": SHEAVE_FIXED, "pressure": SHEAVE_PRESSURE}
 # friction / contact mode per element (also the published "stick" field)
 MODE_FREE, MODE_SLIP, MODE_STICK, MODE_TRANSITION = 0, 1, 2, 3
 
-NWS = 9      # columns of the kernel workspace ``ws`` (see assembly.deriv)
+NWS = 14     # columns of the kernel workspace ``ws`` (see assembly.deriv)
 
 # ---- inputs -----------------------------------------------------------------
 (U_T_IN, U_T_LOAD, U_P_PRIMARY, U_P_SECONDARY, U_W_PRIMARY, U_W_SECONDARY,
