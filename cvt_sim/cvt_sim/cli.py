@@ -4,7 +4,7 @@ Subcommands::
 
     cvt-sim run --config NAME|FILE [--duration S] [--ratio R] [--set key=value ...] --out FILE.npz
     cvt-sim validate [--case V3] [--set name=value ...] [--json]
-    cvt-sim bench [--json] [--seconds S] [--no-scaling]
+    cvt-sim bench [--json] [--seconds S] [--no-scaling] [--accuracy [--fractions F ...]]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR
     cvt-sim configs            # list the shipped parameter sets
 
@@ -18,14 +18,13 @@ import argparse
 import json
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 from . import __version__
-import numpy as np
 
+from .params import INTEGRATORS as INTEGRATOR_NAMES
 from .params import ConfigError, load_config, parse_set_args, shipped_configs
 
 EXIT_USAGE = 2
@@ -108,11 +107,14 @@ def cmd_run(a: argparse.Namespace) -> int:
         "pins_in_contact": int((o.pulley > 0).sum()),
         "pins_stick_slip": [int((o.stick == 2).sum()), int((o.stick == 1).sum())],
         "energy_J": o.energy_J, "efficiency": o.efficiency, "out": str(out),
+        "settle": sim.settle_report.as_dict() if sim.settle_report else None,
     }
     if a.json:
         print(json.dumps(summary, indent=2))
     else:
         print(f"cvt-sim run: {cfg.name} ({cfg.source_file})")
+        if sim.settle_report:
+            print(f"  {sim.settle_report.summary()}")
         print(f"  integrator {sim.integrator.name}, dt = {sim.dt:.4g} s (limit {lim.get('dt_limit_s')}, "
               f"omega_max = {lim.get('omega_max_rad_per_s', float('nan')):.4g} rad/s)")
         print(f"  simulated {sim.state.t:.4f} s in {sim.state.steps} steps, wall {wall:.2f} s "
@@ -125,11 +127,19 @@ def cmd_run(a: argparse.Namespace) -> int:
         print(f"  tension {o.tension_N.min():.1f} .. {o.tension_N.max():.1f} N, pins in contact "
               f"{summary['pins_in_contact']} (stick {summary['pins_stick_slip'][0]}, slip {summary['pins_stick_slip'][1]})")
         e = o.energy_J
-        print(f"  energy: in {e['E_in']:.4g} J, out {e['E_out']:.4g} J, friction {e['E_friction']:.4g} J, "
+        print(f"  energy: in {e['E_in']:.4g} J, out {e['E_out']:.4g} J, friction {e['E_friction']:.4g} J "
+              f"(stick work {e['E_stick']:.4g} J), "
               f"damping {e['E_damp_joint'] + e['E_damp_contact'] + e['E_bearing'] + e['E_sheave']:.4g} J, "
-              f"efficiency {o.efficiency:.4f}")
+              f"numerical dissipation {e['E_numerical']:.4g} J, efficiency {_efficiency_text(o)}")
         print(f"  wrote {out} ({len(res.t)} records)")
     return 0
+
+
+def _efficiency_text(o) -> str:
+    """Cumulative efficiency, or why there is none (no output power: no load, or no input yet)."""
+    if not (o.energy_J["E_out"] > 0 and o.energy_J["E_in"] > 0):
+        return "n/a (no load)" if o.energy_J["E_out"] <= 0 else "n/a (no input)"
+    return f"{o.efficiency:.4f}"
 
 
 # ---- validate ------------------------------------------------------------------
@@ -167,102 +177,6 @@ def cmd_validate(a: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-# ---- bench ---------------------------------------------------------------------
-BENCH_REPEATS = 3      # the median of three timed runs: a shared VM's neighbours make single runs noisy
-BENCH_MAX_SIM_S = 0.5  # each timed run restarts from the settled state and simulates at most this long: with
-                       # constant clamp pressures and no ratio controller the ratio creeps towards a stop
-
-
-def _bench_one(cfg, method: str, seconds: float) -> dict:
-    from .simulate import Simulator
-    sim = Simulator.from_config(cfg, method=method)
-    start = sim.state.copy()
-    n_cap = max(1, int(BENCH_MAX_SIM_S / sim.dt))
-    sim.advance(200)                       # warm caches; compiled code is loaded already
-    n = 2000
-    while True:                            # calibrate a run of about `seconds`
-        sim.reset(start)
-        t0 = time.perf_counter()
-        sim.advance(min(n, n_cap))
-        w = time.perf_counter() - t0
-        if w > 0.1 * seconds or n >= n_cap:
-            n = min(n, n_cap)
-            break
-        n *= 4
-    n_meas = max(1, min(n_cap, int(n * seconds / BENCH_REPEATS / max(w, 1e-9))))
-    walls = []
-    for _ in range(BENCH_REPEATS):
-        sim.reset(start)
-        t0 = time.perf_counter()
-        sim.advance(n_meas)
-        walls.append(time.perf_counter() - t0)
-    w = float(np.median(walls))
-    o = sim.outputs()
-    return {"config": cfg.name, "n_elements": cfg.chain.n_elements, "integrator": method, "dt_s": sim.dt,
-            "steps": n_meas, "repeats": BENCH_REPEATS, "wall_s": w, "steps_per_s": n_meas / w,
-            "us_per_step": 1e6 * w / n_meas, "real_time_factor": n_meas * sim.dt / w,
-            "real_time_factor_min": n_meas * sim.dt / max(walls), "real_time_factor_max": n_meas * sim.dt / min(walls),
-            "pins_in_contact": int((o.pulley > 0).sum()), "pins_stick": int((o.stick == 2).sum()),
-            "pins_slip": int((o.stick == 1).sum()), "chain_speed_m_per_s": o.chain_speed_m_per_s,
-            "chain_torque_Nm": o.chain_torque_Nm.tolist()}
-
-
-def cmd_bench(a: argparse.Namespace) -> int:
-    cfg = load_config(a.config, parse_set_args(a.set))
-    rows = [_bench_one(cfg, m, a.seconds) for m in ("linear_implicit", "semi_implicit", "rk4")]
-    scaling = []
-    if not a.no_scaling:
-        base = rows[0]["us_per_step"]
-        for n in (25, 75, 150):
-            s = n / cfg.chain.n_elements
-            # the involute base radius is a design radius of the pulley, so it scales with the radii too
-            c = cfg.with_overrides({"chain.n_elements": n,
-                                    "pulleys.centre_distance_m": cfg.pulleys.centre_distance_m * s,
-                                    "chain.base_radius_m": cfg.chain.base_radius_m * s,
-                                    # groove offset so that the pins touch at the scaled radius
-                                    "pulleys.z0_ref_m": cfg.pulleys.pin_half_length_m
-                                    - (cfg.pulleys.pin_half_length_m - cfg.pulleys.z0_ref_m) * s,
-                                    # same load per pin: clamp force with the pins on the arc, torque with radius too
-                                    "drive.primary_pressure_Pa": cfg.drive.primary_pressure_Pa * s,
-                                    "drive.secondary_pressure_Pa": cfg.drive.secondary_pressure_Pa * s,
-                                    "drive.load_torque_Nm": cfg.drive.load_torque_Nm * s * s,
-                                    "drive.primary_speed_rad_per_s": cfg.drive.primary_speed_rad_per_s / s,
-                                    "sheaves.travel_min_m": cfg.sheaves.travel_min_m * s,
-                                    "sheaves.travel_max_m": cfg.sheaves.travel_max_m * s})
-            r = _bench_one(c, rows[0]["integrator"], a.seconds / 2)
-            r["cost_ratio_vs_75"] = r["us_per_step"] / base
-            scaling.append(r)
-    machine = {"python": platform.python_version(), "machine": platform.machine(), "cpu": _cpu_name(),
-               "cores_visible": os.cpu_count(), "numba_threads": 1}
-    if a.json:
-        print(json.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
-        return 0
-    print(f"cvt-sim bench: {cfg.name}, {cfg.chain.n_elements} elements, {cfg.contact.law} contact, "
-          f"{cfg.friction.law} friction, sheaves {cfg.sheaves.mode}; one core of {machine['cpu']}")
-    for r in rows:
-        print(f"  {r['integrator']:<14} dt {r['dt_s']:.4g} s  {r['steps_per_s']:>10.0f} steps/s  "
-              f"{r['us_per_step']:.2f} us/step  real-time factor {r['real_time_factor']:.3f} "
-              f"[{r['real_time_factor_min']:.3f}..{r['real_time_factor_max']:.3f}]  "
-              f"(pins stick {r['pins_stick']}, slip {r['pins_slip']})")
-    if scaling:
-        print(f"  element-count scaling ({rows[0]['integrator']}, centre distance, radii, Rb scaled with N/75):")
-        for r in scaling:
-            print(f"    N = {r['n_elements']:>3}: {r['us_per_step']:.2f} us/step, {r['us_per_step'] / r['n_elements'] * 1e3:.0f} "
-                  f"ns/element/step, cost x{r['cost_ratio_vs_75']:.2f} of N = 75, real-time factor "
-                  f"{r['real_time_factor']:.3f}")
-    return 0
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def cmd_configs(a: argparse.Namespace) -> int:
     for name in shipped_configs():
         cfg = load_config(name)
@@ -282,7 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=0.05, help="simulated time [s] after settling")
     r.add_argument("--ratio", type=float, default=None, help="geometric ratio to wrap at (default: config)")
     r.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a config value (SI)")
-    r.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default=None, help="integrator (default: config)")
+    r.add_argument("--method", choices=INTEGRATOR_NAMES, default=None, help="integrator (default: config)")
     r.add_argument("--dt", type=float, default=None, help="step [s]; refused above the stability limit")
     r.add_argument("--record-dt", type=float, default=None,
                    help=f"record interval [s] (default: every step up to {RECORD_EVERY_STEP_MAX} steps, "
@@ -301,13 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", action="store_true", help="machine-readable results")
     v.set_defaults(func=cmd_validate)
 
-    b = sub.add_parser("bench", help="steps/s and real-time factor of each integrator at its step limit")
-    b.add_argument("--config", default="physical_involute")
-    b.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
-    b.add_argument("--seconds", type=float, default=3.0, help="wall time per measurement")
-    b.add_argument("--no-scaling", action="store_true", help="skip the N = 25/75/150 scaling runs")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_bench)
+    from . import bench
+    bench.add_parser(sub)
 
     c = sub.add_parser("configs", help="list the shipped parameter sets")
     c.set_defaults(func=cmd_configs)

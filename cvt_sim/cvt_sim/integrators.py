@@ -7,10 +7,40 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
-from .kernel.step import METHOD_LINEAR_IMPLICIT, METHOD_RK4, METHOD_SEMI_IMPLICIT
+from .kernel.step import METHOD_LINEAR_IMPLICIT, METHOD_LINEAR_IMPLICIT_STICK, METHOD_RK4, METHOD_SEMI_IMPLICIT
 
 RK4_IMAGINARY_AXIS_BOUND = 2.8284271247461903   # RK4 stability interval on the imaginary axis: 2 sqrt(2)
+RK4_ZETA_DIGITS = 4          # damping ratios rounded for the cache: the bound moves < 1e-4 per 1e-4 of zeta
+RK4_SCAN_STEP = 1e-3         # scan of h omega for the first exit from the stability region, then bisection
+
+
+def _rk4_amplification(z: complex) -> float:
+    return abs(1 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24)
+
+
+@lru_cache(maxsize=4096)
+def rk4_stable_h_omega(zeta: float) -> float:
+    """Largest ``h omega`` with ``|R(h lambda)| <= 1`` for ``lambda = omega (-zeta + i sqrt(1 - zeta^2))``.
+
+    ``R`` is RK4's amplification polynomial; the first exit along the ray is found by a scan
+    and refined by bisection to 1e-12.  On the imaginary axis it is ``2 sqrt 2`` exactly.
+    """
+    if zeta <= 0.0:
+        return RK4_IMAGINARY_AXIS_BOUND
+    d = complex(-zeta, math.sqrt(max(0.0, 1.0 - zeta * zeta)))
+    x = RK4_SCAN_STEP
+    while _rk4_amplification(x * d) <= 1.0:
+        x += RK4_SCAN_STEP
+    lo, hi = x - RK4_SCAN_STEP, x
+    while hi - lo > 1e-12:
+        mid = 0.5 * (lo + hi)
+        if _rk4_amplification(mid * d) <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 @dataclass(frozen=True)
@@ -20,6 +50,7 @@ class Integrator:
     order: int
     stages: int
     implicit_joints: bool = False       # joint forces solved implicitly: they do not limit the step
+    implicit_stick: bool = False        # stick springs of stuck elastoplastic contacts solved implicitly too
 
     def stable_h_omega(self, zeta: float) -> float:
         """Largest ``h * omega`` that is linearly stable for a mode of damping ratio ``zeta``."""
@@ -34,8 +65,9 @@ class RK4(Integrator):
     stages: int = 4
 
     def stable_h_omega(self, zeta: float) -> float:
-        # spec: dt <= 0.9 * 2.83 / omega_max (imaginary-axis bound, conservative for damped modes)
-        return RK4_IMAGINARY_AXIS_BOUND
+        # exact boundary of the RK4 stability region along the mode's ray: 2.83 at zeta = 0 (the
+        # spec's imaginary-axis bound), 2.62 at zeta = 0.5, 2.79 on the real axis
+        return rk4_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
 
 
 @dataclass(frozen=True)
@@ -65,7 +97,21 @@ class LinearImplicitEuler(SemiImplicitEuler):
     implicit_joints: bool = True
 
 
-INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler(), "linear_implicit": LinearImplicitEuler()}
+@dataclass(frozen=True)
+class LinearImplicitStick(LinearImplicitEuler):
+    """``linear_implicit`` with the tangential stick springs of stuck elastoplastic contacts implicit too.
+
+    Each stuck contact adds ``(h c_t + h^2 k_t) J_p^T J_p`` to its element's diagonal block (the
+    same banded solve); its step limit leaves the stick springs out of the Jacobian as well.
+    """
+
+    name: str = "linear_implicit_stick"
+    code: int = METHOD_LINEAR_IMPLICIT_STICK
+    implicit_stick: bool = True
+
+
+INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler(), "linear_implicit": LinearImplicitEuler(),
+               "linear_implicit_stick": LinearImplicitStick()}
 
 
 def get_integrator(name: str) -> Integrator:

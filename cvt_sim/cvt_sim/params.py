@@ -23,7 +23,7 @@ CONTACT_LAWS = ("linear", "hertz", "hertz_series")
 FRICTION_LAWS = ("coulomb", "karnopp", "leine", "elastoplastic")
 SHEAVE_MODES = ("fixed", "pressure")
 DRIVE_MODES = ("torque", "speed")
-INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit")
+INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit", "linear_implicit_stick")
 
 
 # The listing's contact points are rounded to 0.1 um: |B_b - A_b| = 9.3301 mm for the 9.33 mm pitch.
@@ -153,8 +153,11 @@ class InitialParams:
 
     ratio: float                             # geometric ratio R_s / R_p to wrap at
     chain_speed_m_per_s: float               # initial circulation speed
-    settle_time_s: float
-    settle_damping_Ns_per_m: float           # extra absolute damping on the elements while settling
+    settle_time_s: float                     # settle at least this long, then until stationary
+    settle_damping_Ns_per_m: float = 0.0     # optional: extra joint (relative) damping while settling
+    settle_window_s: float = 0.05            # stationarity window (twelve pitch passes at 2.3 m/s)
+    settle_tolerance: float = 0.01           # window means steady to this fraction (span tensions, held force)
+    settle_max_time_s: float = 1.0           # give up (and say so) after this long
 
 
 @dataclass(frozen=True)
@@ -246,11 +249,17 @@ _KEYS: dict[str, dict[str, tuple[str, Any]]] = {
     "initial": {
         "ratio": ("ratio", "1"), "chain_speed": ("chain_speed_m_per_s", "V"),
         "settle_time": ("settle_time_s", "T"), "settle_damping": ("settle_damping_Ns_per_m", "F*T/L"),
+        "settle_window": ("settle_window_s", "T"), "settle_tolerance": ("settle_tolerance", "1"),
+        "settle_max_time": ("settle_max_time_s", "T"),
     },
     "integrator": {
         "method": ("method", INTEGRATORS), "dt": ("dt_s", "T|auto"), "step_safety": ("step_safety", "1"),
     },
 }
+
+# keys that may be left out (the dataclass default applies); the settling keys came later
+_OPTIONAL_KEYS: dict[str, set[str]] = {"initial": {"settle_damping", "settle_window", "settle_tolerance",
+                                                   "settle_max_time"}}
 
 
 def _coerce_override(key: str, typ: Any, value: Any) -> Any:
@@ -330,12 +339,14 @@ def _section(path: str, name: str, raw: Any) -> Any:
     unknown = set(raw) - set(spec)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {', '.join(spec)}")
-    missing = set(spec) - set(raw)
+    missing = set(spec) - set(raw) - _OPTIONAL_KEYS.get(name, set())
     if missing:
         raise ConfigError(f"{where}: missing key(s) {sorted(missing)}")
     kw: dict[str, Any] = {}
     for key, (attr, kind) in spec.items():
         here = f"{where}.{key}"
+        if key not in raw:          # optional key: the dataclass default
+            continue
         val = raw[key]
         if kind is int:
             if isinstance(val, Mapping):
@@ -409,6 +420,9 @@ def validate(cfg: Config, where: str | None = None) -> None:
     _check(0.3 <= i.ratio <= 3.0, f"{w}: initial.ratio", f"ratio {i.ratio} outside [0.3, 3]")
     _check(i.settle_time_s >= 0, f"{w}: initial.settle_time", "must be >= 0")
     _check(i.settle_damping_Ns_per_m >= 0, f"{w}: initial.settle_damping", "must be >= 0")
+    _check(i.settle_window_s > 0, f"{w}: initial.settle_window", "must be > 0")
+    _check(0 < i.settle_tolerance < 1, f"{w}: initial.settle_tolerance", "must lie in (0, 1)")
+    _check(i.settle_max_time_s >= i.settle_time_s, f"{w}: initial.settle_max_time", "must be >= settle_time")
     _check(g.dt_s is None or g.dt_s > 0, f"{w}: integrator.dt", "must be > 0 or 'auto'")
     _check(0 < g.step_safety <= 1, f"{w}: integrator.step_safety", "must lie in (0, 1]")
 

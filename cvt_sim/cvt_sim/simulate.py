@@ -30,6 +30,10 @@ from .params import Config
 from .steplimit import StepLimit, step_limit
 
 SETTLE_DT_FRACTION = 0.8     # settling runs below the limit of the unsettled state: it is still moving
+SETTLE_WINDOWS = 4           # stationarity: the mean of the last two windows equals that of the two before
+SETTLE_SAMPLES_PER_WINDOW = 20   # samples averaged per window (polygonal action averages out)
+SPAN_TENSION_FLOOR_N = 50.0  # tolerance floor of the tension test: an unloaded chain's spans carry ~0 N
+CLAMP_FORCE_FLOOR_N = 100.0  # the same for the held sheave's force
 
 
 class SimulationDiverged(RuntimeError):
@@ -63,6 +67,10 @@ class Outputs:
     ratio_speed: float                  # omega_p / omega_s
     chain_speed_m_per_s: float
     power_W: dict[str, float]
+    # energy_J: the accumulators (E_in, E_out, E_pressure, E_friction incl. E_stick, damping, E_stick:
+    # friction work at stuck contacts), E_kin, E_pot, and E_numerical: the work the step itself took
+    # out (numerical dissipation; since the simulator started or was reset), so that
+    # E_in + E_pressure - E_out - losses - E_numerical = change of E_kin + E_pot for every integrator
     energy_J: dict[str, float]
     efficiency: float                   # cumulative E_out / E_in since t = 0 (nan before any input)
 
@@ -98,6 +106,7 @@ class Simulator:
         if limit is not None:
             limit.check(self.integrator.name, dt)
         self.dt = float(dt)
+        self.settle_report: SettleReport | None = None      # set by from_config when it settled
         n = model.n
         self._el = np.zeros((n, L.NEL))
         self._gl = np.zeros(L.NG)
@@ -109,6 +118,7 @@ class Simulator:
         self._wr = np.zeros((n, 3, 4))
         self._wk = np.zeros((5, 3, 3))
         self._refresh()
+        self._mark_energy()
 
     # ---- construction ----------------------------------------------------------
     @classmethod
@@ -122,18 +132,21 @@ class Simulator:
         """
         model = ChainModel.from_config(cfg)
         method = method or cfg.integrator.method
+        report = None
         if settled is not None:
             state = settled.copy()
             inputs = inputs.copy() if inputs is not None else Inputs.from_config(cfg)
         else:
-            state, balanced = settle_with_inputs(cfg, ratio=ratio, progress=progress)
+            state, balanced, report = settle_with_report(cfg, ratio=ratio, progress=progress)
             inputs = inputs.copy() if inputs is not None else balanced
         limit = step_limit(model, state, inputs)
         req = dt if dt is not None else cfg.integrator.dt_s
         dt_use = limit.dt_limit_s[method] if req is None else req
         limit.check(method, dt_use, where="--dt" if dt is not None else f"{cfg.source_file}: integrator.dt")
         check_stick_band(model, state, dt_use, inputs)
-        return cls(model, state, inputs, method, dt_use, limit)
+        sim = cls(model, state, inputs, method, dt_use, limit)
+        sim.settle_report = report
+        return sim
 
     # ---- stepping --------------------------------------------------------------
     def advance(self, n_steps: int) -> None:
@@ -162,6 +175,17 @@ class Simulator:
         deriv(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode, self.inputs.u,
               False, self._wy[5], self._el, self._gl, self._ws)
 
+    def _balance_work(self) -> float:
+        """Net work into the model from the accumulators: input + pressure - output - every loss."""
+        o = self.model.offsets
+        e = dict(zip(L.ACC_NAMES, self.state.y[o["acc"]:o["acc"] + L.NACC]))
+        return float(e["E_in"] + e["E_pressure"] - e["E_out"] - e["E_friction"] - e["E_damp_joint"]
+                     - e["E_damp_contact"] - e["E_bearing"] - e["E_sheave"])
+
+    def _mark_energy(self) -> None:
+        """Reference for ``E_numerical``: the balance closes from here (construction, reset)."""
+        self._e_ref = self._balance_work() - float(self._gl[L.G_E_KIN] + self._gl[L.G_E_POT])
+
     # ---- outputs ---------------------------------------------------------------
     @property
     def element_table(self) -> np.ndarray:
@@ -187,9 +211,11 @@ class Simulator:
         energy = dict(zip(L.ACC_NAMES, map(float, acc)))
         energy["E_kin"] = float(gl[L.G_E_KIN])
         energy["E_pot"] = float(gl[L.G_E_POT])
+        energy["E_numerical"] = self._balance_work() - (energy["E_kin"] + energy["E_pot"]) - self._e_ref
         power = {"in": gl[L.G_P_IN], "out": gl[L.G_P_OUT], "pressure": gl[L.G_P_PRESSURE],
                  "friction": gl[L.G_P_FRICTION], "damp_joint": gl[L.G_P_DAMP_JOINT],
-                 "damp_contact": gl[L.G_P_DAMP_CONTACT], "bearing": gl[L.G_P_BEARING], "sheave": gl[L.G_P_SHEAVE]}
+                 "damp_contact": gl[L.G_P_DAMP_CONTACT], "bearing": gl[L.G_P_BEARING], "sheave": gl[L.G_P_SHEAVE],
+                 "stick": gl[L.G_P_STICK]}
         power = {k: float(v) for k, v in power.items()}
         e_in = energy["E_in"]
         eff = energy["E_out"] / e_in if e_in > 0 else float("nan")
@@ -226,11 +252,13 @@ class Simulator:
             raise ValueError(f"state has {state.n} elements, the model {self.model.n}")
         self.state = state.copy()
         self._refresh()
+        self._mark_energy()
 
     def reset_accumulators(self) -> None:
         o = self.model.offsets
         self.state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
         self._refresh()
+        self._mark_energy()
 
 
 def check_stick_band(model: ChainModel, state: ChainState, dt: float, inputs: Inputs | None = None) -> None:
@@ -270,49 +298,156 @@ def settle(cfg: Config, *, ratio: float | None = None, progress: Callable[[float
 
 def settle_with_inputs(cfg: Config, *, ratio: float | None = None,
                        progress: Callable[[float], None] | None = None) -> tuple[ChainState, Inputs]:
-    """Wrapped state settled for ``initial.settle_time`` with extra joint damping; ``t`` and energies reset.
+    """Settled state and the inputs it was balanced with (see :func:`settle_with_report`)."""
+    state, inputs, _ = settle_with_report(cfg, ratio=ratio, progress=progress)
+    return state, inputs
 
-    Pressure-driven sheaves: the clamp pressures decide the ratio, and equal pressures
-    hold only about 1:1.  So the first half of the settling holds the primary sheave at
-    its wrapped position while the secondary one clamps under the configured pressure,
-    which sets the chain tension; the mean axial force the pins then put on the held
-    primary sheave over the last third of that phase gives the primary pressure that
-    holds the ratio, ``p_p = F_p / A_p``.  The second half lets both sheaves move under
-    that pressure pair.  The returned inputs carry it.
+
+@dataclass(frozen=True)
+class SettleReport:
+    """How settling ended: per phase its simulated time, whether it became stationary, the last windows."""
+
+    stationary: bool
+    time_s: float
+    phases: tuple[dict, ...]
+    balanced_primary_pressure_Pa: float | None
+    criterion: str
+
+    def as_dict(self) -> dict:
+        return {"stationary": self.stationary, "time_s": self.time_s, "phases": list(self.phases),
+                "balanced_primary_pressure_Pa": self.balanced_primary_pressure_Pa, "criterion": self.criterion}
+
+    def summary(self) -> str:
+        ph = "; ".join(f"{p['phase']} {p['time_s']:.3f} s{'' if p['stationary'] else ' (NOT stationary)'}"
+                       for p in self.phases)
+        pp = (f", primary pressure {self.balanced_primary_pressure_Pa:.4g} Pa"
+              if self.balanced_primary_pressure_Pa is not None else "")
+        return f"settled {self.time_s:.3f} s ({ph}){pp}"
+
+
+def span_tensions(model: ChainModel, state: ChainState, el: np.ndarray) -> tuple[float, float]:
+    """Mean tension [N] of the joints of the upper (y > 0) and lower free spans (no pin in contact).
+
+    The lower span runs into the clockwise-driven primary: under load it is the tight one.
     """
-    model = ChainModel.from_config(cfg, extra_joint_damping=cfg.initial.settle_damping_Ns_per_m)
+    n = model.n
+    inc = el[:, L.E_INC] > 0
+    span = ~inc & ~np.roll(inc, -1)
+    yj = 0.5 * (state.y[n:2 * n] + np.roll(state.y[n:2 * n], -1))
+    t = el[:, L.E_TENSION]
+    up = span & (yj > 0)
+    lo = span & (yj < 0)
+    return (float(t[up].mean()) if up.any() else float("nan"),
+            float(t[lo].mean()) if lo.any() else float("nan"))
+
+
+def _steady(windows: list[np.ndarray], tol: float, floors: np.ndarray) -> bool:
+    """Mean of the last half of the windows equals the mean of the half before, to ``tol`` of its size.
+
+    Comparing block means (not single windows) separates a drift from the window-to-window scatter
+    of the polygonal action (about 1 % rms per 50 ms window in the pinned physical set).
+    """
+    w = np.array(windows)
+    if not np.all(np.isfinite(w)):
+        return False
+    h = w.shape[0] // 2
+    a = w[:h].mean(axis=0)
+    b = w[h:].mean(axis=0)
+    scale = np.maximum(np.abs(b), floors)
+    return bool(np.all(np.abs(b - a) <= tol * scale))
+
+
+def _settle_phase(sim: "Simulator", name: str, t_min: float, t_max: float, held_primary: bool,
+                  progress: Callable[[float], None] | None, t_before: float, t_total: float) -> dict:
+    """Run until the window means of the span tensions (and the held sheave's force) are steady."""
+    ini = sim.model.config.initial
+    n_win = max(SETTLE_SAMPLES_PER_WINDOW, int(round(ini.settle_window_s / sim.dt)))
+    chunk = n_win // SETTLE_SAMPLES_PER_WINDOW
+    floors = np.array([SPAN_TENSION_FLOOR_N, SPAN_TENSION_FLOOR_N, CLAMP_FORCE_FLOOR_N])
+    windows: list[np.ndarray] = []
+    t = 0.0
+    stationary = False
+    while True:
+        acc = np.zeros(3)
+        for _ in range(SETTLE_SAMPLES_PER_WINDOW):
+            sim.advance(chunk)
+            up, lo = span_tensions(sim.model, sim.state, sim.element_table)
+            acc += (up, lo, sim.global_table[L.G_CLAMP_P] if held_primary else 0.0)
+        windows.append(acc / SETTLE_SAMPLES_PER_WINDOW)
+        t += SETTLE_SAMPLES_PER_WINDOW * chunk * sim.dt
+        if progress:
+            progress(min(1.0, (t_before + t) / t_total))
+        if t >= t_min - 1e-12 and len(windows) >= SETTLE_WINDOWS and \
+                _steady(windows[-SETTLE_WINDOWS:], ini.settle_tolerance, floors):
+            stationary = True
+            break
+        if t >= t_max:
+            break
+    last = np.array(windows[-SETTLE_WINDOWS:]).mean(axis=0)
+    out = {"phase": name, "time_s": t, "stationary": stationary, "windows": len(windows),
+           "window_means": [[round(float(v), 1) for v in w] for w in windows],
+           "span_tension_upper_N": float(last[0]), "span_tension_lower_N": float(last[1])}
+    if held_primary:
+        out["held_primary_force_N"] = float(last[2])
+    return out
+
+
+def settle_with_report(cfg: Config, *, ratio: float | None = None,
+                       progress: Callable[[float], None] | None = None
+                       ) -> tuple[ChainState, Inputs, SettleReport]:
+    """Wrap and settle until stationary; ``t`` and energies reset.  Returns state, inputs and a report.
+
+    Criterion: over windows of ``initial.settle_window``, the mean of the upper and lower span
+    tensions (and, while the primary sheave is held, of the axial force the pins put on it) over
+    the last two windows equals the mean over the two windows before to ``initial.settle_tolerance``
+    of its size (tension floor 50 N for unloaded chains), after at least ``initial.settle_time``; a phase that is not
+    stationary after ``initial.settle_max_time`` stops there and the report says so.
+
+    Pressure-driven sheaves: the clamp pressures decide the ratio.  Phase 1 holds the primary
+    sheave at its wrapped position while the secondary one clamps under the configured pressure,
+    which sets the chain tension; at stationarity the mean axial force on the held sheave gives the
+    primary pressure that holds the ratio, ``p_p = F_p / A_p``.  Phase 2 lets both sheaves move
+    under that pressure pair until stationary again.  The returned inputs carry that pressure.
+    Settling steps with semi-implicit Euler at 0.8 of the unsettled state's explicit limit.
+    """
+    ini = cfg.initial
+    model = ChainModel.from_config(cfg, extra_joint_damping=ini.settle_damping_Ns_per_m)
     inputs = Inputs.from_config(cfg)
     state = wrapped_state(model, ratio=ratio)
-    if cfg.initial.settle_time_s > 0:
+    phases: list[dict] = []
+    balanced = None
+    pressure = cfg.sheaves.mode == "pressure"
+    if ini.settle_time_s > 0:
         lim = step_limit(model, state, inputs)
         dt = SETTLE_DT_FRACTION * min(lim.dt_limit_s["semi_implicit"], lim.dt_limit_s["rk4"])
-        n = int(math.ceil(cfg.initial.settle_time_s / dt))
-        phases = [(model, n)]
-        pressure = cfg.sheaves.mode == "pressure"
+        t_total = ini.settle_max_time_s * (2 if pressure else 1)
         if pressure:
-            phases = [(model.fixture(sheave_hold=1), n // 2), (model, n - n // 2)]
-        done = 0
-        for k, (m, steps) in enumerate(phases):
-            sim = Simulator(m, state, inputs, "semi_implicit", dt)
-            chunk = max(1, steps // 30)
-            left = steps
-            f_primary = []
-            while left > 0:
-                sim.advance(min(chunk, left))
-                left -= min(chunk, left)
-                done = min(n, done + chunk)
-                if left < steps // 3:
-                    f_primary.append(sim.global_table[L.G_CLAMP_P])
-                if progress:
-                    progress(done / n)
+            sim = Simulator(model.fixture(sheave_hold=1), state, inputs, "semi_implicit", dt)
+            ph = _settle_phase(sim, "primary sheave held", ini.settle_time_s, ini.settle_max_time_s, True,
+                               progress, 0.0, t_total)
+            phases.append(ph)
+            if ph["held_primary_force_N"] > 0:
+                balanced = ph["held_primary_force_N"] / cfg.sheaves.piston_area_primary_m2
+                inputs.primary_pressure_Pa = balanced
             state = sim.state
-            if pressure and k == 0 and f_primary and np.mean(f_primary) > 0:
-                inputs.primary_pressure_Pa = float(np.mean(f_primary)) / cfg.sheaves.piston_area_primary_m2
+            sim = Simulator(model, state, inputs, "semi_implicit", dt)
+            phases.append(_settle_phase(sim, "both sheaves free", 0.0, ini.settle_max_time_s, False,
+                                        progress, ph["time_s"], t_total))
+        else:
+            sim = Simulator(model, state, inputs, "semi_implicit", dt)
+            phases.append(_settle_phase(sim, "settling", ini.settle_time_s, ini.settle_max_time_s, False,
+                                        progress, 0.0, t_total))
+        state = sim.state
     state.t = 0.0
     state.steps = 0
     o = L.state_offsets(model.n)
     state.y[o["acc"]:o["acc"] + L.NACC] = 0.0
-    return state, inputs
+    report = SettleReport(all(p["stationary"] for p in phases), float(sum(p["time_s"] for p in phases)),
+                          tuple(phases), balanced,
+                          f"window means of span tensions{' and held-sheave force' if pressure else ''} "
+                          f": mean of the last two {ini.settle_window_s:g} s windows within "
+                          f"{ini.settle_tolerance:g} of the two before")
+    return state, inputs, report
 
 
 @dataclass

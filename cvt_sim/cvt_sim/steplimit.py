@@ -79,16 +79,24 @@ def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray
 def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: float | None = None) -> StepLimit:
     """Stability limits of every integrator at ``state``."""
     safety = model.config.integrator.step_safety if safety is None else safety
-    spectra = {False: _spectrum(jacobian(model, state, inputs))}
-    if any(i.implicit_joints for i in INTEGRATORS.values()):
-        # joints taken implicitly: only the explicit forces (contact, friction, sheaves) limit the step
-        spectra[True] = _spectrum(jacobian(model.fixture(K=0.0, C=0.0), state, inputs))
+    spectra = {(False, False): _spectrum(jacobian(model, state, inputs))}
+    for integ in INTEGRATORS.values():
+        key = (integ.implicit_joints, integ.implicit_stick)
+        if key in spectra:
+            continue
+        # forces taken implicitly do not limit the step: leave them out of the Jacobian
+        over = {}
+        if integ.implicit_joints:
+            over.update(K=0.0, C=0.0)
+        if integ.implicit_stick:
+            over.update(KT=0.0, CT=0.0)
+        spectra[key] = _spectrum(jacobian(model.fixture(**over), state, inputs))
     limits = {}
     for name, integ in INTEGRATORS.items():
-        om, zeta = spectra[integ.implicit_joints]
+        om, zeta = spectra[(integ.implicit_joints, integ.implicit_stick)]
         h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
         limits[name] = float(safety * h.min()) if h.size else float("inf")
-    om, zeta = spectra[False]
+    om, zeta = spectra[(False, False)]
     k = int(np.argmax(om)) if om.size else 0
     return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)
 

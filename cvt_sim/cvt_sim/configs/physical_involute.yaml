@@ -60,8 +60,10 @@ drive:
 initial:
   ratio: {value: 1.0, unit: "-", source: "1:1"}
   chain_speed: {value: 2.34, unit: m/s, source: "Table 5"}
-  settle_time: {value: 0.01, unit: s, assumption: "long enough for the sheaves to find their positions"}
-  settle_damping: {value: 2.0, unit: "N*s/m", assumption: "absolute damping while settling only"}
+  settle_time: {value: 0.05, unit: s, assumption: "minimum settling: past the first sheave transient; then until stationary"}
+  settle_window: {value: 0.05, unit: s, assumption: "stationarity window: twelve pitch passes at 2.34 m/s and two periods of the 25 Hz span-tension oscillation of the physical set"}
+  settle_tolerance: {value: 0.01, unit: "-", assumption: "span tensions and held sheave force: mean of the last two windows within 1 % of the two before"}
+  settle_max_time: {value: 1.0, unit: s, assumption: "about ten arc transits; settling reports if it is not stationary by then"}
 integrator:
   method: linear_implicit
   dt: {value: auto, unit: s, source: "stability limit of the explicit forces at the settled state (model-spec §7; joints implicit)"}

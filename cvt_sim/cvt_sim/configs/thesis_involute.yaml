@@ -60,8 +60,10 @@ drive:
 initial:
   ratio: {value: 1.0, unit: "-", source: "chain_init: 1:1 ratio"}
   chain_speed: {value: 2.34, unit: m/s, source: "Table 5 linear chain speed"}
-  settle_time: {value: 0.01, unit: s, source: "listing t_end = 1e-2 s"}
-  settle_damping: {value: 2.0, unit: "N*s/m", assumption: "absolute damping while settling only"}
+  settle_time: {value: 0.01, unit: s, source: "listing t_end = 1e-2 s (minimum; then until stationary)"}
+  settle_window: {value: 0.05, unit: s, assumption: "stationarity window: twelve pitch passes at 2.34 m/s and two periods of the 25 Hz span-tension oscillation of the physical set"}
+  settle_tolerance: {value: 0.01, unit: "-", assumption: "span tensions and held sheave force: mean of the last two windows within 1 % of the two before"}
+  settle_max_time: {value: 1.0, unit: s, assumption: "about ten arc transits; settling reports if it is not stationary by then"}
 integrator:
   method: rk4
   dt: {value: auto, unit: s, source: "stability limit from the settled state (model-spec §7); thesis used 5 us"}

@@ -26,7 +26,7 @@ from .layout import (
     DRIVE_SPEED, E_DELTA, E_ETX, E_ETY, E_FCIRC, E_FN, E_FRAD, E_FTC, E_FTG, E_INC, E_JFX, E_JFY,
     E_LX, E_LY, E_PULLEY, E_RHO, E_SLIP, E_STICK, E_TENSION, E_UC, E_UG, FRICTION_KARNOPP,
     FRICTION_LEINE, G_CLAMP_P, G_CLAMP_S, G_E_KIN, G_E_POT, G_N_CONTACT_P, G_N_CONTACT_S, G_P_BEARING,
-    G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_SHEAVE,
+    G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_SHEAVE, G_P_STICK,
     G_TQ_APPLIED_P, G_TQ_APPLIED_S, G_TQ_CHAIN_P, G_TQ_CHAIN_S, G_V_CHAIN, G_VGRADV, I_CONTACT,
     I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC, I_SHEAVE, I_SHEAVE_HOLD, MODE_FREE, MODE_STICK, MODE_TRANSITION, NEL, P_AP, P_AS,
     P_AX, P_AY, P_BETA, P_BP, P_BX, P_BY, P_C, P_CD, P_CN, P_CS, P_CT, P_CX, P_CY, P_DV, P_I, P_JP,
@@ -255,6 +255,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     nc0 = 0.0
     nc1 = 0.0
     p_fric = 0.0
+    p_stick = 0.0
     p_damp_c = 0.0
     contact_on = ip[I_CONTACT_ON] != 0
     # pass 1: contact geometry, normal forces and the wedge push; for the stick laws the pin
@@ -409,6 +410,8 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
             tq1 -= rho * fc
             clamp1 -= 0.5 * fg * sin_b
         p_fric -= fc * uc + fg * ug
+        if md == MODE_STICK:
+            p_stick -= fc * uc + fg * ug
         dy[oanc + 2 * i] = uc
         dy[oanc + 2 * i + 1] = ug
         el[i, E_FCIRC] = fc
@@ -501,6 +504,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     dy[oacc + 5] = p_damp_c
     dy[oacc + 6] = p_bear
     dy[oacc + 7] = p_sheave
+    dy[oacc + 8] = p_stick
 
     gl[G_TQ_CHAIN_P] = tq0
     gl[G_TQ_CHAIN_S] = tq1
@@ -516,6 +520,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     gl[G_P_DAMP_CONTACT] = p_damp_c
     gl[G_P_BEARING] = p_bear
     gl[G_P_SHEAVE] = p_sheave
+    gl[G_P_STICK] = p_stick
     gl[G_E_KIN] = e_kin
     gl[G_E_POT] = e_pot
     gl[G_N_CONTACT_P] = nc0

@@ -11,7 +11,7 @@ from .util import FASTMATH
 from .layout import CONTACT_HERTZ, CONTACT_HERTZ_SERIES, CONTACT_LINEAR
 
 # Halley's method from the upper bound reaches round-off (< 4e-16 relative) in 3 iterations for
-# delta in [1e-9, 1e-4] m (tests/unit/test_contact.py); fixed count keeps the kernel branch-free.
+# delta in [1e-9, 1e-4] m (tests/unit/test_contact_friction.py); fixed count keeps the kernel branch-free.
 HERTZ_SERIES_HALLEY_ITERATIONS = 3
 
 

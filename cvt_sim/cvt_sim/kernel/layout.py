@@ -53,11 +53,13 @@ DRIVE_TORQUE, DRIVE_SPEED = 0, 1
 (G_TQ_CHAIN_P, G_TQ_CHAIN_S, G_TQ_APPLIED_P, G_TQ_APPLIED_S, G_CLAMP_P, G_CLAMP_S,
  G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_FRICTION, G_P_DAMP_JOINT, G_P_DAMP_CONTACT,
  G_P_BEARING, G_P_SHEAVE, G_E_KIN, G_E_POT, G_N_CONTACT_P, G_N_CONTACT_S,
- G_V_CHAIN, G_VGRADV, NG) = range(21)
+ G_V_CHAIN, G_VGRADV, G_P_STICK, NG) = range(22)
 
 # energy accumulators integrated as part of the state (same order as the powers)
+# (E_friction is all friction work, E_stick the part of it done at stuck contacts: stick-spring
+# storage and tangential damping for elastoplastic, the stick force's work for leine/karnopp)
 ACC_NAMES = ("E_in", "E_out", "E_pressure", "E_friction", "E_damp_joint", "E_damp_contact",
-             "E_bearing", "E_sheave")
+             "E_bearing", "E_sheave", "E_stick")
 NACC = len(ACC_NAMES)
 
 

@@ -18,13 +18,14 @@ from .util import FASTMATH
 
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
-from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC, G_E_KIN,
-                     G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, P_BETA, P_C, P_I, P_K, P_KI,
-                     P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
+                     G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
+                     P_CT, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
 METHOD_LINEAR_IMPLICIT = 2
+METHOD_LINEAR_IMPLICIT_STICK = 3
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
@@ -141,7 +142,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk):
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -214,6 +215,8 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             E[j, 2, 0] += alpha * bwy
             E[j, 2, 1] -= alpha * bwx
             E[j, 2, 2] -= alpha * (bwy * awy + bwx * awx)
+    if stick and ip[I_FRICTION] == FRICTION_ELASTOPLASTIC:
+        _add_stick_springs(p, free, y, mode, el, D, R, dt, n)
     _solve_ring(D, E, Dinv, Lm, R, n, wk)
     for i in range(n):
         if free[i] != 0:
@@ -222,6 +225,40 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
     _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _add_stick_springs(p, free, y, mode, el, D, R, dt, n):
+    """Tangential stick springs of the stuck elastoplastic contacts, linearly implicit (diagonal blocks).
+
+    With ``J_p`` the 2x3 map from the element rates to the slip ``(u_c, u_g)`` and the stick
+    force ``F_t = -k_t z - c_t u``, backward Euler on the spring (``z_{n+1} = z_n + h u_{n+1}``,
+    the pulley and sheave rates explicit) adds ``(h c_t + h^2 k_t) J_p^T J_p`` to the element's
+    block and ``-h^2 k_t J_p^T u_n`` to its right-hand side.  Slipping contacts carry a force of
+    fixed size: no stiffness, nothing to add.
+    """
+    kt = p[P_KT]
+    ct = p[P_CT]
+    cb = math.cos(p[P_BETA])
+    a = dt * ct + dt * dt * kt
+    hk = dt * dt * kt
+    for i in range(n):
+        if free[i] == 0 or el[i, E_INC] == 0.0 or mode[i] != MODE_STICK:
+            continue
+        etx = el[i, E_ETX]
+        ety = el[i, E_ETY]
+        erx = ety
+        ery = -etx
+        lx = el[i, E_LX]
+        ly = el[i, E_LY]
+        j0 = (etx, ety, -ly * etx + lx * ety)
+        j1 = (cb * erx, cb * ery, cb * (-ly * erx + lx * ery))
+        uc = el[i, E_UC]
+        ug = el[i, E_UG]
+        for r in range(3):
+            R[i, r, 0] -= hk * (j0[r] * uc + j1[r] * ug)
+            for c in range(3):
+                D[i, r, c] += a * (j0[r] * j0[c] + j1[r] * j1[c])
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -351,7 +388,9 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
         elif method == METHOD_LINEAR_IMPLICIT:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False)
+        elif method == METHOD_LINEAR_IMPLICIT_STICK:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
