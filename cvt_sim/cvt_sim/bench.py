@@ -35,8 +35,8 @@ TORQUE_AVG_WINDOW_S = 0.05   # secondary chain torque of the speed bench: mean o
 # ---- accuracy bench ----------------------------------------------------------------------------------
 ACCURACY_BURN_IN_S = 0.2     # each integrator's own steady state differs from the settled (semi-implicit)
                              # one by a few %; the tensions relax within ~0.15 s (settling reports)
-ACCURACY_WINDOW_S = 0.6      # creep over 0.6 s at 0.015 /s is 0.009 in ratio, 30x the fitted slope's error;
-                             # 150 pitch passes for the order amplitudes; longer windows moved no figure > 1 %
+ACCURACY_WINDOW_S = 0.6      # 150 pitch passes for the order amplitudes; the fitted creep slope of two RK4
+                             # runs (dt and dt/2) differed by 2e-5 /s, 5 % of the converged 4e-4 /s
 ACCURACY_RECORD_DT_S = 1e-4  # 10 kHz: span-force orders up to 20 at 2.3 m/s
 REFERENCE_FRACTION = 0.5     # reference: RK4 at half its limit
 POLYGONAL_ORDERS = (1, 2, 3)
@@ -71,9 +71,12 @@ def _cpu_name() -> str:
 
 
 # ---- speed -------------------------------------------------------------------------------------------
-def bench_one(cfg, method: str, seconds: float) -> dict:
-    from .simulate import Simulator
-    sim = Simulator.from_config(cfg, method=method)
+def bench_one(cfg, method: str, seconds: float, settled=None) -> dict:
+    """Speed of one integrator at its limit; ``settled = (state, inputs, report)`` reuses one settling."""
+    from .simulate import Simulator, settle_with_report
+    state, inputs, report = settled if settled is not None else settle_with_report(cfg)
+    sim = Simulator.from_config(cfg, method=method, settled=state, inputs=inputs)
+    sim.settle_report = report
     start = sim.state.copy()
     n_cap = max(1, int(BENCH_MAX_SIM_S / sim.dt))
     sim.advance(200)                       # warm caches; compiled code is loaded already
@@ -139,7 +142,7 @@ def _scaled(cfg, n: int):
                                "sheaves.travel_max_m": cfg.sheaves.travel_max_m * s})
 
 
-SPEED_ORDER = ("linear_implicit", "semi_implicit", "rk4", "linear_implicit_stick")
+SPEED_ORDER = ("linear_implicit", "semi_implicit", "rk4", "linear_implicit_stick", "linear_implicit_synced")
 
 
 def _methods(a, cfg) -> list[str]:
@@ -151,7 +154,9 @@ def _methods(a, cfg) -> list[str]:
 
 def cmd_speed(a, cfg) -> int:
     methods = _methods(a, cfg)
-    rows = [bench_one(cfg, m, a.seconds) for m in methods]
+    from .simulate import settle_with_report
+    settled = settle_with_report(cfg)           # one settled state for every integrator
+    rows = [bench_one(cfg, m, a.seconds, settled) for m in methods]
     scaling = []
     if not a.no_scaling:
         base = rows[0]["us_per_step"]

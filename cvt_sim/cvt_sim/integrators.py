@@ -9,7 +9,8 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
-from .kernel.step import METHOD_LINEAR_IMPLICIT, METHOD_LINEAR_IMPLICIT_STICK, METHOD_RK4, METHOD_SEMI_IMPLICIT
+from .kernel.step import (METHOD_LINEAR_IMPLICIT, METHOD_LINEAR_IMPLICIT_STICK, METHOD_LINEAR_IMPLICIT_SYNCED, METHOD_RK4,
+                          METHOD_SEMI_IMPLICIT)
 
 RK4_IMAGINARY_AXIS_BOUND = 2.8284271247461903   # RK4 stability interval on the imaginary axis: 2 sqrt(2)
 RK4_ZETA_DIGITS = 4          # damping ratios rounded for the cache: the bound moves < 1e-4 per 1e-4 of zeta
@@ -110,8 +111,19 @@ class LinearImplicitStick(LinearImplicitEuler):
     implicit_stick: bool = True
 
 
+@dataclass(frozen=True)
+class LinearImplicitSynced(LinearImplicitEuler):
+    """``linear_implicit`` with the rate-dependent forces evaluated at rates synchronised with the
+    coordinates (``v_n + (v_n - v_{n-1})/2``): removes the half-step lag of kick-drift stepping
+    from friction, damping and the stick/slip decisions.  Same cost per step, same step limit.
+    """
+
+    name: str = "linear_implicit_synced"
+    code: int = METHOD_LINEAR_IMPLICIT_SYNCED
+
+
 INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler(), "linear_implicit": LinearImplicitEuler(),
-               "linear_implicit_stick": LinearImplicitStick()}
+               "linear_implicit_stick": LinearImplicitStick(), "linear_implicit_synced": LinearImplicitSynced()}
 
 
 def get_integrator(name: str) -> Integrator:

@@ -251,6 +251,7 @@ class Simulator:
         if state.n != self.model.n:
             raise ValueError(f"state has {state.n} elements, the model {self.model.n}")
         self.state = state.copy()
+        self._wy[:] = 0.0           # drop any step history kept by an integrator (linear_implicit_synced)
         self._refresh()
         self._mark_energy()
 

@@ -29,7 +29,11 @@ def test_run_writes_npz_with_units(tmp_path, capsys):
         meta = json.loads(str(z["meta"]))
         assert meta["units"]["tension_N"] == "N"
         assert z["series/poses"].shape[1:] == (75, 3)
-        assert z["t"].shape[0] == z["series/tension_N"].shape[0] == 21
+        # records: every round(1e-4 / dt) steps over round(0.002 / dt) steps, plus the start (the count
+        # follows the computed step: the exact RK4 bound per damping ratio changed it from 21 to 20)
+        dt = summary["dt_s"]
+        every = max(1, round(1e-4 / dt))
+        assert z["t"].shape[0] == z["series/tension_N"].shape[0] == round(0.002 / dt) // every + 1
         assert meta["step_limit"]["dt_limit_s"]["rk4"] > 0
 
 

@@ -26,6 +26,7 @@ METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
 METHOD_LINEAR_IMPLICIT = 2
 METHOD_LINEAR_IMPLICIT_STICK = 3
+METHOD_LINEAR_IMPLICIT_SYNCED = 4
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
@@ -142,7 +143,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick):
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -159,7 +160,10 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     """
     n = free.shape[0]
     k1 = wy[0]
-    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    if synced:
+        _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n)
+    else:
+        deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
     m = p[P_M]
     inertia = p[P_I]
     kj = p[P_K]
@@ -225,6 +229,38 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
     _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n):
+    """Forces of the step at velocities synchronised with the positions (``linear_implicit_synced``).
+
+    In kick-drift stepping the rates of ``y`` lag the coordinates by half a step (``q_{n+1} =
+    q_n + h v_{n+1}``: ``v_{n+1}`` is the mid-step rate), so every rate-dependent force -- slip
+    and stick-band decisions, friction and contact damping, the stick springs' damping, the
+    joint damping -- is half a step late: a first-order error.  Here they are evaluated at
+    ``v_n + (v_n - v_{n-1}) / 2`` (the rates of the previous step start are kept in ``wy[1]``;
+    ``wy[2, 0] = 1`` marks them valid, the simulator clears it on reset), second-order accurate.
+    """
+    k1 = wy[0]
+    prev = wy[1]
+    yt = wy[4]
+    b = 6 * n
+    ny = y.shape[0]
+    for a in range(ny):
+        yt[a] = y[a]
+    if wy[2, 0] == 1.0:
+        for a in range(3 * n, 6 * n):
+            yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+        for a in range(b + 2, b + 4):
+            yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+        if ip[I_SHEAVE] == SHEAVE_PRESSURE:
+            for a in range(b + 6, b + 8):
+                yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+    for a in range(ny):
+        prev[a] = y[a]
+    wy[2, 0] = 1.0
+    deriv(p, ip, free, ext, yt, mode, u, True, k1, el, gl, ws)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -388,9 +424,11 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
         elif method == METHOD_LINEAR_IMPLICIT:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, False)
         elif method == METHOD_LINEAR_IMPLICIT_STICK:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True, False)
+        elif method == METHOD_LINEAR_IMPLICIT_SYNCED:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
