@@ -8,6 +8,7 @@ import pytest
 
 from cvt_sim.cli import main
 from cvt_sim.integrators import RK4_IMAGINARY_AXIS_BOUND, rk4_stable_h_omega
+from cvt_sim.model import ChainModel, Inputs
 from cvt_sim.simulate import Simulator
 
 RK4_BOUND_ABS_TOL = 1e-3     # the quoted boundary values are given to three digits
@@ -15,6 +16,7 @@ RK4_BOUND_ABS_TOL = 1e-3     # the quoted boundary values are given to three dig
 # 1e-3 of the input work that semi-implicit Euler's modified-energy oscillation reaches
 RK4_NUMERICAL_REL_TOL = 1e-4
 BALANCE_STEPS = 2000
+CHUNK_TEST_DT_S = 2.5e-5     # below both limits (2.76e-5 / 3.95e-5 s); no step-limit computation needed
 
 
 def _rk4_amp(z: complex) -> float:
@@ -74,9 +76,10 @@ def test_bench_accuracy_json_reports_every_figure(capsys):
 def test_new_integrators_are_bit_identical_however_chunked(settled_physical, method):
     """linear_implicit_synced keeps the previous rates in the workspace: chunking and reset must not matter."""
     cfg, st = settled_physical
-    a = Simulator.from_config(cfg, settled=st, method=method)
+    model = ChainModel.from_config(cfg)
+    a = Simulator(model, st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
     a.advance(300)
-    b = Simulator.from_config(cfg, settled=st, method=method)
+    b = Simulator(model, st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
     for c in (1, 99, 200):
         b.advance(c)
     assert a.state.y.tobytes() == b.state.y.tobytes()
