@@ -29,7 +29,11 @@ def test_run_writes_npz_with_units(tmp_path, capsys):
         meta = json.loads(str(z["meta"]))
         assert meta["units"]["tension_N"] == "N"
         assert z["series/poses"].shape[1:] == (75, 3)
-        assert z["t"].shape[0] == z["series/tension_N"].shape[0] == 21
+        # records: every round(1e-4 / dt) steps over round(0.002 / dt) steps, plus the start (the count
+        # follows the computed step: the exact RK4 bound per damping ratio changed it from 21 to 20)
+        dt = summary["dt_s"]
+        every = max(1, round(1e-4 / dt))
+        assert z["t"].shape[0] == z["series/tension_N"].shape[0] == round(0.002 / dt) // every + 1
         assert meta["step_limit"]["dt_limit_s"]["rk4"] > 0
 
 
@@ -63,7 +67,8 @@ def test_bench_json_structure(capsys):
     assert main(["bench", "--seconds", "0.2", "--no-scaling", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     names = [r["integrator"] for r in doc["integrators"]]
-    assert names == ["linear_implicit", "semi_implicit", "rk4"]
+    assert names[:3] == ["linear_implicit", "semi_implicit", "rk4"]     # the default first, then the others
+    assert "linear_implicit_stick" in names
     for r in doc["integrators"]:
         assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0
         assert r["pins_in_contact"] > 20

@@ -18,13 +18,15 @@ from .util import FASTMATH
 
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
-from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, FRICTION_ELASTOPLASTIC, G_E_KIN,
-                     G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, P_BETA, P_C, P_I, P_K, P_KI,
-                     P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
+                     G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
+                     P_CT, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
 METHOD_LINEAR_IMPLICIT = 2
+METHOD_LINEAR_IMPLICIT_STICK = 3
+METHOD_LINEAR_IMPLICIT_SYNCED = 4
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
@@ -141,7 +143,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk):
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -158,7 +160,10 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     """
     n = free.shape[0]
     k1 = wy[0]
-    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    if synced:
+        _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n)
+    else:
+        deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
     m = p[P_M]
     inertia = p[P_I]
     kj = p[P_K]
@@ -214,6 +219,8 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             E[j, 2, 0] += alpha * bwy
             E[j, 2, 1] -= alpha * bwx
             E[j, 2, 2] -= alpha * (bwy * awy + bwx * awx)
+    if stick and ip[I_FRICTION] == FRICTION_ELASTOPLASTIC:
+        _add_stick_springs(p, free, y, mode, el, D, R, dt, n)
     _solve_ring(D, E, Dinv, Lm, R, n, wk)
     for i in range(n):
         if free[i] != 0:
@@ -222,6 +229,72 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
     _drift(p, ip, free, y, k1, u, dt, el, n)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n):
+    """Forces of the step at velocities synchronised with the positions (``linear_implicit_synced``).
+
+    In kick-drift stepping the rates of ``y`` lag the coordinates by half a step (``q_{n+1} =
+    q_n + h v_{n+1}``: ``v_{n+1}`` is the mid-step rate), so every rate-dependent force -- slip
+    and stick-band decisions, friction and contact damping, the stick springs' damping, the
+    joint damping -- is half a step late: a first-order error.  Here they are evaluated at
+    ``v_n + (v_n - v_{n-1}) / 2`` (the rates of the previous step start are kept in ``wy[1]``;
+    ``wy[2, 0] = 1`` marks them valid, the simulator clears it on reset), second-order accurate.
+    """
+    k1 = wy[0]
+    prev = wy[1]
+    yt = wy[4]
+    b = 6 * n
+    ny = y.shape[0]
+    for a in range(ny):
+        yt[a] = y[a]
+    if wy[2, 0] == 1.0:
+        for a in range(3 * n, 6 * n):
+            yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+        for a in range(b + 2, b + 4):
+            yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+        if ip[I_SHEAVE] == SHEAVE_PRESSURE:
+            for a in range(b + 6, b + 8):
+                yt[a] = y[a] + 0.5 * (y[a] - prev[a])
+    for a in range(ny):
+        prev[a] = y[a]
+    wy[2, 0] = 1.0
+    deriv(p, ip, free, ext, yt, mode, u, True, k1, el, gl, ws)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _add_stick_springs(p, free, y, mode, el, D, R, dt, n):
+    """Tangential stick springs of the stuck elastoplastic contacts, linearly implicit (diagonal blocks).
+
+    With ``J_p`` the 2x3 map from the element rates to the slip ``(u_c, u_g)`` and the stick
+    force ``F_t = -k_t z - c_t u``, backward Euler on the spring (``z_{n+1} = z_n + h u_{n+1}``,
+    the pulley and sheave rates explicit) adds ``(h c_t + h^2 k_t) J_p^T J_p`` to the element's
+    block and ``-h^2 k_t J_p^T u_n`` to its right-hand side.  Slipping contacts carry a force of
+    fixed size: no stiffness, nothing to add.
+    """
+    kt = p[P_KT]
+    ct = p[P_CT]
+    cb = math.cos(p[P_BETA])
+    a = dt * ct + dt * dt * kt
+    hk = dt * dt * kt
+    for i in range(n):
+        if free[i] == 0 or el[i, E_INC] == 0.0 or mode[i] != MODE_STICK:
+            continue
+        etx = el[i, E_ETX]
+        ety = el[i, E_ETY]
+        erx = ety
+        ery = -etx
+        lx = el[i, E_LX]
+        ly = el[i, E_LY]
+        j0 = (etx, ety, -ly * etx + lx * ety)
+        j1 = (cb * erx, cb * ery, cb * (-ly * erx + lx * ery))
+        uc = el[i, E_UC]
+        ug = el[i, E_UG]
+        for r in range(3):
+            R[i, r, 0] -= hk * (j0[r] * uc + j1[r] * ug)
+            for c in range(3):
+                D[i, r, c] += a * (j0[r] * j0[c] + j1[r] * j1[c])
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -351,7 +424,11 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
         elif method == METHOD_LINEAR_IMPLICIT:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, False)
+        elif method == METHOD_LINEAR_IMPLICIT_STICK:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True, False)
+        elif method == METHOD_LINEAR_IMPLICIT_SYNCED:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
