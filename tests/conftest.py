@@ -23,3 +23,26 @@ def settled_physical():
 @pytest.fixture(scope="session")
 def settled_thesis():
     return _settled("thesis_involute")
+
+
+def _rk4_stability_bound(zeta: float) -> float:
+    """Largest ``h omega`` on RK4's stability boundary along the ray of a mode with damping ratio zeta.
+
+    Written from RK4's amplification polynomial ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` with a
+    root finder, independently of the kernel's scan-and-bisect (``cvt_sim.integrators``).
+    """
+    import math
+
+    from scipy.optimize import brentq
+    d = complex(-zeta, math.sqrt(max(0.0, 1.0 - zeta * zeta)))
+
+    def excess(x: float) -> float:
+        z = x * d
+        return abs(1 + z + z * z / 2 + z ** 3 / 6 + z ** 4 / 24) - 1.0
+    return brentq(excess, 2.0, 3.5, xtol=1e-14)
+
+
+@pytest.fixture(scope="session")
+def rk4_bound():
+    """``h omega`` at RK4's stability boundary for a damping ratio (2 sqrt 2 at zeta = 0)."""
+    return _rk4_stability_bound

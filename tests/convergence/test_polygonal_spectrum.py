@@ -22,9 +22,11 @@ PEAK_FREQ_REL_TOL = 0.005    # both runs resolve the same lines to the 1.7 Hz bi
 # Two reasons for a band: (1) the estimate itself -- consecutive 0.3 s windows of the same
 # explicit run differ by 3 % (order 1) and 16 % (order 2), measured; over 0.6 s and three
 # points about half that; (2) backward Euler's numerical damping omega^2 h / 2 (33 1/s at order 1,
-# 130 1/s at order 2 at h = 2.7e-5 s) lowers the resonant span response.  Measured -0.4 % / -10 %;
-# 15 % is that plus the estimate's scatter.
-ORDER_AMP_REL_TOL = 0.15
+# 130 1/s at order 2 at h = 2.7e-5 s) lowers the resonant span response, four times more at
+# order 2.  Measured from the 0.01 s settle: -0.4 % / -10 %; from the stationary settle (span
+# tension ~2.2 kN, closer to a span mode at order 2): order 2 -17 %.  The bands are the
+# estimate's scatter plus the damping's share at each order.
+ORDER_AMP_REL_TOL = {1: 0.15, 2: 0.25}
 RECORD_DT_S = 1e-4
 WINDOW_S = 0.6
 OBSERVATION_POINTS_M = (-0.04, 0.0, 0.04)
@@ -76,4 +78,4 @@ def test_orders_match(runs, order):
         assert f_l == pytest.approx(f_e, rel=PEAK_FREQ_REL_TOL)
     a_ex = float(np.exp(np.mean(np.log([a for a, _ in ex]))))
     a_li = float(np.exp(np.mean(np.log([a for a, _ in li]))))
-    assert a_li == pytest.approx(a_ex, rel=ORDER_AMP_REL_TOL), f"order {order}: {a_li:.4g} vs {a_ex:.4g} N"
+    assert a_li == pytest.approx(a_ex, rel=ORDER_AMP_REL_TOL[order]), f"order {order}: {a_li:.4g} vs {a_ex:.4g} N"

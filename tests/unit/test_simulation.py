@@ -119,12 +119,13 @@ SPEC_OMEGA_MAX_RAD_PER_S = 6.1e5
 SPEC_OMEGA_MAX_REL_TOL = 0.05
 
 
-def test_step_limit_matches_spec(settled_physical):
+def test_step_limit_matches_spec(settled_physical, rk4_bound):
     cfg, st = settled_physical
     lim = step_limit(ChainModel.from_config(cfg), st, Inputs.from_config(cfg))
     om, safety = lim.omega_max_rad_per_s, cfg.integrator.step_safety
     assert om == pytest.approx(SPEC_OMEGA_MAX_RAD_PER_S, rel=SPEC_OMEGA_MAX_REL_TOL)
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * 2.8284271247461903 / om, rel=1e-12)
+    # exact RK4 boundary at the stiffest mode's damping ratio; 1e-4: the kernel rounds zeta to 4 digits
+    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * rk4_bound(lim.zeta_at_max) / om, rel=1e-4)
     z = lim.zeta_at_max
     assert lim.dt_limit_s["semi_implicit"] <= safety * 2 * (math.sqrt(1 + z * z) - z) / om * (1 + 1e-12)
     with pytest.raises(StepTooLargeError, match="exceeds the semi_implicit stability limit"):

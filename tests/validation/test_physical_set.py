@@ -30,7 +30,6 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
-from cvt_sim.integrators import RK4_IMAGINARY_AXIS_BOUND
 from cvt_sim.kernel import layout as L
 from cvt_sim.model import ChainModel, Inputs
 from cvt_sim.simulate import Simulator
@@ -51,7 +50,7 @@ TERM_MIN_SHARE = 1e-7
 # omega_max against the joints alone: measured 6.256e5 vs 6.243e5 rad/s (0.2 %: contact and
 # tension stiffen the top mode slightly); 1 % leaves a factor 5.
 OMEGA_MAX_REL_TOL = 0.01
-STEP_LIMIT_REL_TOL = 1e-12        # dt = safety x 2 sqrt(2) / omega_max is arithmetic on omega_max
+STEP_LIMIT_REL_TOL = 1e-4         # the kernel rounds zeta to 4 digits for its bound cache (bound moves < 1e-4)
 # Sheave impulse balance, residual relative to p A x T: Simpson's rule on every RK4 step's
 # forces; measured 1.2e-6 (primary) and 1.6e-7 (secondary).  1e-4 is far below the generatrix
 # friction's share of the axial force (4-6 %, asserted >= SHEAVE_FRICTION_SHARE_MIN).
@@ -190,7 +189,7 @@ def joint_stiffness_matrix(poses: np.ndarray, cfg) -> np.ndarray:
     return kmat
 
 
-def test_stiffest_mode_is_the_joint_stiffness_and_the_step_limit_follows(settled_physical):
+def test_stiffest_mode_is_the_joint_stiffness_and_the_step_limit_follows(settled_physical, rk4_bound):
     cfg, st = settled_physical
     model = ChainModel.from_config(cfg)
     inputs = Inputs.from_config(cfg)
@@ -203,7 +202,8 @@ def test_stiffest_mode_is_the_joint_stiffness_and_the_step_limit_follows(settled
     assert lim.omega_max_rad_per_s == pytest.approx(om_joints, rel=OMEGA_MAX_REL_TOL), (
         f"kernel omega_max {lim.omega_max_rad_per_s:.5g} rad/s, joint stiffness alone {om_joints:.5g} rad/s")
     safety = cfg.integrator.step_safety
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / lim.omega_max_rad_per_s,
-                                                  rel=STEP_LIMIT_REL_TOL)
+    # the stiffest, lightly damped joint mode binds RK4: dt = safety x (RK4 boundary at its zeta) / omega_max
+    assert lim.dt_limit_s["rk4"] == pytest.approx(
+        safety * rk4_bound(lim.zeta_at_max) / lim.omega_max_rad_per_s, rel=STEP_LIMIT_REL_TOL)
     # the semi-implicit bound is at most the undamped one at omega_max
     assert lim.dt_limit_s["semi_implicit"] <= safety * 2.0 / lim.omega_max_rad_per_s * (1 + STEP_LIMIT_REL_TOL)
