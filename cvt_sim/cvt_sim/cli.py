@@ -32,6 +32,24 @@ EXIT_USAGE = 2
 PROGRESS_MIN_STEPS = 20000        # show a progress bar for runs longer than this
 RECORD_EVERY_STEP_MAX = 20000     # longer runs record at DEFAULT_RECORD_DT_S unless --record-dt is given
 DEFAULT_RECORD_DT_S = 1e-4        # 10 kHz: polygonal orders up to ~20 at 2.3 m/s, ~7 kB a record
+RRD_DEFAULT_RECORD_DT_S = 1e-3    # --rrd alone: 1 kHz scalars (the ROS node's status rate), recording < 20 % of wall
+RRD_DEFAULT_ELEMENT_DT_S = 5e-3   # and 200 Hz element frames (the node's chain/* rate)
+
+
+def _writable(path: str, suffix: str, what: str) -> Path:
+    p = Path(path)
+    if p.suffix != suffix:
+        raise ValueError(f"{what} {p}: expected a {suffix} file")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        existed = p.exists()
+        with open(p, "ab"):
+            pass
+        if not existed:
+            p.unlink()
+    except OSError as exc:
+        raise ValueError(f"{what} {p}: cannot write there ({exc.strerror or exc})") from None
+    return p
 
 
 def _err(msg: str) -> int:
@@ -58,10 +76,18 @@ def _progress(total_label: str, enabled: bool):
 # ---- run -----------------------------------------------------------------------
 def cmd_run(a: argparse.Namespace) -> int:
     from .model import ChainState
-    from .simulate import Simulator, simulate
+    from .simulate import Simulator
+    from .telemetry.offline import NPZ_MAX_BYTES, NpzSink, StopFlag, npz_bytes_estimate, record, run_units
+    from .telemetry.recording import check_writable
     cfg = load_config(a.config, parse_set_args(a.set))
     if a.duration <= 0 or not math.isfinite(a.duration):
         return _err(f"--duration must be positive, got {a.duration}")
+    if a.out is None and a.rrd is None:
+        return _err("give --out FILE.npz (in memory, short runs) and/or --rrd FILE.rrd (streamed)")
+    if a.element_dt is not None and not (a.element_dt > 0 and math.isfinite(a.element_dt)):
+        return _err(f"--element-dt must be positive, got {a.element_dt}")
+    out = _writable(a.out, ".npz", "--out") if a.out else None
+    rrd = check_writable(a.rrd, "--rrd") if a.rrd else None
     settled = inputs = None
     if a.load_state:
         from .model import ChainModel
@@ -74,23 +100,51 @@ def cmd_run(a: argparse.Namespace) -> int:
         sim.state.save(a.save_state, sim.model, sim.inputs)
     n_steps = int(round(a.duration / sim.dt))
     record_dt = a.record_dt
+    if record_dt is None and a.out is None:
+        record_dt = RRD_DEFAULT_RECORD_DT_S
     if record_dt is None and n_steps > RECORD_EVERY_STEP_MAX:
         record_dt = DEFAULT_RECORD_DT_S
     every = max(1, int(round(record_dt / sim.dt))) if record_dt else 1
+    element_dt = a.element_dt or (RRD_DEFAULT_ELEMENT_DT_S if out is None else None)
+    element_every = max(1, int(round(element_dt / (every * sim.dt)))) if element_dt else 1
+    if out is not None:
+        need = npz_bytes_estimate(n_steps // every + 1, sim.model.n, not a.no_elements)
+        if need > NPZ_MAX_BYTES:
+            return _err(f"--out {out}: an .npz run keeps every record in memory, about {need / 1e9:.1f} GB for "
+                        f"{n_steps // every + 1} records; record to --rrd FILE.rrd (streamed to disk as the run "
+                        "goes), or thin the records with --record-dt or --no-elements")
+    base_meta = dict(config=cfg.name, config_file=cfg.source_file, integrator=sim.integrator.name, dt_s=sim.dt,
+                     ratio_requested=a.ratio if a.ratio else cfg.initial.ratio, setup_s=t_setup,
+                     overrides=parse_set_args(a.set), record_every=every, units=run_units(),
+                     step_limit=sim.limit.as_dict() if sim.limit else None, n_elements=sim.model.n)
+    sinks = []
+    if out is not None:
+        sinks.append(NpzSink(out, sim, elements=not a.no_elements))
+    if rrd is not None:
+        from .telemetry.recording import Recording
+        from .telemetry.writer import RrdSink
+        sinks.append(RrdSink(Recording(save=rrd), sim, element_every=element_every, elements=not a.no_elements,
+                             meta=base_meta))
     cb, close = _progress("simulating", n_steps >= PROGRESS_MIN_STEPS and not a.quiet)
     t0 = time.perf_counter()
+    info = {"interrupted": False}
     try:
-        res = simulate(sim, a.duration, record_every=every, progress=cb, elements=not a.no_elements)
+        with StopFlag() as stop:
+            info = record(sim, a.duration, sinks, record_every=every, progress=cb, stop=stop,
+                          elements=not a.no_elements)
     finally:
         close()
-    wall = time.perf_counter() - t0
-    res.meta.update(config_file=cfg.source_file, ratio_requested=a.ratio if a.ratio else cfg.initial.ratio,
-                    wall_s=wall, setup_s=t_setup, overrides=parse_set_args(a.set))
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    res.save_npz(out)
-    if res.meta.get("interrupted"):
-        print(f"cvt-sim: interrupted at t = {sim.state.t:.6g} s; wrote the {len(res.t)} records so far to {out}",
+        t_close = time.perf_counter()
+        end = dict(base_meta, wall_s=t_close - t0, interrupted=bool(info.get("interrupted")), t_end_s=sim.state.t,
+                   steps=sim.state.steps)
+        for s in sinks:               # also after an exception: what was recorded stays readable
+            s.close(end)
+        wall = time.perf_counter() - t0
+        record_s = info.get("record_s", 0.0) + time.perf_counter() - t_close
+    n_rec = sinks[0].n_records
+    written = " and ".join(str(p) for p in (out, rrd) if p is not None)
+    if info["interrupted"]:
+        print(f"cvt-sim: interrupted at t = {sim.state.t:.6g} s; wrote the {n_rec} records so far to {written}",
               file=sys.stderr)
         return 130
     o = sim.outputs()
@@ -107,7 +161,10 @@ def cmd_run(a: argparse.Namespace) -> int:
         "tension_N_min_max": [float(o.tension_N.min()), float(o.tension_N.max())],
         "pins_in_contact": int((o.pulley > 0).sum()),
         "pins_stick_slip": [int((o.stick == 2).sum()), int((o.stick == 1).sum())],
-        "energy_J": o.energy_J, "efficiency": o.efficiency, "out": str(out),
+        "energy_J": o.energy_J, "efficiency": o.efficiency, "out": str(out) if out else None,
+        "rrd": str(rrd) if rrd else None, "records": n_rec, "record_s": record_s,
+        "record_fraction_of_wall": record_s / wall if wall > 0 else float("nan"),
+        "peak_rss_MB": _peak_rss_mb(),
     }
     if a.json:
         print(json.dumps(summary, indent=2))
@@ -117,7 +174,9 @@ def cmd_run(a: argparse.Namespace) -> int:
               f"omega_max = {lim.get('omega_max_rad_per_s', float('nan')):.4g} rad/s)")
         print(f"  simulated {sim.state.t:.4f} s in {sim.state.steps} steps, wall {wall:.2f} s "
               f"(setup {t_setup:.2f} s), real-time factor {summary['real_time_factor']:.3f} including "
-              f"{len(res.t)} records (cvt-sim bench measures stepping alone)")
+              f"{n_rec} records (cvt-sim bench measures stepping alone)")
+        print(f"  recording took {record_s:.2f} s ({100 * summary['record_fraction_of_wall']:.1f} % of the wall "
+              f"time); peak resident memory {summary['peak_rss_MB']:.0f} MB")
         print(f"  chain speed {o.chain_speed_m_per_s:.4f} m/s, speed ratio {o.ratio_speed:.4f}, "
               f"geometric ratio {o.ratio_geometric:.4f}")
         print(f"  pulley speeds {o.pulley_speed_rad_per_s.round(3).tolist()} rad/s, chain torques "
@@ -128,7 +187,9 @@ def cmd_run(a: argparse.Namespace) -> int:
         print(f"  energy: in {e['E_in']:.4g} J, out {e['E_out']:.4g} J, friction {e['E_friction']:.4g} J, "
               f"damping {e['E_damp_joint'] + e['E_damp_contact'] + e['E_bearing'] + e['E_sheave']:.4g} J, "
               f"efficiency {o.efficiency:.4f}")
-        print(f"  wrote {out} ({len(res.t)} records)")
+        print(f"  wrote {written} ({n_rec} records)")
+        if rrd is not None:
+            print(f"  open the recording with: rerun {rrd}")
     return 0
 
 
@@ -253,6 +314,13 @@ def cmd_bench(a: argparse.Namespace) -> int:
     return 0
 
 
+def _peak_rss_mb() -> float:
+    """Peak resident set size of this process [MB] (Linux reports kB, macOS bytes)."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return r / 1e6 if sys.platform == "darwin" else r / 1e3
+
+
 def _cpu_name() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -290,7 +358,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-elements", action="store_true", help="record global series only")
     r.add_argument("--save-state", help="save the settled initial state (.npz)")
     r.add_argument("--load-state", help="start from a saved settled state instead of settling")
-    r.add_argument("--out", required=True, help="output .npz")
+    r.add_argument("--out", help="output .npz (every record in memory until the end: short runs)")
+    r.add_argument("--rrd", help="Rerun recording .rrd, streamed to disk as the run goes (bounded memory); "
+                                 "open with 'rerun FILE.rrd'")
+    r.add_argument("--element-dt", type=float, default=None,
+                   help=f"interval [s] of the element frames in the .rrd (default: {RRD_DEFAULT_ELEMENT_DT_S:g} s "
+                        "with --rrd alone, else every record)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)

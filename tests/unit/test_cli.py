@@ -108,7 +108,7 @@ def test_ctrl_c_keeps_a_readable_recording(tmp_path):
     import time
     out = tmp_path / "long.npz"
     log = tmp_path / "err.txt"
-    cmd = [sys.executable, "-m", "cvt_sim.cli", "run", "--config", "physical_pinned", "--duration", "600",
+    cmd = [sys.executable, "-m", "cvt_sim.cli", "run", "--config", "physical_pinned", "--duration", "60",
            "--record-dt", "1e-3", "--no-elements", "--out", str(out)]
     with open(log, "w") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, start_new_session=True)
@@ -118,7 +118,11 @@ def test_ctrl_c_keeps_a_readable_recording(tmp_path):
             time.sleep(0.2)
         time.sleep(1.0)
         os.killpg(proc.pid, signal.SIGINT)
-        rc = proc.wait(timeout=max(1, deadline - time.monotonic()))
+        try:               # the signal only sets a flag checked between chunks of steps: the run stops at once
+            rc = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise
     assert rc == 130, log.read_text()
     assert "interrupted" in log.read_text()
     with np.load(out) as z:

@@ -1,0 +1,196 @@
+"""Record a run as it goes: ``.rrd`` streamed to disk in blocks (bounded memory), ``.npz`` kept in memory.
+
+:func:`record` steps a :class:`~cvt_sim.simulate.Simulator` and hands every record to its sinks:
+
+* :class:`~.writer.RrdSink` buffers at most ``BLOCK_RECORDS`` scalar records and ``BLOCK_FRAMES``
+  element frames, then logs each block column-wise through :mod:`.tree` and forgets it, so
+  memory stays bounded whatever the duration; element frames are kept every
+  ``element_every``-th record (a decimation of the heavy per-element data).
+* :class:`NpzSink` keeps everything and writes the :class:`~cvt_sim.simulate.Result` ``.npz``
+  of earlier versions at the end (short runs; :func:`npz_bytes_estimate` lets the CLI refuse
+  runs that would not fit).
+
+SIGINT and SIGTERM only set a flag (:class:`StopFlag`) that the loop checks between chunks of
+steps, so an interrupt never lands inside compiled or library code: the loop ends, the sinks
+close and the recording holds every record up to the signal.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..simulate import SERIES_UNITS, Result, Simulator
+from . import schema
+
+BLOCK_RECORDS = 2000        # scalar records per send_columns block (2 s at 1 kHz: ~1 MB)
+BLOCK_FRAMES = 100         # element frames per block (0.5 s at 200 Hz: ~1 MB of raw arrays)
+ELEMENT_SERIES = ("poses", "velocities", "tension_N", "joint_force_N", "normal_force_N", "friction_circ_N",
+                  "force_radial_N", "slip_m_per_s", "stick", "pulley")
+GLOBAL_SERIES = tuple(k for k in SERIES_UNITS if k not in ELEMENT_SERIES)
+
+
+class StopFlag:
+    """SIGINT / SIGTERM set a flag instead of raising; previous handlers come back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._old: dict[int, object] = {}
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __enter__(self) -> "StopFlag":
+        if threading.current_thread() is threading.main_thread():
+            for s in self.SIGNALS:
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old.clear()
+
+
+def frame_of(sim: Simulator, elements: bool = True) -> dict[str, object]:
+    """One record, named as ``Result.series`` (plus clamp pressures and pin counts for the recording)."""
+    out = sim.outputs()
+    rec: dict[str, object] = {k: getattr(out, k) for k in (SERIES_UNITS if elements else GLOBAL_SERIES)}
+    for k, v in out.power_W.items():
+        rec[f"power_{k}_W"] = v
+    for k, v in out.energy_J.items():
+        rec[f"energy_{k}_J"] = v
+    rec["clamp_pressure_Pa"] = np.array([sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa])
+    rec["pin_counts"] = np.array([(out.stick == 2).sum(), (out.stick == 1).sum(), (out.pulley > 0).sum()],
+                                 dtype=np.float64)
+    rec["_step"] = sim.state.steps
+    rec["_t"] = sim.state.t
+    return rec
+
+
+NPZ_MAX_BYTES = 4_000_000_000   # an .npz run that would need more memory is refused: it should stream (--rrd)
+
+
+def run_units() -> dict[str, str]:
+    """Unit of every series a run records (``Result.units`` plus the recording's extra series)."""
+    units = dict(SERIES_UNITS, t="s", clamp_pressure_Pa="Pa", pin_counts="pins (stick, slip, in contact)")
+    units.update({f"power_{k}_W": "W" for k in schema.POWER_TERMS})
+    return units
+
+
+class Sink:
+    """Receives every record of :func:`record`; ``close`` ends the output with the final metadata."""
+
+    n_records = 0
+
+    def add(self, frame: dict[str, object], index: int) -> None:
+        raise NotImplementedError
+
+    def close(self, meta: dict) -> None:
+        raise NotImplementedError
+
+
+class NpzSink(Sink):
+    """Everything in memory, written as ``Result.save_npz`` at the end (the format of ``cvt-sim run --out``)."""
+
+    def __init__(self, path: str | Path, sim: Simulator, elements: bool):
+        self.path = Path(path)
+        self.sim = sim
+        self.elements = elements
+        self.rec: dict[str, list] = {}
+        self.times: list[float] = []
+
+    def add(self, frame, index) -> None:
+        for k, v in frame.items():
+            if k.startswith("_") or k in ("clamp_pressure_Pa", "pin_counts"):
+                continue
+            if not self.elements and k in ELEMENT_SERIES:
+                continue
+            self.rec.setdefault(k, []).append(v)
+        self.times.append(frame["_t"])
+        self.n_records += 1
+
+    def result(self, meta: dict) -> Result:
+        units = dict(SERIES_UNITS)
+        units.update({k: "W" for k in self.rec if k.startswith("power_")})
+        units.update({k: "J" for k in self.rec if k.startswith("energy_")})
+        units["t"] = "s"
+        series = {k: np.asarray(v) for k, v in self.rec.items()}
+        return Result(self.sim.model.config.name, self.sim.integrator.name, self.sim.dt, np.asarray(self.times),
+                      series, {k: units[k] for k in list(series) + ["t"]}, dict(meta))
+
+    def close(self, meta) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.result(meta).save_npz(self.path)
+
+
+def npz_bytes_estimate(n_records: int, n_elements: int, elements: bool) -> int:
+    """Resident bytes an in-memory ``.npz`` run needs: arrays, their Python objects, the final copy."""
+    per = 60 * 8 + 30 * 100                                  # ~60 scalars, per-record Python objects
+    if elements:
+        per += sum(ELEMENT_SERIES_WIDTH.values()) * n_elements * 8 + len(ELEMENT_SERIES) * 112
+    return int(2.2 * per * n_records)                         # lists, then np.asarray copies, compression
+
+
+ELEMENT_SERIES_WIDTH = dict(schema.ELEMENT_FIELDS)
+
+
+def record(sim: Simulator, duration: float, sinks: list[Sink], *, record_every: int = 1,
+           progress: Callable[[float], None] | None = None, stop: StopFlag | None = None,
+           elements: bool = True) -> dict:
+    """Run ``duration`` seconds, one record every ``record_every`` steps (the first at the start).
+
+    Stops early, between two chunks of steps, when ``stop`` is set; returns what happened
+    (``interrupted``, the signal, records written).  The sinks are closed by the caller
+    (with the final metadata) so that an exception still leaves a closed recording.
+    """
+    if duration <= 0 or not math.isfinite(duration):
+        raise ValueError(f"duration must be positive, got {duration!r}")
+    if record_every < 1:
+        raise ValueError("record_every must be >= 1")
+    n_steps = int(round(duration / sim.dt))
+    n_rec = n_steps // record_every + 1
+    stop = stop if stop is not None else StopFlag()
+    # between stop checks: a record, or ~2 ms of stepping when records are far apart
+    chunk = max(1, min(record_every, 200))
+    clock = time.perf_counter
+    t_rec = 0.0                    # wall time spent recording (outputs, buffering, logging), not stepping
+    t0 = clock()
+    fr = frame_of(sim, elements)
+    for s in sinks:
+        s.add(fr, 0)
+    t_rec += clock() - t0
+    done = 0
+    for k in range(1, n_rec):
+        left = record_every
+        while left > 0 and not stop:
+            m = min(chunk, left)
+            sim.advance(m)
+            left -= m
+            done += m
+        if stop:
+            break
+        t0 = clock()
+        fr = frame_of(sim, elements)
+        for s in sinks:
+            s.add(fr, k)
+        t_rec += clock() - t0
+        if progress:
+            progress(done / n_steps)
+    else:
+        while done < n_steps and not stop:
+            m = min(chunk, n_steps - done)
+            sim.advance(m)
+            done += m
+    return {"interrupted": bool(stop), "signal": stop.signum, "steps_done": done, "t_end_s": sim.state.t,
+            "record_s": t_rec}
