@@ -9,7 +9,7 @@ Usage::
 
 Everything comes from PyPI at the versions pinned in ``requirements.txt``.  The
 virtual environment is rebuilt only when ``requirements.txt`` or ``cvt_sim/setup.py``
-change (a stamp file records their hash).
+change, or ``cvt_msgs_py/setup.py`` (a stamp file records their hash).
 """
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 PY = VENV / "bin" / "python"
 STAMP = VENV / ".cvt_sim_installed"
-INPUTS = [ROOT / "requirements.txt", ROOT / "cvt_sim" / "setup.py"]
+INPUTS = [ROOT / "requirements.txt", ROOT / "cvt_sim" / "setup.py", ROOT / "cvt_msgs_py" / "setup.py"]
 
 
 def _sh(cmd: list[str], **kw) -> None:
@@ -55,6 +55,8 @@ def ensure_venv() -> None:
     # same name at the repository root can never shadow it as a namespace package
     _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "--config-settings", "editable_mode=compat",
          "-e", ROOT / "cvt_sim"])
+    _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "--config-settings", "editable_mode=compat",
+         "-e", ROOT / "cvt_msgs_py"])
     STAMP.write_text(want)
 
 
