@@ -317,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
         static_cli.add_parser(sub)
     except ImportError:      # static models not installed in this build
         pass
+    from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
+    ros_cli.add_parser(sub)
     return ap
 
 

@@ -74,3 +74,160 @@ class ClampRule:
     def secondary_pressure_Pa(self, input_torque_Nm: float, primary_radius_m: float) -> float:
         return pressure_for_force_Pa(self.secondary_force_N(input_torque_Nm, primary_radius_m),
                                      self.piston_area_secondary_m2)
+
+
+# ---- ratio controller (primary pressure) -----------------------------------------------------
+# The ratio of a chain CVT is set by the thrust ratio kappa = F_p / F_s of the two clamp forces:
+# at the steady-state thrust ratio kappa*(r) the ratio holds, a lower kappa opens the primary
+# (ratio R_s / R_p rises), a higher one closes it.  The shift speed grows with |kappa - kappa*|
+# and with the pulley speed, so the controller commands kappa: feed-forward kappa*(r_set) plus a
+# PI on the ratio error, then F_p = kappa F_s and p_p = F_p / A_p, within pressure and rate limits.
+DEFAULT_RATIO_KP = 30.0            # thrust ratio per unit ratio error: ~0.5 s closed-loop time constant with
+                                   # the model's shift gain ~0.06 /s per unit kappa at 40 rad/s (README, ROS 2)
+DEFAULT_RATIO_KI = 5.0             # 1/s: integral time kp/ki = 6 s; only trims the feed-forward's error
+DEFAULT_INTEGRAL_ZONE = 0.03       # integrate only within this ratio error: the plant integrates itself, so an
+                                   # integrator wound up during a large step would only make it overshoot
+DEFAULT_THRUST_RATIO_RANGE = (0.3, 5.0)       # kappa command limits: shift speed is ample there, clamps stay < 5x
+DEFAULT_PRESSURE_RANGE_PA = (1.0e5, 6.0e6)    # 1-60 bar, typical of CVT clamp hydraulics
+DEFAULT_PRESSURE_RATE_PA_PER_S = 50.0e6       # 50 MPa/s = 25 bar in 50 ms: a fast proportional valve
+
+
+def steady_state_thrust_ratio(ratio: float, ratios: tuple[float, ...], values: tuple[float, ...]) -> float:
+    """kappa*(r) = F_p / F_s that holds ``ratio``: linear in the table, constant beyond its ends."""
+    if len(ratios) != len(values) or not ratios:
+        raise ValueError("thrust-ratio table needs as many ratios as values, at least one")
+    if any(b <= a for a, b in zip(ratios, ratios[1:])):
+        raise ValueError(f"thrust-ratio table ratios must increase, got {ratios}")
+    return float(_interp(ratio, ratios, values))
+
+
+def _interp(x: float, xs, ys) -> float:
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    for i in range(1, len(xs)):
+        if x <= xs[i]:
+            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + w * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
+@dataclass(frozen=True)
+class RatioControllerParams:
+    """Gains and limits of :class:`RatioController` (SI; kappa = F_p / F_s is dimensionless)."""
+
+    kp: float = DEFAULT_RATIO_KP
+    ki_per_s: float = DEFAULT_RATIO_KI
+    integral_zone: float = DEFAULT_INTEGRAL_ZONE
+    thrust_ratio_ratios: tuple[float, ...] = (1.0,)
+    thrust_ratio_values: tuple[float, ...] = (1.0,)
+    thrust_ratio_min: float = DEFAULT_THRUST_RATIO_RANGE[0]
+    thrust_ratio_max: float = DEFAULT_THRUST_RATIO_RANGE[1]
+    pressure_min_Pa: float = DEFAULT_PRESSURE_RANGE_PA[0]
+    pressure_max_Pa: float = DEFAULT_PRESSURE_RANGE_PA[1]
+    pressure_rate_Pa_per_s: float = DEFAULT_PRESSURE_RATE_PA_PER_S
+
+    def __post_init__(self) -> None:
+        steady_state_thrust_ratio(1.0, self.thrust_ratio_ratios, self.thrust_ratio_values)
+        checks = [(self.kp >= 0, "kp >= 0"), (self.ki_per_s >= 0, "ki >= 0"), (self.integral_zone > 0, "integral_zone > 0"),
+                  (0 < self.thrust_ratio_min < self.thrust_ratio_max, "0 < thrust_ratio_min < thrust_ratio_max"),
+                  (0 <= self.pressure_min_Pa < self.pressure_max_Pa, "0 <= pressure_min < pressure_max"),
+                  (self.pressure_rate_Pa_per_s > 0, "pressure rate limit > 0"),
+                  (all(v > 0 for v in self.thrust_ratio_values), "thrust ratios > 0")]
+        for ok, what in checks:
+            if not ok:
+                raise ValueError(f"ratio controller needs {what}")
+
+
+@dataclass(frozen=True)
+class RatioCommand:
+    """One update of :class:`RatioController`: the pressures to command and how they came about."""
+
+    primary_pressure_Pa: float
+    secondary_pressure_Pa: float
+    thrust_ratio_feedforward: float
+    thrust_ratio_command: float
+    integrator: float
+    clamp_torque_Nm: float
+    saturated: bool
+
+
+class RatioController:
+    """Clamp pressures of a ratio-controlled chain CVT: the commanded thrust ratio kappa = F_p / F_s
+    comes from a PI on the ratio error (setpoint - measured) with feed-forward from the steady-state
+    thrust ratio; the secondary gets the clamping rule's force (:class:`ClampRule`) and the primary
+    kappa times that -- or, when kappa < 1, the primary gets the rule's force and the secondary 1/kappa
+    times it, so neither pulley is ever clamped below the slip-safe force.
+
+    ``update`` is a pure function of its arguments and the controller state (integrator, last
+    pressures): the same sequence of calls gives bit-identical commands.  Anti-windup: the integrator
+    stops while the thrust-ratio or primary-pressure limit holds the command, and outside
+    ``integral_zone`` of ratio error (the shift itself is an integrator: a PI wound up during a large
+    step only overshoots).
+    """
+
+    def __init__(self, rule: ClampRule, params: RatioControllerParams | None = None):
+        self.rule = rule
+        self.params = params or RatioControllerParams()
+        self.integrator = 0.0
+        self.last: tuple[float, float] | None = None
+
+    def reset(self, primary_pressure_Pa: float | None = None, secondary_pressure_Pa: float | None = None) -> None:
+        """Clear the integrator; the next update's rate limit starts from these pressures (if given)."""
+        self.integrator = 0.0
+        self.last = None if primary_pressure_Pa is None else (float(primary_pressure_Pa), float(secondary_pressure_Pa))
+
+    def _limit(self, p: float, last: float | None, dt: float) -> tuple[float, bool]:
+        q = self.params
+        lo, hi = q.pressure_min_Pa, q.pressure_max_Pa
+        if last is not None:
+            step = q.pressure_rate_Pa_per_s * dt
+            lo, hi = max(lo, last - step), min(hi, last + step)
+            if lo > hi:              # last value outside the range: move towards it at the rate limit
+                lo = hi = min(max(p, last - step), last + step)
+        out = min(max(p, lo), hi)
+        return out, out != p
+
+    def update(self, dt: float, ratio_setpoint: float, ratio_measured: float, torque_Nm: float,
+               primary_radius_m: float) -> RatioCommand:
+        """Advance by ``dt`` [s] and return the pressures.
+
+        Parameters
+        ----------
+        ratio_setpoint, ratio_measured : R_secondary / R_primary [-]
+        torque_Nm : input torque the clamps must transmit [N m] (sign ignored)
+        primary_radius_m : primary running radius R_p [m] for the clamp rule
+        """
+        q = self.params
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be > 0, got {dt}")
+        for name, v in (("ratio_setpoint", ratio_setpoint), ("ratio_measured", ratio_measured),
+                        ("torque_Nm", torque_Nm), ("primary_radius_m", primary_radius_m)):
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {v}")
+        last_p, last_s = self.last if self.last is not None else (None, None)
+        kff = steady_state_thrust_ratio(ratio_setpoint, q.thrust_ratio_ratios, q.thrust_ratio_values)
+        err = ratio_setpoint - ratio_measured
+        # a higher ratio needs a lower primary thrust: the PI acts with a negative sign
+        trial_i = self.integrator + (q.ki_per_s * err * dt if abs(err) <= q.integral_zone else 0.0)
+        k_raw = kff - q.kp * err - trial_i
+        k_cmd = min(max(k_raw, q.thrust_ratio_min), q.thrust_ratio_max)
+        # the clamping rule's force transmits the torque on either pulley (the secondary carries T r at
+        # R_s = r R_p): the weaker pulley gets it, the other one kappa times more (or 1/kappa times)
+        f_min = self.rule.secondary_force_N(torque_Nm, primary_radius_m)
+        f_s_want = f_min if k_cmd >= 1.0 else f_min / k_cmd
+        p_s, sat_s = self._limit(f_s_want / self.rule.piston_area_secondary_m2, last_s, dt)
+        f_s = p_s * self.rule.piston_area_secondary_m2
+        want_p = k_cmd * f_s / self.rule.piston_area_primary_m2
+        p_p, sat_p = self._limit(want_p, last_p, dt)
+        too_high = k_raw > q.thrust_ratio_max or (sat_p and p_p < want_p)
+        too_low = k_raw < q.thrust_ratio_min or (sat_p and p_p > want_p)
+        d_i = trial_i - self.integrator            # > 0 lowers the commanded thrust ratio
+        # conditional integration (anti-windup): only while free, or if it moves the command off the limit
+        if not (too_high or too_low) or (too_high and d_i > 0) or (too_low and d_i < 0):
+            self.integrator = trial_i
+        held = too_high or too_low
+        self.last = (p_p, p_s)
+        return RatioCommand(p_p, p_s, kff, p_p * self.rule.piston_area_primary_m2 / f_s if f_s > 0 else k_cmd,
+                            self.integrator, abs(float(torque_Nm)), bool(held or sat_s))

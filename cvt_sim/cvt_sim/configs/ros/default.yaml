@@ -21,3 +21,25 @@
     command_timeout: 0.5             # s; then safe_action
     safe_action: zero_torque         # zero_torque (torques to zero, pressures held) | hold
     ready_timeout: 1.0               # s wall, lockstep only
+
+/**/tcu_node:
+  ros__parameters:
+    use_sim_time: true               # its clock (logs) is the plant's /clock; updates use status stamps
+    config: physical_involute        # the clamp rule's friction, sheave angle and piston areas
+    mode: realtime                   # the plant's mode; lockstep: answer every period with cmd/ready
+    period: 0.001                    # s; the plant's status rate must be at least 1 / period
+    scenario: ""                     # '' = follow cmd/ratio and cmd/torque_demand (the launch file sets it)
+    ratio: 1.0                       # setpoint until cmd/ratio arrives
+    torque_demand: 0.0               # N m, until cmd/torque_demand arrives
+    ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
+    safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
+    min_clamp_force: 2000.0          # N
+    kp: 30.0                         # thrust ratio per unit ratio error
+    ki: 5.0                          # 1/s (inside a 0.03 ratio-error zone)
+    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward), measured with this
+    # controller on physical_involute at 20 N m and 40-120 rad/s (README, ROS 2 section)
+    thrust_ratio.ratios: [0.8, 1.0, 1.3]
+    thrust_ratio.values: [0.97, 0.92, 0.85]
+    thrust_ratio.limits: [0.3, 5.0]
+    pressure.limits: [1.0e5, 6.0e6]  # Pa
+    pressure.rate_limit: 5.0e7       # Pa/s

@@ -1,0 +1,189 @@
+"""``cvt-sim ros bench``: real-time factor of ``sim_node`` beside the core's own figure.
+
+1. core: the same configuration, integrator, step and control period stepped in this
+   process (``Simulator.advance`` per period, no ROS), the same inputs the node starts with;
+2. node, ``fast``: ``sim_node`` as a subprocess with the default publish rates, this process
+   subscribing to every output (it counts what arrives against what was due);
+3. node, ``realtime`` (``--realtime-seconds``, default 60): overruns and the largest lateness
+   over that window, from the node's /diagnostics.
+
+Figures are printed with the load average: on a shared machine they are noisy.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+WARMUP_WALL_S = 3.0          # after the first /clock: caches warm, discovery done
+STARTUP_TIMEOUT_S = 300.0    # settling + compile cache load on a loaded machine
+
+
+def core_rtf(config: str, control_period: float, seconds: float) -> dict:
+    from ..params import load_config
+    from ..simulate import Simulator
+    cfg = load_config(config)
+    sim = Simulator.from_config(cfg)
+    n = max(1, math.ceil(control_period / sim.dt * (1 - 1e-12)))
+    sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, control_period / n, sim.limit)
+    sim.inputs.primary_mode = "torque"
+    sim.inputs.primary_torque_Nm = 0.0
+    sim.inputs.load_torque_Nm = 0.0
+    sim.advance(n * 20)
+    t0, w0 = sim.state.t, time.perf_counter()
+    while time.perf_counter() - w0 < seconds:
+        sim.advance(n)
+    wall = time.perf_counter() - w0
+    return {"integrator": sim.integrator.name, "dt_s": sim.dt, "steps_per_period": n,
+            "real_time_factor": (sim.state.t - t0) / wall, "us_per_step": 1e6 * wall / ((sim.state.t - t0) / sim.dt)}
+
+
+class _Sink:
+    """Subscribes to every output of the contract; counts messages and reads diagnostics."""
+
+    def __init__(self, node, ns: str):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from cvt_msgs_py import convert as C
+        from cvt_msgs_py import topics as T
+        self.C = C
+        self.count = {name: 0 for name in (T.CHAIN_POSES, T.CHAIN_ELEMENTS, T.PULLEY_JOINT_STATES, T.RATIO,
+                                           T.STATUS, T.CLOCK)}
+        self.clock_t = None
+        self.diag = None
+        for name in self.count:
+            typ = T.TOPICS[name].type
+            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), T.qos_for(name))
+        node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
+
+    def _cb(self, name):
+        def f(msg):
+            self.count[name] += 1
+            if name == "/clock":
+                self.clock_t = self.C.seconds(msg.clock)
+        return f
+
+    def _on_diag(self, msg):
+        d = self.C.diagnostic_values(msg)
+        if d is not None:
+            self.diag = d
+
+
+def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) -> dict:
+    """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
+    import rclpy
+    from .bringup import find_executable
+    exe = find_executable("cvt_sim", "sim_node")
+    ns = "/cvt_bench"
+    proc = subprocess.Popen([exe, "--ros-args", "-r", f"__ns:={ns}", "-p", f"mode:={mode}", "-p",
+                             f"config:={config}", "-p", "diagnostics_period:=0.5"], env=env,
+                            start_new_session=True, stdout=open(Path(log_dir) / f"sim_node_{mode}.log", "w"),
+                            stderr=subprocess.STDOUT)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("cvt_bench_sink", context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    sink = _Sink(node, ns)
+    try:
+        t_end = time.monotonic() + STARTUP_TIMEOUT_S
+        while sink.clock_t is None:
+            if proc.poll() is not None or time.monotonic() > t_end:
+                raise RuntimeError(f"sim_node did not start (see {log_dir})")
+            ex.spin_once(timeout_sec=0.1)
+        w_end = time.monotonic() + WARMUP_WALL_S
+        while time.monotonic() < w_end:
+            ex.spin_once(timeout_sec=0.05)
+        c0, t0, w0 = dict(sink.count), sink.clock_t, time.monotonic()
+        d0 = dict(sink.diag or {})
+        while time.monotonic() - w0 < seconds:
+            ex.spin_once(timeout_sec=0.05)
+        wall = time.monotonic() - w0
+        t1 = sink.clock_t
+        d1 = None
+        w_end = time.monotonic() + 2.0          # one more diagnostics record covering the window
+        while time.monotonic() < w_end:
+            ex.spin_once(timeout_sec=0.05)
+            d1 = sink.diag
+        got = {k: sink.count[k] - c0[k] for k in sink.count}
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=30)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    sim_s = t1 - t0
+    periods = sim_s / 1e-3
+    due = {"/clock": periods, "pulleys/joint_states": periods, "ratio": periods, "status": periods,
+           "chain/poses": periods / 5, "chain/elements": periods / 5}
+    out = {"mode": mode, "wall_s": wall, "sim_s": sim_s, "real_time_factor": sim_s / wall,
+           "received": got, "received_fraction": {k: got[k] / due[k] if due[k] else float("nan") for k in got},
+           "exit_code": proc.returncode}
+    if d1 and d0:
+        out["overruns"] = int(d1.get("overruns", 0)) - int(d0.get("overruns", 0))
+        out["max_lateness_s"] = float(d1.get("max_lateness_s", "nan"))
+        out["reanchors"] = int(d1.get("reanchors", 0)) - int(d0.get("reanchors", 0))
+    return out
+
+
+def cmd_bench(a) -> int:
+    from .runtime import quiet_rosidl_import
+    quiet_rosidl_import()
+    log_dir = tempfile.mkdtemp(prefix="cvt_ros_bench_")
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(random.randint(1, 100)))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_LOG_DIR", log_dir)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
+    res = {"machine": {"python": platform.python_version(), "cpu": _cpu(), "cores_visible": os.cpu_count(),
+                       "load_average_start": os.getloadavg()}, "config": a.config}
+    res["core"] = core_rtf(a.config, 1e-3, a.seconds)
+    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir)
+    res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / res["core"]["real_time_factor"]
+    if a.realtime_seconds > 0:
+        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir)
+    res["machine"]["load_average_end"] = os.getloadavg()
+    if a.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    c, f = res["core"], res["node_fast"]
+    print(f"cvt-sim ros bench: {a.config}, {c['integrator']} dt = {c['dt_s']:.4g} s ({c['steps_per_period']} steps "
+          f"per 1 ms control period), one core of {res['machine']['cpu']}")
+    print(f"  load average at start {res['machine']['load_average_start'][0]:.2f}, "
+          f"at end {res['machine']['load_average_end'][0]:.2f} ({os.cpu_count()} cores)")
+    print(f"  core (no ROS)          real-time factor {c['real_time_factor']:.3f} ({c['us_per_step']:.2f} us/step)")
+    print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
+          f"{100 * res['telemetry_cost']:.1f} % of the core's speed (goal < 20 %)")
+    print("  received / due in the window: " + ", ".join(f"{k} {v:.3f}" for k, v in f["received_fraction"].items()))
+    if "node_realtime" in res:
+        r = res["node_realtime"]
+        print(f"  sim_node realtime      {r['wall_s']:.0f} s: real-time factor {r['real_time_factor']:.4f}, overruns "
+              f"{r.get('overruns', 'n/a')}, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
+              f"re-anchors {r.get('reanchors', 'n/a')}")
+    return 0
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def add_parser(rs) -> None:
+    b = rs.add_parser("bench", help="sim_node real-time factor (fast mode, full telemetry) beside the core's")
+    b.add_argument("--config", default="physical_involute")
+    b.add_argument("--seconds", type=float, default=10.0, help="wall time of the core and fast-mode windows")
+    b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bench)

@@ -1,0 +1,317 @@
+"""``cvt-sim ros up``: the launch file's processes for the pip set-up (no ``launch`` package on PyPI).
+
+It reads the same XML launch file that ``ros2 launch cvt_sim cvt.launch.xml`` runs
+(``cvt_sim/launch/cvt.launch.xml``) and so the same parameter file: the two start-up
+paths cannot drift.  The supported subset is the one the shipped file uses: ``<arg>``,
+``<node pkg exec name namespace output if unless>`` with ``<param from>`` and
+``<param name value>`` children, and the substitutions ``$(var NAME)`` and
+``$(find-pkg-share PKG)``; anything else is refused with a message naming it.
+
+Every node runs in its own process group; Ctrl-C / SIGTERM stops them all (SIGTERM,
+then SIGKILL after a grace period), and when one node exits the others are stopped
+too (``tcu_node`` with ``exit_after_scenario`` ends a scenario run that way).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+LAUNCH_FILE = "cvt.launch.xml"
+STOP_GRACE_S = 10.0          # SIGTERM, then SIGKILL after this long
+_SUBST = re.compile(r"\$\(([a-z-]+)\s+([^)\s]+)\)")
+
+
+class BringupError(Exception):
+    """A launch file we cannot run, or an executable that is not installed."""
+
+
+@dataclass
+class NodeSpec:
+    pkg: str
+    executable: str
+    name: str
+    namespace: str
+    param_files: list[str] = field(default_factory=list)
+    params: dict[str, str] = field(default_factory=dict)
+
+    def ros_args(self) -> list[str]:
+        out = ["--ros-args", "-r", f"__node:={self.name}", "-r", f"__ns:=/{self.namespace.strip('/')}"]
+        for f in self.param_files:
+            out += ["--params-file", f]
+        for k, v in self.params.items():
+            out += ["-p", f"{k}:={_yaml_scalar(v)}"]
+        return out
+
+
+def _yaml_scalar(v: str) -> str:
+    """``-p name:=value`` parses the value as YAML, as launch does: keep strings strings."""
+    if v == "":
+        return '""'
+    return v
+
+
+def package_share(pkg: str) -> Path:
+    """The share directory of ``pkg``: from the ament index (a colcon or pip-installed prefix), else
+    the source tree of an editable install (launch/ beside the package, configs/ inside it)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        try:
+            return Path(get_package_share_directory(pkg))
+        except (PackageNotFoundError, ValueError, KeyError, LookupError):
+            pass
+    except ImportError:
+        pass
+    if pkg == "cvt_sim":
+        return _SourceShare.root()
+    raise BringupError(f"package {pkg!r} not found (AMENT_PREFIX_PATH={os.environ.get('AMENT_PREFIX_PATH', '')!r})")
+
+
+class _SourceShare:
+    """Maps share-relative paths of cvt_sim onto an editable source tree."""
+
+    @staticmethod
+    def root() -> Path:
+        return Path(__file__).resolve().parents[2]          # the ament package dir (package.xml, launch/)
+
+    @staticmethod
+    def resolve(path: str) -> str:
+        root = str(_SourceShare.root())
+        if path.startswith(root + "/configs/"):
+            return str(Path(__file__).resolve().parents[1] / path[len(root) + 1:])
+        return path
+
+
+def launch_file_path() -> Path:
+    share = package_share("cvt_sim")
+    p = share / "launch" / LAUNCH_FILE
+    if p.exists():
+        return p
+    p = _SourceShare.root() / "launch" / LAUNCH_FILE
+    if p.exists():
+        return p
+    raise BringupError(f"launch file {LAUNCH_FILE} not found in {share / 'launch'}")
+
+
+def _substitute(text: str, args: dict[str, str], where: str) -> str:
+    def rep(m: re.Match) -> str:
+        kind, val = m.group(1), m.group(2)
+        if kind == "var":
+            if val not in args:
+                raise BringupError(f"{where}: $(var {val}): no such launch argument")
+            return args[val]
+        if kind == "find-pkg-share":
+            return str(package_share(val))
+        raise BringupError(f"{where}: substitution $({kind} ...) is not supported by cvt-sim ros up")
+    out = _SUBST.sub(rep, text)
+    if "$(" in out:
+        raise BringupError(f"{where}: cannot evaluate {text!r}")
+    return out
+
+
+def _truth(v: str, where: str) -> bool:
+    if v.lower() in ("true", "1"):
+        return True
+    if v.lower() in ("false", "0"):
+        return False
+    raise BringupError(f"{where}: {v!r} is not true or false")
+
+
+def read_launch(path: str | Path, overrides: dict[str, str] | None = None) -> tuple[dict[str, str], list[NodeSpec]]:
+    """Launch arguments (defaults + overrides) and the nodes the file starts with them."""
+    path = Path(path)
+    w = str(path)
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as exc:
+        raise BringupError(f"{w}: {exc}") from None
+    if root.tag != "launch":
+        raise BringupError(f"{w}: root element must be <launch>")
+    args: dict[str, str] = {}
+    declared = []
+    nodes: list[NodeSpec] = []
+    overrides = dict(overrides or {})
+    for el in root:
+        if el.tag == "arg":
+            name = el.get("name")
+            declared.append(name)
+            if name in overrides:
+                args[name] = overrides.pop(name)
+            elif "default" in el.attrib:
+                args[name] = _substitute(el.get("default"), args, f"{w}: arg {name}")
+            else:
+                raise BringupError(f"launch argument {name!r} has no default: pass it")
+        elif el.tag == "node":
+            if overrides:
+                raise BringupError(f"unknown launch argument(s) {', '.join(sorted(overrides))}; known: "
+                                   f"{', '.join(declared)}")
+            where = f"{w}: node {el.get('exec')}"
+            unknown = set(el.attrib) - {"pkg", "exec", "name", "namespace", "output", "if", "unless"}
+            if unknown:
+                raise BringupError(f"{where}: attribute(s) {sorted(unknown)} not supported by cvt-sim ros up")
+            if "if" in el.attrib and not _truth(_substitute(el.get("if"), args, where), where):
+                continue
+            if "unless" in el.attrib and _truth(_substitute(el.get("unless"), args, where), where):
+                continue
+            spec = NodeSpec(pkg=el.get("pkg"), executable=el.get("exec"), name=el.get("name") or el.get("exec"),
+                            namespace=_substitute(el.get("namespace", ""), args, where))
+            for child in el:
+                if child.tag != "param":
+                    raise BringupError(f"{where}: <{child.tag}> not supported by cvt-sim ros up")
+                if "from" in child.attrib:
+                    f = _SourceShare.resolve(_substitute(child.get("from"), args, where))
+                    if not Path(f).exists():
+                        raise BringupError(f"{where}: parameter file {f} does not exist")
+                    spec.param_files.append(f)
+                else:
+                    spec.params[child.get("name")] = _substitute(child.get("value", ""), args, where)
+            nodes.append(spec)
+        else:
+            raise BringupError(f"{w}: <{el.tag}> not supported by cvt-sim ros up")
+    if overrides:
+        raise BringupError(f"unknown launch argument(s) {', '.join(sorted(overrides))}; known: {', '.join(declared)}")
+    return args, nodes
+
+
+def find_executable(pkg: str, exe: str) -> str:
+    """``lib/<pkg>/<exe>`` under each AMENT_PREFIX_PATH prefix (what ``ros2 run`` does), then the
+    scripts directory of this Python (a pip set-up), then PATH."""
+    looked = []
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        cand = Path(prefix) / "lib" / pkg / exe
+        looked.append(str(cand.parent))
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return str(cand)
+    bindir = Path(sys.executable).parent
+    cand = bindir / exe
+    looked.append(str(bindir))
+    if cand.is_file() and os.access(cand, os.X_OK):
+        return str(cand)
+    found = shutil.which(exe)
+    if found:
+        return found
+    raise BringupError(f"executable {exe!r} of package {pkg} is not installed (looked in {', '.join(looked)} "
+                       "and PATH)")
+
+
+def plan(launch: str | Path | None = None, overrides: dict[str, str] | None = None) -> list[list[str]]:
+    """The command line of every process the launch file starts (executables resolved)."""
+    _, nodes = read_launch(launch or launch_file_path(), overrides)
+    return [[find_executable(n.pkg, n.executable), *n.ros_args()] for n in nodes]
+
+
+def run(cmds: list[list[str]], out=sys.stderr) -> int:
+    """Start every command in its own process group; stop them all on a signal or when one ends."""
+    stop = {"sig": None}
+
+    def handler(signum, frame):
+        stop["sig"] = signum
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    procs: list[subprocess.Popen] = []
+    rc = 0
+    try:
+        for c in cmds:
+            procs.append(subprocess.Popen(c, start_new_session=True))
+            print(f"cvt-sim ros up: started {Path(c[0]).name} (pid {procs[-1].pid})", file=out, flush=True)
+        while stop["sig"] is None:
+            ended = [p for p in procs if p.poll() is not None]
+            if ended:
+                p = ended[0]
+                rc = p.returncode
+                print(f"cvt-sim ros up: {Path(p.args[0]).name} exited with status {rc}; stopping the others",
+                      file=out, flush=True)
+                break
+            time.sleep(0.1)
+    finally:
+        rc = _stop_all(procs, out) or rc
+        for s, h in old.items():
+            signal.signal(s, h)
+    return rc
+
+
+def _stop_all(procs: list[subprocess.Popen], out) -> int:
+    for p in procs:
+        if p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + STOP_GRACE_S
+    rc = 0
+    for p in procs:
+        try:
+            p.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            print(f"cvt-sim ros up: {Path(p.args[0]).name} did not stop in {STOP_GRACE_S:g} s: killed", file=out)
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
+        if p.returncode not in (0, None):
+            rc = rc or p.returncode
+    return rc
+
+
+# ---- CLI -----------------------------------------------------------------------------------
+def cmd_up(a: argparse.Namespace) -> int:
+    over = {}
+    for item in a.arg or []:
+        k, eq, v = item.partition(":=") if ":=" in item else item.partition("=")
+        if not eq:
+            raise BringupError(f"--arg {item!r}: expected name:=value")
+        over[k] = v
+    for key in ("mode", "scenario", "namespace", "params"):
+        v = getattr(a, key)
+        if v is not None:
+            over[key] = str(Path(v).resolve()) if key == "params" else v
+    if a.logger:
+        over["logger"] = "true"
+    cmds = plan(a.launch, over)
+    if a.print:
+        for c in cmds:
+            print(" ".join(_shell_quote(x) for x in c))
+        return 0
+    return run(cmds)
+
+
+def _shell_quote(s: str) -> str:
+    import shlex
+    return shlex.quote(s)
+
+
+def add_parser(sub) -> None:
+    """``cvt-sim ros up | bench`` (registered by cli.build_parser)."""
+    r = sub.add_parser("ros", help="ROS 2: bring up the plant and controller, ROS speed benchmark")
+    rs = r.add_subparsers(dest="ros_command", required=True, metavar="ROS_COMMAND")
+    u = rs.add_parser("up", help="start sim_node + tcu_node (+ rerun_logger) from the launch file; Ctrl-C stops all")
+    u.add_argument("--mode", choices=("realtime", "fast", "lockstep"), help="timing mode (launch arg mode)")
+    u.add_argument("--scenario", help="scenario for tcu_node ('' = follow cmd/ratio, cmd/torque_demand)")
+    u.add_argument("--namespace", help="topic namespace (default cvt)")
+    u.add_argument("--params", help="ROS parameter file (default configs/ros/default.yaml)")
+    u.add_argument("--logger", action="store_true", help="also start rerun_logger")
+    u.add_argument("--arg", action="append", metavar="NAME:=VALUE", help="any other launch argument")
+    u.add_argument("--launch", help="launch file (default: the shipped cvt.launch.xml)")
+    u.add_argument("--print", action="store_true", help="print the command lines instead of running them")
+    u.set_defaults(func=_guard(cmd_up))
+    from . import bench
+    bench.add_parser(rs)
+
+
+def _guard(fn):
+    def wrapped(a):
+        try:
+            return fn(a)
+        except BringupError as exc:
+            print(f"cvt-sim: error: {exc}", file=sys.stderr)
+            return 2
+    return wrapped

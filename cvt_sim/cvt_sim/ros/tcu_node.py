@@ -1,0 +1,258 @@
+"""``tcu_node``: a mock transmission controller for ``sim_node`` (or any plant with the same topics).
+
+Takes a ratio setpoint (``cmd/ratio``) and an input-torque demand (``cmd/torque_demand``),
+or plays a scenario (parameter ``scenario``), and commands the plant: the primary
+torque, the secondary clamp pressure from the clamping rule ``F_s = SF T cos(beta) /
+(2 mu R_p)`` and the primary pressure from a ratio controller (PI on the ratio error
+with feed-forward from the steady-state thrust ratio, pressure and rate limits) —
+both in :mod:`cvt_sim.control`, ROS-free.  With a scenario that has load channels it
+also commands the load torque (a dynamometer: ``load_torque + load_damping * omega_s``).
+
+It runs on simulated time: each update is triggered by a ``status`` record of the
+plant and uses its stamp, so in ``lockstep`` (``mode: lockstep``, it then answers every
+period with ``cmd/ready``) the pair is deterministic whatever the machine speed.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+
+from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of, positive,
+                      quiet_rosidl_import, report_startup_error)
+
+PROG = "tcu_node"
+RATIO_RANGE = (0.3, 3.0)        # accepted ratio setpoints (the wrap covers about 0.45-2.2)
+TORQUE_RANGE = (-1e4, 1e4)      # accepted torque demands [N m]
+STAMP_GRID_TOL_NS = 1000        # a status stamp within 1 us of the controller grid is on it (ns rounding)
+
+
+def _specs() -> list[ParamSpec]:
+    from ..control import (DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_PRESSURE_RANGE_PA, DEFAULT_PRESSURE_RATE_PA_PER_S,
+                           DEFAULT_RATIO_KI, DEFAULT_RATIO_KP, DEFAULT_SAFETY_FACTOR, DEFAULT_THRUST_RATIO_RANGE)
+    return [
+        ParamSpec("config", "physical_involute", "plant parameter set the clamp rule is calibrated for "
+                  "(friction, sheave angle, piston areas)", read_only=True),
+        ParamSpec("overrides", [], "configuration overrides 'section.field=value'", read_only=True,
+                  type_name="string_array"),
+        ParamSpec("scenario", "", "scenario to play on simulated time (shipped name or YAML file; '' = follow "
+                  "cmd/ratio and cmd/torque_demand)", read_only=True),
+        ParamSpec("mode", "realtime", "the plant's timing mode; lockstep: answer every period with cmd/ready",
+                  one_of("realtime", "fast", "lockstep"), read_only=True),
+        ParamSpec("period", 0.001, "controller period [s of simulated time]; the plant must publish status at "
+                  "least this often", positive, read_only=True),
+        ParamSpec("ratio", 1.0, "ratio setpoint until cmd/ratio or a scenario gives one",
+                  lambda v: None if RATIO_RANGE[0] <= v <= RATIO_RANGE[1] else f"must lie in {list(RATIO_RANGE)}"),
+        ParamSpec("torque_demand", 0.0, "input-torque demand [N m] until cmd/torque_demand or a scenario gives one",
+                  lambda v: None if TORQUE_RANGE[0] <= v <= TORQUE_RANGE[1] else "out of range"),
+        ParamSpec("ratio_feedback", "geometric", "measured ratio: geometric (pin radii) or speed (omega_p / "
+                  "omega_s)", one_of("geometric", "speed")),
+        ParamSpec("safety_factor", DEFAULT_SAFETY_FACTOR, "clamp safety factor SF >= 1",
+                  lambda v: None if v >= 1 else "must be >= 1", read_only=True),
+        ParamSpec("min_clamp_force", DEFAULT_MIN_CLAMP_FORCE_N, "secondary clamp floor [N]", non_negative,
+                  read_only=True),
+        ParamSpec("kp", DEFAULT_RATIO_KP, "thrust ratio per unit ratio error", non_negative, read_only=True),
+        ParamSpec("ki", DEFAULT_RATIO_KI, "integral gain [1/s]", non_negative, read_only=True),
+        ParamSpec("thrust_ratio.ratios", [1.0], "ratios of the steady-state thrust-ratio table", read_only=True,
+                  type_name="double_array"),
+        ParamSpec("thrust_ratio.values", [1.0], "F_p / F_s holding each ratio (feed-forward)", read_only=True,
+                  type_name="double_array"),
+        ParamSpec("thrust_ratio.limits", list(DEFAULT_THRUST_RATIO_RANGE), "commanded F_p / F_s range", interval,
+                  read_only=True),
+        ParamSpec("pressure.limits", list(DEFAULT_PRESSURE_RANGE_PA), "commanded pressure range [Pa]", interval,
+                  read_only=True),
+        ParamSpec("pressure.rate_limit", DEFAULT_PRESSURE_RATE_PA_PER_S, "pressure slew limit [Pa/s]", positive,
+                  read_only=True),
+        ParamSpec("exit_after_scenario", False, "exit (status 0) when the scenario has played", read_only=True),
+    ]
+
+
+class Tcu:
+    def __init__(self, node, p: dict, stop: StopFlag):
+        from ..control import ClampRule, RatioController, RatioControllerParams
+        from ..params import ConfigError, load_config, parse_set_args
+        from ..scenario import load_scenario
+        from cvt_msgs_py import convert as C
+        from cvt_msgs_py import topics as T
+        self.node, self.p, self.stop, self.C, self.T = node, p, stop, C, T
+        self.log = node.get_logger()
+        try:
+            cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
+            self.scenario = load_scenario(p["scenario"]) if p["scenario"] else None
+            rule = ClampRule.from_config(cfg, safety_factor=p["safety_factor"], min_force_N=p["min_clamp_force"])
+            cp = RatioControllerParams(
+                kp=p["kp"], ki_per_s=p["ki"], thrust_ratio_ratios=tuple(p["thrust_ratio.ratios"]),
+                thrust_ratio_values=tuple(p["thrust_ratio.values"]),
+                thrust_ratio_min=p["thrust_ratio.limits"][0], thrust_ratio_max=p["thrust_ratio.limits"][1],
+                pressure_min_Pa=p["pressure.limits"][0], pressure_max_Pa=p["pressure.limits"][1],
+                pressure_rate_Pa_per_s=p["pressure.rate_limit"])
+        except (ConfigError, ValueError) as exc:
+            raise StartupError(" ".join(str(exc).split())) from None
+        self.cfg = cfg
+        self.ctl = RatioController(rule, cp)
+        self.period_ns = C.stamp_ns(p["period"])
+        self.ratio_set = float(p["ratio"])
+        self.torque_set = float(p["torque_demand"])
+        self.last_ns: int | None = None
+        self.t_start: float | None = None
+        self.done = False
+        self.lock = threading.Lock()
+        self._make_interfaces()
+
+    def _make_interfaces(self) -> None:
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import FluidPressure, PointCloud2
+        from std_msgs.msg import Float64, Header
+        T, nd = self.T, self.node
+        self.pub_torque = nd.create_publisher(Float64, T.CMD_PRIMARY_TORQUE, T.COMMAND_QOS)
+        self.pub_load = nd.create_publisher(Float64, T.CMD_LOAD_TORQUE, T.COMMAND_QOS)
+        self.pub_pp = nd.create_publisher(FluidPressure, T.CMD_PRIMARY_PRESSURE, T.COMMAND_QOS)
+        self.pub_ps = nd.create_publisher(FluidPressure, T.CMD_SECONDARY_PRESSURE, T.COMMAND_QOS)
+        self.pub_ready = nd.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
+        self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS, T.OUTPUT_QOS)
+        nd.create_subscription(Float64, T.CMD_RATIO, self._on_ratio, T.COMMAND_QOS)
+        nd.create_subscription(Float64, T.CMD_TORQUE_DEMAND, self._on_torque, T.COMMAND_QOS)
+        nd.create_subscription(PointCloud2, T.STATUS, self._on_status, T.OUTPUT_QOS)
+        nd.create_subscription(Clock, T.CLOCK, self._on_clock, T.CLOCK_QOS)
+
+    # ---- setpoints -----------------------------------------------------------------------
+    def _on_ratio(self, msg) -> None:
+        v = float(msg.data)
+        if not (math.isfinite(v) and RATIO_RANGE[0] <= v <= RATIO_RANGE[1]):
+            self.log.warning(f"rejected ratio setpoint {v} (must be finite, in {list(RATIO_RANGE)})",
+                             throttle_duration_sec=1.0)
+            return
+        if self.scenario is not None:
+            self.log.warning("cmd/ratio ignored: a scenario is playing", once=True)
+            return
+        self.ratio_set = v
+
+    def _on_torque(self, msg) -> None:
+        v = float(msg.data)
+        if not (math.isfinite(v) and TORQUE_RANGE[0] <= v <= TORQUE_RANGE[1]):
+            self.log.warning(f"rejected torque demand {v}", throttle_duration_sec=1.0)
+            return
+        if self.scenario is not None:
+            self.log.warning("cmd/torque_demand ignored: a scenario is playing", once=True)
+            return
+        self.torque_set = v
+
+    # ---- control -------------------------------------------------------------------------
+    def _on_grid(self, ns: int) -> bool:
+        r = ns % self.period_ns
+        return r <= STAMP_GRID_TOL_NS or self.period_ns - r <= STAMP_GRID_TOL_NS
+
+    def _on_clock(self, msg) -> None:
+        """Lockstep: periods off the controller grid are answered at once (commands hold)."""
+        if self.p["mode"] != "lockstep":
+            return
+        ns = self.C.stamp_to_ns(msg.clock)
+        if not self._on_grid(ns):
+            self.pub_ready.publish(self.C.ready_msg(ns * 1e-9))
+
+    def _on_status(self, msg) -> None:
+        C = self.C
+        ns = C.stamp_to_ns(msg.header.stamp)
+        with self.lock:
+            if self.last_ns is not None and ns < self.last_ns:
+                self.log.info("plant time went back (reset): controller and scenario restart")
+                self.ctl.reset()
+                self.t_start = None
+                self.last_ns = None
+                self.done = False
+            if self.last_ns is not None and ns == self.last_ns:
+                return                   # the plant re-published this period (late joiner): already answered
+            if not self._on_grid(ns):
+                return
+            try:
+                rec = C.status_from_msg(msg)
+            except ValueError as exc:
+                self.log.error(f"unreadable status: {exc}", throttle_duration_sec=1.0)
+                return
+            dt = self.p["period"] if self.last_ns is None else (ns - self.last_ns) * 1e-9
+            self.last_ns = ns
+            self._update(rec, dt)
+        if self.p["mode"] == "lockstep":
+            self.pub_ready.publish(C.header(rec.t))
+
+    def _update(self, rec, dt: float) -> None:
+        C = self.C
+        v = rec.values
+        t = rec.t
+        if self.t_start is None:
+            self.t_start = t
+            if self.ctl.last is None:
+                self.ctl.reset(v["primary_pressure_Pa"], v["secondary_pressure_Pa"])
+        ts = t - self.t_start
+        load = None
+        active = 0.0
+        if self.scenario is not None:
+            s = self.scenario.at(ts)
+            self.ratio_set = s.get("ratio", self.ratio_set)
+            self.torque_set = s.get("input_torque", self.torque_set)
+            if "load_torque" in s or "load_damping" in s:
+                load = s.get("load_torque", 0.0) + s.get("load_damping", 0.0) * v["pulley_speed_secondary_rad_per_s"]
+            active = 1.0 if ts <= self.scenario.duration_s else 0.0
+            if not active and not self.done:
+                self.done = True
+                self.log.info(f"scenario {self.scenario.name} played ({self.scenario.duration_s:g} s)")
+                if self.p["exit_after_scenario"]:
+                    self.stop.event.set()
+        r_meas = v["ratio_geometric"] if self.p["ratio_feedback"] == "geometric" else v["ratio_speed"]
+        rp = v["running_radius_primary_m"] or v["contact_radius_primary_m"]
+        if not (r_meas > 0 and rp > 0):
+            r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], 1e-3)
+        cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp)
+        self.pub_torque.publish(C.float64_msg(self.torque_set))
+        if load is not None:
+            self.pub_load.publish(C.float64_msg(load))
+        self.pub_pp.publish(C.pressure_msg(cmd.primary_pressure_Pa, t))
+        self.pub_ps.publish(C.pressure_msg(cmd.secondary_pressure_Pa, t))
+        self.pub_status.publish(C.tcu_status_to_msg(C.Record(t, {
+            "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
+            "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,
+            "load_torque_Nm": load if load is not None else float("nan"),
+            "primary_pressure_Pa": cmd.primary_pressure_Pa, "secondary_pressure_Pa": cmd.secondary_pressure_Pa,
+            "thrust_ratio_feedforward": cmd.thrust_ratio_feedforward,
+            "thrust_ratio_command": cmd.thrust_ratio_command, "integrator": cmd.integrator,
+            "primary_radius_m": rp, "saturated": float(cmd.saturated), "scenario_time_s": ts,
+            "scenario_active": active})))
+
+
+def main(argv: list[str] | None = None) -> int:
+    quiet_rosidl_import()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from cvt_msgs_py import topics as T
+    args = sys.argv if argv is None else argv
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = None
+    try:
+        node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
+        try:
+            params = declare(node, _specs())
+            Tcu(node, params, stop)
+        except StartupError as exc:
+            return report_startup_error(PROG, str(exc))
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop:
+            executor.spin_once(timeout_sec=0.1)
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,32 @@
+<?xml version="1.0"?>
+<!--
+  The CVT plant (sim_node) and the mock transmission controller (tcu_node), optionally the Rerun logger.
+  Jazzy install:  ros2 launch cvt_sim cvt.launch.xml mode:=lockstep scenario:=ratio_step
+  pip set-up:     cvt-sim ros up with mode=lockstep scenario=ratio_step   (reads this file and the same parameter file)
+  Both read one parameter file (arg "params"), so the two start-up paths cannot drift.
+-->
+<launch>
+  <arg name="params" default="$(find-pkg-share cvt_sim)/configs/ros/default.yaml"
+       description="ROS parameter file of every node (sections /**/sim_node, /**/tcu_node, ...)"/>
+  <arg name="namespace" default="cvt" description="namespace of the topics (the contract's names are relative to it)"/>
+  <arg name="mode" default="realtime" description="timing mode of the pair: realtime, fast or lockstep"/>
+  <arg name="scenario" default="default"
+       description="scenario tcu_node plays (shipped name or YAML file; empty: follow cmd/ratio and cmd/torque_demand)"/>
+  <arg name="logger" default="false" description="also start rerun_logger (Rerun recordings)"/>
+
+  <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen">
+    <param from="$(var params)"/>
+    <param name="mode" value="$(var mode)"/>
+  </node>
+
+  <node pkg="cvt_sim" exec="tcu_node" name="tcu_node" namespace="$(var namespace)" output="screen">
+    <param from="$(var params)"/>
+    <param name="mode" value="$(var mode)"/>
+    <param name="scenario" value="$(var scenario)"/>
+  </node>
+
+  <node pkg="cvt_sim" exec="rerun_logger" name="rerun_logger" namespace="$(var namespace)" output="screen"
+        if="$(var logger)">
+    <param from="$(var params)"/>
+  </node>
+</launch>
