@@ -1,0 +1,45 @@
+# ROS 2 parameters of the plant (sim_node) and the mock transmission controller (tcu_node).
+# One file for both start-up paths, so they cannot drift:
+#   Jazzy install:  ros2 launch cvt_sim cvt.launch.xml        (launch/cvt.launch.xml loads this file)
+#   pip set-up:     cvt-sim ros up                            (reads the same launch file and this file)
+# Times are simulated seconds unless marked "wall"; rates are Hz of simulated time.
+/**/sim_node:
+  ros__parameters:
+    config: physical_involute        # shipped set or YAML file (cvt-sim configs)
+    mode: realtime                   # realtime | fast | lockstep
+    control_period: 0.001            # s; dt is chosen to divide it (within the stability limit)
+    rate_joint_states: 1000.0
+    rate_ratio: 1000.0
+    rate_status: 1000.0
+    rate_chain: 200.0
+    publish_clock: true
+    primary_mode: torque             # torque (cmd/primary_torque) | speed (held at primary_speed)
+    limits.primary_torque: [-500.0, 500.0]        # N m
+    limits.load_torque: [-500.0, 500.0]           # N m
+    limits.primary_pressure: [0.0, 10.0e6]        # Pa
+    limits.secondary_pressure: [0.0, 10.0e6]      # Pa
+    command_timeout: 0.5             # s; then safe_action
+    safe_action: zero_torque         # zero_torque (torques to zero, pressures held) | hold
+    ready_timeout: 1.0               # s wall, lockstep only
+
+/**/tcu_node:
+  ros__parameters:
+    use_sim_time: true               # its clock (logs) is the plant's /clock; updates use status stamps
+    config: physical_involute        # the clamp rule's friction, sheave angle and piston areas
+    mode: realtime                   # the plant's mode; lockstep: answer every period with cmd/ready
+    period: 0.001                    # s; the plant's status rate must be at least 1 / period
+    scenario: ""                     # '' = follow cmd/ratio and cmd/torque_demand (the launch file sets it)
+    ratio: 1.0                       # setpoint until cmd/ratio arrives
+    torque_demand: 0.0               # N m, until cmd/torque_demand arrives
+    ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
+    safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
+    min_clamp_force: 2000.0          # N
+    kp: 30.0                         # thrust ratio per unit ratio error
+    ki: 5.0                          # 1/s (inside a 0.03 ratio-error zone)
+    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward), measured with this
+    # controller on physical_involute at 20 N m and 40-120 rad/s (README, ROS 2 section)
+    thrust_ratio.ratios: [0.8, 1.0, 1.3]
+    thrust_ratio.values: [0.97, 0.92, 0.85]
+    thrust_ratio.limits: [0.3, 5.0]
+    pressure.limits: [1.0e5, 6.0e6]  # Pa
+    pressure.rate_limit: 5.0e7       # Pa/s
