@@ -26,5 +26,6 @@ setup(
     entry_points={"console_scripts": ["cvt-sim = cvt_sim.cli:main",
                                       # ROS 2 executables (lib/cvt_sim via setup.cfg, so `ros2 run` finds them)
                                       "sim_node = cvt_sim.ros.sim_node:main",
-                                      "tcu_node = cvt_sim.ros.tcu_node:main"]},
+                                      "tcu_node = cvt_sim.ros.tcu_node:main",
+                                      "rerun_logger = cvt_sim.ros.rerun_logger:main"]},
 )

@@ -385,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("configs", help="list the shipped parameter sets")
     c.set_defaults(func=cmd_configs)
 
+    from .telemetry import session
+    session.add_parser(sub)
     try:
         from .static import cli as static_cli
         static_cli.add_parser(sub)

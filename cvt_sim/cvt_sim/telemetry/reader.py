@@ -133,8 +133,8 @@ def _load_rrd(p: Path) -> RunData:
         else:
             t = t_ns_base * 1e-9
     by_ns = dict(zip(t_ns_base.tolist(), t.tolist()))
-    for s in tree.SCALARS + (tree.SETPOINT,):
-        if s.entity not in temporal:
+    for s in tree.SCALARS + (tree.SETPOINT, tree.RATIO_TOPIC, *tree.STATUS_EXTRA.values(), *tree.JOINT_STATE_SERIES):
+        if s.entity not in temporal or s.name in series:
             continue
         t_ns, v = _series(temporal[s.entity]["Scalars:scalars"])
         v = v[:, 0] if len(s.labels) == 1 else v

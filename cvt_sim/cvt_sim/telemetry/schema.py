@@ -51,3 +51,46 @@ ELEMENT_FIELDS: dict[str, int] = {
     "friction_circ_N": 1, "force_radial_N": 1, "slip_m_per_s": 1, "stick": 1, "pulley": 1,
 }
 CODE_FIELDS = ("stick", "pulley")
+
+# ---- the ROS topics of the contract on the same tree (rerun_logger) --------------------------
+# status record fields -> the offline series of the same quantity (tuple: one field per label)
+STATUS_SERIES: dict[str, tuple[str, ...]] = {
+    "pulley_speed_rad_per_s": ("pulley_speed_primary_rad_per_s", "pulley_speed_secondary_rad_per_s"),
+    "chain_torque_Nm": ("chain_torque_primary_Nm", "chain_torque_secondary_Nm"),
+    "applied_torque_Nm": ("applied_torque_primary_Nm", "applied_torque_secondary_Nm"),
+    "ratio_geometric": ("ratio_geometric",),
+    "ratio_speed": ("ratio_speed",),
+    "clamp_force_N": ("clamp_force_primary_N", "clamp_force_secondary_N"),
+    "clamp_pressure_Pa": ("primary_pressure_Pa", "secondary_pressure_Pa"),
+    "sheave_travel_m": ("sheave_travel_primary_m", "sheave_travel_secondary_m"),
+    "running_radius_m": ("running_radius_primary_m", "running_radius_secondary_m"),
+    "contact_radius_m": ("contact_radius_primary_m", "contact_radius_secondary_m"),
+    "chain_speed_m_per_s": ("chain_speed_m_per_s",),
+    "power_in_W": ("power_in_W",),
+    "power_out_W": ("power_out_W",),
+    "power_pressure_W": ("power_pressure_W",),
+    "power_friction_W": ("power_friction_W",),
+    "efficiency": ("efficiency",),
+    "pin_counts": ("pins_stick", "pins_slip", "pins_in_contact"),
+}
+# status fields with no offline twin: their own entities
+STATUS_EXTRA: dict[str, ScalarSeries] = {
+    "power_loss_W": ScalarSeries("/power/loss", "power_loss_W", ("loss (in - out)",), "W"),
+    "power_damping_W": ScalarSeries("/power/damping", "power_damping_W", ("damping",), "W"),
+    "efficiency_instant": ScalarSeries("/efficiency_instant", "efficiency_instant", ("instant",), "-"),
+    "chain_slip_m_per_s": ScalarSeries("/chain/slip", "chain_slip_m_per_s", ("mean pin slip",), "m/s"),
+}
+JOINT_STATE_SERIES = (
+    ScalarSeries("/pulleys/angle", "pulley_angle_rad", PAIR, "rad"),                  # position
+    ScalarSeries("/pulleys/joint_states/velocity", "joint_velocity_rad_per_s", PAIR, "rad/s"),
+    ScalarSeries("/pulleys/joint_states/effort", "joint_effort_Nm", PAIR, "N*m"),      # chain torque
+)
+RATIO_TOPIC = ScalarSeries("/ratio/topic", "ratio_topic", ("ratio topic",), "-")    # unstamped: latest /clock
+TCU_PREFIX = "/tcu"                 # /tcu/<field> of tcu/status
+COMMAND_PREFIX = "/commands"        # /commands/<topic leaf> (unstamped: latest /clock)
+DIAGNOSTICS_PREFIX = "/diagnostics"  # /diagnostics/<key>: numeric values of the plant's diagnostics
+POSES_ENTITY = "/ros/chain_poses"   # chain/poses as (N, 3) x, y, yaw (AnyValues "poses")
+LOGGER_ENTITY = "/logger"           # /logger/received, /logger/missed (per flush)
+# the ROS element fields -> the offline element series
+ROS_ELEMENT_SERIES = {"tension_N": "tension", "normal_force_N": "fn", "friction_circ_N": "f_circ",
+                      "force_radial_N": "f_radial", "slip_m_per_s": "slip", "stick": "stick", "pulley": "pulley"}

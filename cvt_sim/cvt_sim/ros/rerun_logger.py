@@ -1,0 +1,466 @@
+"""``rerun_logger``: every output topic of the contract into a Rerun recording or a live viewer.
+
+    ros2 run cvt_sim rerun_logger --save out/run.rrd [--ros-args -r __ns:=/cvt -p rate_status:=1000.0]
+    rerun_logger --connect rerun+http://127.0.0.1:9876/proxy     # stream to a running viewer
+    rerun_logger --spawn                                          # start a viewer (needs a display)
+
+Messages are buffered and written in blocks through :mod:`cvt_sim.telemetry.tree` (the entity
+tree and blueprint of the offline recordings), on the ``sim_time`` timeline from the message
+stamps (unstamped topics -- ``ratio``, the commands -- take the latest ``/clock``) and on
+``wall_time``, the arrival time.  The subscriptions are reliable with a deep history
+(``LOGGER_QOS_DEPTH``) so that a block write never overflows the reader's queue; a message
+missing from a stamped stream at its known publish rate (parameters ``rate_*``, the plant's
+defaults) is counted as missed, reported at exit, on ``/diagnostics`` and in the recording.
+A stamp that goes back (the plant's ``~/reset``) closes the recording, valid, and opens the
+next one (``NAME.1.rrd``, ...).  SIGINT / SIGTERM flush and close the recording (exit 0).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .runtime import ParamSpec, StartupError, StopFlag, declare, positive, quiet_rosidl_import, report_startup_error
+
+PROG = "rerun_logger"
+LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
+DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
+
+
+def _specs() -> list[ParamSpec]:
+    return [
+        ParamSpec("save", "", "recording file (.rrd); '' = none (then connect or spawn)"),
+        ParamSpec("connect", "", "gRPC address of a Rerun viewer to stream to ('' = none)"),
+        ParamSpec("spawn", False, "start a Rerun viewer and stream to it (needs a display)"),
+        ParamSpec("config", "physical_involute", "the plant's configuration (pulley geometry of the chain view)"),
+        ParamSpec("flush_period", 0.2, "wall seconds between block writes", positive),
+        ParamSpec("rate_joint_states", 1000.0, "publish rate of pulleys/joint_states [Hz sim time]", positive),
+        ParamSpec("rate_status", 1000.0, "publish rate of status [Hz sim time]", positive),
+        ParamSpec("rate_chain", 200.0, "publish rate of chain/poses and chain/elements [Hz sim time]", positive),
+        ParamSpec("control_period", 0.001, "period of /clock and tcu/status [s sim time]", positive),
+        ParamSpec("progress_file", "", "write {sim_time_s, received, missed} here at every flush (JSON)"),
+        ParamSpec("summary_file", "", "write the final counts here at exit (JSON)"),
+    ]
+
+
+class _Stream:
+    """Arrivals of one topic: stamps [ns], arrival [ns], payloads; gap count at a known period."""
+
+    def __init__(self, name: str, period_ns: int | None):
+        self.name = name
+        self.period_ns = period_ns
+        self.t: list[int] = []
+        self.wall: list[int] = []
+        self.first: tuple[int, int] | None = None      # (stamp, arrival) of the first message
+        self.latest: tuple[int, int] | None = None
+        self.data: list[object] = []
+        self.received = 0
+        self.missed = 0
+        self.last: int | None = None
+
+    def add(self, t_ns: int, wall_ns: int, payload) -> bool:
+        """Append; False when the stamp went back (a reset of the plant): the caller rotates first."""
+        if self.last is not None and t_ns < self.last:
+            return False
+        if self.period_ns and self.last is not None:
+            gap = int(round((t_ns - self.last) / self.period_ns)) - 1
+            if gap > 0:
+                self.missed += gap
+        self.last = t_ns
+        if self.first is None:
+            self.first = (t_ns, wall_ns)
+        self.latest = (t_ns, wall_ns)
+        self.t.append(t_ns)
+        self.wall.append(wall_ns)
+        self.data.append(payload)
+        self.received += 1
+        return True
+
+    def take(self):
+        t, w, d = np.array(self.t, dtype=np.int64), np.array(self.wall, dtype=np.int64), self.data
+        self.t, self.wall, self.data = [], [], []
+        return t, w, d
+
+
+class RerunLogger:
+    def __init__(self, node, params: dict, stop: StopFlag, *, save: str | None, connect: str | None, spawn: bool):
+        from cvt_msgs_py import topics as T
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseArray
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import FluidPressure, JointState, PointCloud2
+        from std_msgs.msg import Float64
+
+        from ..params import load_config
+        from ..telemetry.recording import Recording, check_writable
+        self.node, self.p, self.stop, self.T = node, params, stop, T
+        self.log = node.get_logger()
+        try:
+            cfg = load_config(params["config"])
+        except Exception as exc:
+            raise StartupError(f"parameter 'config': {exc}") from None
+        cd = cfg.pulleys.centre_distance_m
+        self.centres = np.array([[-0.5 * cd, 0.0], [0.5 * cd, 0.0]])
+        self.pitch_m = cfg.chain.pitch_m
+        if save:
+            try:
+                self.save_path = check_writable(save, "save")
+            except ValueError as exc:
+                raise StartupError(str(exc)) from None
+        else:
+            self.save_path = None
+        self.connect, self.spawn = connect, spawn
+        self._Recording = Recording
+        self.segment = 0
+        self.lock = threading.RLock()       # a reset seen in a callback flushes under the same lock
+        self.clock_ns = 0
+        self.meta = {"source": PROG, "namespace": node.get_namespace(), "config": cfg.name,
+                     "config_file": cfg.source_file,
+                     "rates_Hz": {k: params[k] for k in ("rate_joint_states", "rate_status", "rate_chain")},
+                     "control_period_s": params["control_period"]}
+        self.scales = None
+        self.contact_radius = np.full(2, np.nan)
+        self.n_elements = None
+        per = lambda hz: int(round(1e9 / hz))          # noqa: E731
+        cp = int(round(params["control_period"] * 1e9))
+        self.streams = {
+            T.STATUS: _Stream(T.STATUS, per(params["rate_status"])),
+            T.PULLEY_JOINT_STATES: _Stream(T.PULLEY_JOINT_STATES, per(params["rate_joint_states"])),
+            T.CHAIN_ELEMENTS: _Stream(T.CHAIN_ELEMENTS, per(params["rate_chain"])),
+            T.CHAIN_POSES: _Stream(T.CHAIN_POSES, per(params["rate_chain"])),
+            T.CLOCK: _Stream(T.CLOCK, cp),
+            T.TCU_STATUS: _Stream(T.TCU_STATUS, None),     # sent on each status it acts on, not periodic
+            T.RATIO: _Stream(T.RATIO, None),
+            T.DIAGNOSTICS: _Stream(T.DIAGNOSTICS, None),
+            **{c: _Stream(c, None) for c in (T.CMD_PRIMARY_TORQUE, T.CMD_LOAD_TORQUE, T.CMD_PRIMARY_PRESSURE,
+                                             T.CMD_SECONDARY_PRESSURE, T.CMD_RATIO, T.CMD_TORQUE_DEMAND)},
+        }
+        self.resets = 0
+        self.rec = None
+        self._open()
+        qos = QoSProfile(depth=LOGGER_QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        types = {T.STATUS: PointCloud2, T.PULLEY_JOINT_STATES: JointState, T.CHAIN_ELEMENTS: PointCloud2,
+                 T.CHAIN_POSES: PoseArray, T.CLOCK: Clock, T.TCU_STATUS: PointCloud2, T.RATIO: Float64,
+                 T.DIAGNOSTICS: DiagnosticArray, T.CMD_PRIMARY_TORQUE: Float64, T.CMD_LOAD_TORQUE: Float64,
+                 T.CMD_PRIMARY_PRESSURE: FluidPressure, T.CMD_SECONDARY_PRESSURE: FluidPressure,
+                 T.CMD_RATIO: Float64, T.CMD_TORQUE_DEMAND: Float64}
+        self.subs = [node.create_subscription(types[name], name, self._callback(name), qos) for name in types]
+        self.diag_pub = node.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
+        self.last_flush = time.monotonic()
+        self.last_diag = time.monotonic()
+
+    # ---- recording segments ----------------------------------------------------------------
+    def _segment_path(self) -> Path | None:
+        if self.save_path is None:
+            return None
+        if self.segment == 0:
+            return self.save_path
+        return self.save_path.with_name(f"{self.save_path.stem}.{self.segment}{self.save_path.suffix}")
+
+    def _open(self) -> None:
+        path = self._segment_path()
+        self.rec = self._Recording(save=path, connect=self.connect or None, spawn=self.spawn and self.segment == 0)
+        self.static_done = False
+
+    def _rotate(self) -> None:
+        """The plant went back in time (reset): close this recording valid, start the next."""
+        self.flush()
+        self._close_recording(reset=True)
+        self.resets += 1
+        self.segment += 1
+        for s in self.streams.values():
+            s.last = s.first = s.latest = None
+        self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
+        self._open()
+
+    # ---- callbacks: cheap, under the lock ----------------------------------------------------
+    def _callback(self, name: str):
+        from cvt_msgs_py import convert as C
+        from cvt_msgs_py import topics as T
+        stamped = {T.STATUS, T.PULLEY_JOINT_STATES, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.TCU_STATUS}
+
+        def cb(msg) -> None:
+            wall = time.time_ns()
+            if name == T.CLOCK:
+                t_ns = C.stamp_to_ns(msg.clock)
+                self.clock_ns = t_ns
+                payload = None
+            elif name in stamped:
+                t_ns = C.stamp_to_ns(msg.header.stamp)
+                payload = msg
+            else:
+                t_ns = self.clock_ns
+                payload = msg
+            with self.lock:
+                st = self.streams[name]
+                if not st.add(t_ns, wall, payload):
+                    self._rotate()
+                    st.add(t_ns, wall, payload)
+        return cb
+
+    # ---- block writes ----------------------------------------------------------------------
+    def _static(self, first_elements=None) -> None:
+        from ..telemetry import tree
+        if first_elements is not None:
+            pts = first_elements
+            poses = np.column_stack([pts["x"], pts["y"], pts["theta"]])
+            f = tree.contact_vectors(poses[None], pts["f_radial"][None], pts["f_circ"][None],
+                                     pts["pulley"].astype(np.int64)[None], self.centres)
+            self.scales = tree.ViewScales.from_frame(pts["tension"], np.hypot(f[..., 0], f[..., 1]), self.centres,
+                                                     self.pitch_m)
+            self.n_elements = len(pts)
+        meta = dict(self.meta, n_elements=self.n_elements, segment=self.segment,
+                    scales={"tension_max_N": self.scales.tension_max_N, "arrow_m_per_N": self.scales.arrow_m_per_N}
+                    if self.scales else None)
+        pitch = np.where(np.isfinite(self.contact_radius), self.contact_radius, 0.0)
+        tree.log_static(self.rec.stream, meta, centres=self.centres, pitch_radii=pitch, with_setpoint=True)
+        from ..telemetry.schema import STATUS_EXTRA, JOINT_STATE_SERIES, RATIO_TOPIC
+        import rerun as rr
+        for s in (*STATUS_EXTRA.values(), *JOINT_STATE_SERIES, RATIO_TOPIC):
+            self.rec.stream.log(s.entity, rr.SeriesLines(names=[f"{lab} [{s.unit}]" for lab in s.labels]),
+                                static=True)
+        self.static_done = True
+
+    def flush(self) -> None:
+        """Write every buffered message as one block per entity (called from the executor thread)."""
+        from cvt_msgs_py import convert as C
+        from ..telemetry import schema, tree
+        import rerun as rr
+        T = self.T
+        with self.lock:
+            taken = {name: s.take() for name, s in self.streams.items()}
+        stream = self.rec.stream
+        el_t, el_w, el_msgs = taken[T.CHAIN_ELEMENTS]
+        el_pts = [C.elements_from_msg(m).points for m in el_msgs]
+        if not self.static_done and el_pts:          # geometry and scales from the first chain frame
+            st_msgs = taken[T.STATUS][2]
+            if st_msgs:
+                v = C.status_from_msg(st_msgs[0]).values
+                self.contact_radius = np.array([v["contact_radius_primary_m"], v["contact_radius_secondary_m"]])
+            self._static(el_pts[0])
+        # status -> the offline series of the same quantities, plus its own extras
+        t, w, msgs = taken[T.STATUS]
+        if len(t):
+            recs = [C.status_from_msg(m).values for m in msgs]
+            cols = {name: np.array([[r[f] for f in fields] for r in recs])
+                    for name, fields in schema.STATUS_SERIES.items()}
+            tree.log_scalar_block(stream, t, cols, wall_ns=w)
+            tree.log_scalar_block(stream, t, {k: np.array([r[k] for r in recs]) for k in schema.STATUS_EXTRA},
+                                  wall_ns=w, series=tuple(schema.STATUS_EXTRA.values()))
+            cr = cols["contact_radius_m"]
+            self.contact_radius = cr[-1]
+            status_t, status_cr = t, cr
+        else:
+            status_t, status_cr = None, None
+        t, w, msgs = taken[T.PULLEY_JOINT_STATES]
+        if len(t):
+            ps = [C.joint_states_from_msg(m) for m in msgs]
+            cols = {"pulley_angle_rad": np.array([p.position for p in ps]),
+                    "joint_velocity_rad_per_s": np.array([p.velocity for p in ps]),
+                    "joint_effort_Nm": np.array([p.effort for p in ps])}
+            tree.log_scalar_block(stream, t, cols, wall_ns=w, series=schema.JOINT_STATE_SERIES)
+        t, w, msgs = taken[T.RATIO]
+        if len(t):
+            tree.log_scalar_block(stream, t, {"ratio_topic": np.array([m.data for m in msgs])}, wall_ns=w,
+                                  series=(schema.RATIO_TOPIC,))
+        t, w, msgs = taken[T.TCU_STATUS]
+        if len(t):
+            recs = [C.tcu_status_from_msg(m).values for m in msgs]
+            tree.log_scalar_block(stream, t, {"ratio_setpoint": np.array([r["ratio_setpoint"] for r in recs])},
+                                  wall_ns=w, series=(schema.SETPOINT,))
+            idx = [tree.sim_time(t), tree.wall_time(w)]
+            for f in C.TCU_STATUS_FIELDS:
+                stream.send_columns(f"{schema.TCU_PREFIX}/{f}", indexes=idx,
+                                    columns=rr.Scalars.columns(scalars=np.array([r[f] for r in recs])))
+        for name in (T.CMD_PRIMARY_TORQUE, T.CMD_LOAD_TORQUE, T.CMD_RATIO, T.CMD_TORQUE_DEMAND,
+                     T.CMD_PRIMARY_PRESSURE, T.CMD_SECONDARY_PRESSURE):
+            t, w, msgs = taken[name]
+            if len(t):
+                vals = np.array([m.fluid_pressure if hasattr(m, "fluid_pressure") else m.data for m in msgs])
+                stream.send_columns(f"{schema.COMMAND_PREFIX}/{name.split('/')[-1]}",
+                                    indexes=[tree.sim_time(t), tree.wall_time(w)],
+                                    columns=rr.Scalars.columns(scalars=vals))
+        t, w, msgs = taken[T.DIAGNOSTICS]
+        for ti, wi, m in zip(t.tolist(), w.tolist(), msgs):
+            d = C.diagnostic_values(m)
+            if d is None:
+                continue
+            stream.set_time(tree.TIMELINE, duration=np.timedelta64(ti, "ns"))
+            stream.set_time(tree.WALL_TIMELINE, timestamp=np.datetime64(wi, "ns"))
+            for k, v in d.items():
+                try:
+                    x = float(v)
+                except (TypeError, ValueError):
+                    continue
+                if math.isfinite(x):
+                    stream.log(f"{schema.DIAGNOSTICS_PREFIX}/{k}", rr.Scalars(x))
+        t, w, msgs = taken[T.CHAIN_POSES]
+        if len(t):
+            poses = np.array([C.poses_from_msg(m) for m in msgs])
+            n = poses.shape[1]
+            import pyarrow as pa
+            stream.send_columns(schema.POSES_ENTITY, indexes=[tree.sim_time(t), tree.wall_time(w)],
+                                columns=rr.AnyValues.columns(poses=pa.FixedSizeListArray.from_arrays(
+                                    pa.array(poses.reshape(-1)), 3 * n)))
+        if el_pts:
+            pts = np.stack(el_pts)                                   # (k, N) structured
+            cols = {"poses": np.stack([pts["x"], pts["y"], pts["theta"]], axis=-1),
+                    "velocities": np.stack([pts["vx"], pts["vy"], pts["omega"]], axis=-1)}
+            for ours, theirs in schema.ROS_ELEMENT_SERIES.items():
+                cols[ours] = pts[theirs]
+            if status_t is not None and len(status_t):
+                j = np.clip(np.searchsorted(status_t, el_t, side="right") - 1, 0, len(status_t) - 1)
+                cr = status_cr[j]
+            else:
+                cr = np.tile(self.contact_radius, (len(el_t), 1))
+            tree.log_element_block(stream, el_t, cols, self.scales, wall_ns=el_w, contact_radius_m=cr)
+        rec_t = np.array([time.time_ns()], dtype=np.int64)
+        stream.send_columns(f"{schema.LOGGER_ENTITY}/missed", indexes=[tree.wall_time(rec_t)],
+                            columns=rr.Scalars.columns(scalars=np.array([float(self.missed)])))
+        self.last_flush = time.monotonic()
+        self._progress()
+
+    @property
+    def received(self) -> int:
+        return sum(s.received for s in self.streams.values())
+
+    @property
+    def missed(self) -> int:
+        return sum(s.missed for s in self.streams.values())
+
+    def counts(self) -> dict:
+        return {"received": self.received, "missed": self.missed, "resets": self.resets,
+                "per_topic": {n: {"received": s.received, "missed": s.missed} for n, s in self.streams.items()},
+                "sim_time_s": max((s.last or 0) for s in self.streams.values()) * 1e-9,
+                "real_time_factor": self._rtf(),
+                "recording": str(self._segment_path()) if self.save_path else None}
+
+    def _rtf(self) -> float | None:
+        """Simulated over wall time between the first and the latest status of this recording."""
+        s = self.streams[self.T.STATUS]
+        if s.first is None or s.latest is None or s.latest[1] <= s.first[1]:
+            return None
+        return (s.latest[0] - s.first[0]) / (s.latest[1] - s.first[1])
+
+    def _progress(self) -> None:
+        pf = self.p["progress_file"]
+        if pf:
+            tmp = f"{pf}.tmp"
+            with open(tmp, "w") as f:
+                json.dump(self.counts(), f)
+            os.replace(tmp, pf)
+
+    def diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        c = self.counts()
+        st = DiagnosticStatus(level=DiagnosticStatus.OK if c["missed"] == 0 else DiagnosticStatus.WARN,
+                              name=DIAGNOSTIC_NAME, hardware_id="cvt_sim",
+                              message=f"{c['received']} received, {c['missed']} missed")
+        st.values = [KeyValue(key=k, value=str(c[k])) for k in ("received", "missed", "resets", "recording")]
+        msg = DiagnosticArray(status=[st])
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+        self.last_diag = time.monotonic()
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if now - self.last_flush >= self.p["flush_period"]:
+            self.flush()
+        if now - self.last_diag >= 1.0:
+            self.diagnostics()
+
+    def _close_recording(self, reset: bool = False) -> None:
+        import rerun as rr
+        from ..telemetry import schema
+        if self.rec is None:
+            return
+        if not self.static_done:
+            self._static(None)
+        final = dict(self.meta, n_elements=self.n_elements, segment=self.segment, counts=self.counts(),
+                     closed_by="reset" if reset else "shutdown",
+                     scales={"tension_max_N": self.scales.tension_max_N, "arrow_m_per_N": self.scales.arrow_m_per_N}
+                     if self.scales else None)
+        self.rec.stream.log(schema.META_ENTITY, rr.AnyValues(json=json.dumps(final, default=float, sort_keys=True)),
+                            static=True)
+        self.rec.close()
+        self.rec = None
+
+    def close(self) -> dict:
+        self.flush()
+        c = self.counts()
+        self._close_recording()
+        sf = self.p["summary_file"]
+        if sf:
+            Path(sf).write_text(json.dumps(c, indent=2))
+        return c
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--save", help="recording file (.rrd), written as the messages arrive")
+    ap.add_argument("--connect", help="stream to a Rerun viewer at this gRPC address")
+    ap.add_argument("--spawn", action="store_true", help="start a Rerun viewer (needs a display)")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    quiet_rosidl_import()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import remove_ros_args
+    from cvt_msgs_py import topics as T
+    from ..telemetry.recording import analytics_off
+    analytics_off()
+    args = sys.argv if argv is None else argv
+    ours = _parse(remove_ros_args(args)[1:])
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = logger = executor = None
+    try:
+        node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
+        try:
+            params = declare(node, _specs())
+            save = ours.save or params["save"] or None
+            connect = ours.connect or params["connect"] or None
+            spawn = ours.spawn or params["spawn"]
+            if not (save or connect or spawn):
+                raise StartupError("nothing to write: give --save FILE.rrd (or parameter save), --connect or --spawn")
+            logger = RerunLogger(node, params, stop, save=save, connect=connect, spawn=spawn)
+        except (StartupError, ValueError) as exc:
+            return report_startup_error(PROG, str(exc))
+        print(f"{PROG}: recording to {logger.save_path or connect or 'a spawned viewer'}", file=sys.stderr,
+              flush=True)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop:
+            executor.spin_once(timeout_sec=0.05)
+            logger.tick()
+        return 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if logger is not None:
+            c = logger.close()
+            print(f"{PROG}: {c['received']} messages received, {c['missed']} missed, {c['resets']} resets; "
+                  f"recording {c['recording']}", file=sys.stderr, flush=True)
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,241 @@
+"""``cvt-sim session``: the whole product on a scenario -- plant, mock controller, logger -- then a summary.
+
+    cvt-sim session [--scenario default] [--mode realtime] [--rrd out/session.rrd]
+
+Starts ``rerun_logger`` (saving the recording), then ``sim_node`` and ``tcu_node`` from the
+launch file's command lines (:func:`cvt_sim.ros.bringup.plan`, the processes of
+``cvt-sim ros up --logger``), with ``tcu_node`` playing the scenario and exiting when it has
+played.  A progress bar follows the simulated time.  Then the plant and, last, the logger are
+stopped (SIGINT to each process group), and the summary is computed from the recording
+itself: ratio tracking error against the controller's setpoint, efficiency, slip, real-time
+factor, messages lost.  Ctrl-C stops everything the same way and keeps the recording valid.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .offline import StopFlag
+
+LOGGER_READY_S = 120.0        # the logger's first progress file (imports + DDS set-up on a loaded machine)
+STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
+SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
+
+
+class SessionError(ValueError):
+    pass
+
+
+def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S) -> int:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass
+        try:
+            proc.wait(grace)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    return proc.returncode
+
+
+def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
+    """The session's figures, read back from the recording (``load_run`` and the logger's final counts)."""
+    from .reader import load_run
+    r = load_run(rrd)
+    s, t = r.series, r.t
+    out: dict = {"recording": str(rrd), "sim_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
+                 "status_records": int(len(t))}
+    counts = r.meta.get("counts", {})
+    out["messages_received"] = counts.get("received")
+    out["messages_lost"] = counts.get("missed")
+    out["real_time_factor"] = counts.get("real_time_factor")
+    if "ratio_setpoint" in s and "ratio_geometric" in s and len(t):
+        ts = s.get("ratio_setpoint_t", t)
+        sp = np.interp(t, ts, s["ratio_setpoint"], left=np.nan, right=np.nan)
+        skip = min(spin_up_s, 0.2 * float(ts[-1] - ts[0]))      # short (test) scenarios: a fifth of them
+        keep = np.isfinite(sp) & (t >= ts[0] + skip) & np.isfinite(s["ratio_geometric"])
+        err = s["ratio_geometric"][keep] - sp[keep]
+        if err.size:
+            out["ratio_error_rms"] = float(np.sqrt(np.mean(err ** 2)))
+            out["ratio_error_max"] = float(np.max(np.abs(err)))
+            out["ratio_range"] = [float(np.min(s["ratio_geometric"][keep])), float(np.max(s["ratio_geometric"][keep]))]
+    if "efficiency" in s and len(t):
+        out["efficiency"] = float(s["efficiency"][-1])
+    if "power_in_W" in s and "power_out_W" in s:
+        p_in, p_out = s["power_in_W"], s["power_out_W"]
+        on = p_in > 0.05 * np.nanmax(p_in) if np.any(p_in > 0) else np.zeros_like(p_in, dtype=bool)
+        if on.any():
+            out["efficiency_mean_under_load"] = float(np.mean(p_out[on]) / np.mean(p_in[on]))
+    if "pin_counts" in s and len(t):
+        pc = s["pin_counts"]
+        out["pins_slipping_mean"] = float(np.mean(pc[:, 1]))
+        out["pins_in_contact_mean"] = float(np.mean(pc[:, 2]))
+    if "chain_slip_m_per_s" in s:
+        out["chain_slip_mean_m_per_s"] = float(np.mean(np.abs(s["chain_slip_m_per_s"])))
+    return out
+
+
+def print_summary(sm: dict, out=sys.stdout) -> None:
+    def f(k, fmt):
+        v = sm.get(k)
+        return "n/a" if v is None else format(v, fmt)
+    print("cvt-sim session: summary (read back from the recording)", file=out)
+    print(f"  simulated {f('sim_time_s', '.3f')} s, {sm.get('status_records')} status records, real-time factor "
+          f"{f('real_time_factor', '.3f')}", file=out)
+    print(f"  ratio tracking error: rms {f('ratio_error_rms', '.4f')}, max {f('ratio_error_max', '.4f')} "
+          f"(geometric ratio vs the controller's setpoint, spin-up skipped)", file=out)
+    print(f"  efficiency: {f('efficiency', '.4f')} cumulative, {f('efficiency_mean_under_load', '.4f')} mean "
+          "under load", file=out)
+    print(f"  slip: {f('pins_slipping_mean', '.1f')} of {f('pins_in_contact_mean', '.1f')} pins in contact "
+          f"slipping on average, mean pin slip speed {f('chain_slip_mean_m_per_s', '.3g')} m/s", file=out)
+    print(f"  messages: {sm.get('messages_received')} received, lost: {sm.get('messages_lost')}", file=out)
+    print(f"  recording: {sm['recording']}  (open it with: rerun {sm['recording']})", file=out)
+
+
+def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str | None = None,
+                timeout_s: float | None = None, progress: bool = True, env: dict | None = None,
+                err=sys.stderr) -> tuple[int, dict | None]:
+    """Run the product on ``scenario``; (exit status, summary).  Status 130 after a signal."""
+    from ..params import ConfigError
+    from ..ros import bringup
+    from ..scenario import load_scenario
+    try:
+        sc = load_scenario(scenario)
+    except ConfigError as exc:
+        raise SessionError(str(exc)) from None
+    over = {"scenario": str(Path(scenario).resolve()) if Path(scenario).suffix in (".yaml", ".yml") else scenario,
+            "mode": mode, "logger": "true"}
+    if params:
+        over["params"] = str(Path(params).resolve())
+    try:
+        cmds = bringup.plan(None, over)
+    except bringup.BringupError as exc:
+        raise SessionError(str(exc)) from None
+    env = dict(env if env is not None else os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("RERUN_ANALYTICS", "0")
+    tmp = Path(tempfile.mkdtemp(prefix="cvt_session_"))
+    prog_file, sum_file = tmp / "progress.json", tmp / "counts.json"
+    by_name = {Path(c[0]).name: c for c in cmds}
+    logger_cmd = by_name["rerun_logger"] + ["-p", f"save:={rrd}", "-p", f"progress_file:={prog_file}",
+                                             "-p", f"summary_file:={sum_file}"]
+    plant_cmd = by_name["sim_node"]
+    tcu_cmd = by_name["tcu_node"] + ["-p", "exit_after_scenario:=true"]
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {name: open(tmp / f"{name}.log", "w") for name in ("rerun_logger", "sim_node", "tcu_node")}
+    rc = 0
+    bar = None
+    with StopFlag() as stop:
+        try:
+            procs["rerun_logger"] = subprocess.Popen(logger_cmd, env=env, stdout=logs["rerun_logger"],
+                                                     stderr=subprocess.STDOUT, start_new_session=True)
+            t0 = time.monotonic()
+            while not prog_file.exists() and not stop and procs["rerun_logger"].poll() is None:
+                if time.monotonic() - t0 > LOGGER_READY_S:
+                    raise SessionError(f"rerun_logger did not start within {LOGGER_READY_S:g} s")
+                time.sleep(0.1)
+            if procs["rerun_logger"].poll() is not None:
+                raise SessionError("rerun_logger stopped at start-up: "
+                                   + (tmp / "rerun_logger.log").read_text().strip().splitlines()[-1:][0]
+                                   if (tmp / "rerun_logger.log").read_text().strip() else "rerun_logger stopped")
+            for name, cmd in (("sim_node", plant_cmd), ("tcu_node", tcu_cmd)):
+                procs[name] = subprocess.Popen(cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT,
+                                               start_new_session=True)
+            print(f"cvt-sim session: scenario {sc.name} ({sc.duration_s:g} s simulated, mode {mode}); "
+                  f"recording to {rrd}", file=err, flush=True)
+            if progress:
+                from tqdm import tqdm
+                bar = tqdm(total=round(sc.duration_s, 3), desc="simulated time", unit="s", file=err, mininterval=0.5,
+                           bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+            t_start = time.monotonic()
+            first_t = None
+            while not stop:
+                if procs["tcu_node"].poll() is not None:         # scenario played (or the controller failed)
+                    if procs["tcu_node"].returncode != 0:
+                        rc = procs["tcu_node"].returncode
+                    break
+                dead = [n for n in ("sim_node", "rerun_logger") if procs[n].poll() is not None]
+                if dead:
+                    rc = procs[dead[0]].returncode or 1
+                    print(f"cvt-sim session: {dead[0]} stopped (status {procs[dead[0]].returncode})", file=err)
+                    break
+                if timeout_s is not None and time.monotonic() - t_start > timeout_s:
+                    rc = 124
+                    print(f"cvt-sim session: timed out after {timeout_s:g} s", file=err)
+                    break
+                try:
+                    sim_t = json.loads(prog_file.read_text())["sim_time_s"]
+                except (OSError, ValueError, KeyError):
+                    sim_t = None
+                if bar is not None and sim_t:
+                    first_t = first_t if first_t is not None else sim_t
+                    n = round(min(bar.total, max(0.0, sim_t - first_t)), 2)
+                    if n > bar.n:
+                        bar.update(n - bar.n)
+                time.sleep(0.2)
+            if stop:
+                rc = 130
+        finally:
+            if bar is not None:
+                bar.close()
+            for name in ("tcu_node", "sim_node", "rerun_logger"):      # the logger last: it sees everything
+                if name in procs:
+                    code = _stop(procs[name])
+                    if name == "rerun_logger" and code not in (0, None):
+                        rc = rc or code
+            for f in logs.values():
+                f.close()
+    if rc not in (0, 130):
+        for name in ("sim_node", "tcu_node", "rerun_logger"):
+            text = (tmp / f"{name}.log").read_text().strip().splitlines()
+            if text:
+                print(f"  {name}: {text[-1]}", file=err)
+    if not rrd.exists():
+        return rc or 1, None
+    sm = summarize(rrd)
+    if stop.signum is not None:
+        sm["interrupted"] = True
+    return rc, sm
+
+
+def cmd_session(a) -> int:
+    from .recording import check_writable
+    try:
+        rrd = check_writable(a.rrd, "--rrd")
+        rc, sm = run_session(a.scenario, rrd, mode=a.mode, params=a.params, timeout_s=a.timeout,
+                             progress=not a.quiet)
+    except SessionError as exc:
+        print(f"cvt-sim: error: {exc}", file=sys.stderr)
+        return 2
+    if sm is not None:
+        if a.json:
+            print(json.dumps(sm, indent=2))
+        else:
+            if sm.get("interrupted"):
+                print("cvt-sim session: interrupted; the recording holds everything up to the stop")
+            print_summary(sm)
+    return rc
+
+
+def add_parser(sub) -> None:
+    """``cvt-sim session`` (registered by cli.build_parser)."""
+    s = sub.add_parser("session", help="the whole product on a scenario: plant + mock controller + Rerun logger, "
+                                       "then a summary from the recording")
+    s.add_argument("--scenario", default="default", help="shipped scenario name or YAML file")
+    s.add_argument("--mode", choices=("realtime", "fast", "lockstep"), default="realtime")
+    s.add_argument("--rrd", default=str(Path("out") / "session.rrd"), help="recording to write")
+    s.add_argument("--params", help="ROS parameter file (default: the shipped configs/ros/default.yaml)")
+    s.add_argument("--timeout", type=float, default=None, help="stop after this many wall seconds")
+    s.add_argument("--json", action="store_true", help="print the summary as JSON")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=cmd_session)
