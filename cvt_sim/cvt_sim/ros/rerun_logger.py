@@ -194,6 +194,8 @@ class RerunLogger:
                 t_ns = C.stamp_to_ns(msg.clock)
                 self.clock_ns = t_ns
                 payload = None
+            elif name == T.DIAGNOSTICS and msg.status and all(st.name == DIAGNOSTIC_NAME for st in msg.status):
+                return                                    # our own diagnostics
             elif name in stamped:
                 t_ns = C.stamp_to_ns(msg.header.stamp)
                 payload = msg
