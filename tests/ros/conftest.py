@@ -16,3 +16,32 @@ try:
         import rosidl_generator_py  # noqa: F401
 except ImportError:  # no ROS wheels: the ROS tests skip themselves
     pass
+
+import os  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+# the tier's helpers (rosutil.py) sit beside this file; importlib import mode adds no test dirs to sys.path
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from rosutil import random_domain  # noqa: E402
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ros_isolation(tmp_path_factory):
+    """One random ROS_DOMAIN_ID per test session, localhost discovery, ROS logs in a temp dir.
+
+    Set in this process's environment before any rclpy context exists, so the test clients and
+    every node process started from here share the domain and nothing else does.
+    """
+    log_dir = tmp_path_factory.mktemp("ros_log")
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    os.environ["ROS_DOMAIN_ID"] = str(random_domain())
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_LOG_DIR"] = str(log_dir)
+    yield log_dir
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v

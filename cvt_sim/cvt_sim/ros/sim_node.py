@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .runtime import (EXIT_USAGE, ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
+from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
                       positive, quiet_rosidl_import, report_startup_error)
 
 PROG = "sim_node"
@@ -113,6 +113,7 @@ class _Counters:
         self.step_limit_violations = 0
         self.reanchors = 0
         self.max_lateness_s = 0.0
+        self.received = 0
 
     @property
     def rejected(self) -> int:
@@ -221,6 +222,7 @@ class SimNode:
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
+        self.cnt.received += 1
         lo, hi = self.p[LIMIT_PARAMS[name]]
         v = float(value)
         if not math.isfinite(v):
@@ -458,7 +460,7 @@ class SimNode:
             "dt_s": f"{self.sim.dt:.6g}", "dt_limit_s": f"{self.step_limit_s:.6g}",
             "steps_per_period": str(self.steps_per_period), "control_period_s": f"{self.period:.6g}",
             "overruns": str(c.overruns), "max_lateness_s": f"{c.max_lateness_s:.6f}", "reanchors": str(c.reanchors),
-            "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
+            "commands_received": str(c.received), "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
             "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
             "stale": str(self.stale).lower(), "ready_timeouts": str(c.ready_timeouts),
             "waiting_for_ready": str(bool(waiting)).lower(), "paused": str(self.paused).lower(),

@@ -1,0 +1,125 @@
+"""Helpers of the ROS test tier: node processes on an isolated domain and an in-process client.
+
+Every wait is bounded by a generous wall-clock timeout that is never what a test asserts:
+assertions are on simulated time and physics only (the machine may be slow and shared).
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+WALL_TIMEOUT_S = 240.0       # start-up (settling, compiled-code cache) on a loaded 2-core machine
+STOP_TIMEOUT_S = 30.0
+
+
+def ros_env(log_dir: Path) -> dict[str, str]:
+    """The environment of this test session's ROS processes (set once per session in conftest)."""
+    env = dict(os.environ)
+    env["ROS_LOG_DIR"] = str(log_dir)
+    env.setdefault("AMENT_PREFIX_PATH", str(Path(sys.prefix)))
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def executable(name: str) -> str:
+    """An installed console script of cvt_sim (``lib/cvt_sim`` of an ament prefix, or this venv's bin)."""
+    from cvt_sim.ros.bringup import find_executable
+    return find_executable("cvt_sim", name)
+
+
+class NodeProcess:
+    """A node started as its own process group; ``stop()`` sends a signal and returns the exit code."""
+
+    def __init__(self, exe: str, params: dict[str, object] | None = None, env: dict | None = None,
+                 log: Path | None = None, extra: list[str] | None = None):
+        args = [executable(exe), "--ros-args"]
+        for k, v in (params or {}).items():
+            args += ["-p", f"{k}:={_yaml(v)}"]
+        args += extra or []
+        self.log_path = log
+        self.out = open(log, "w") if log else subprocess.DEVNULL
+        self.proc = subprocess.Popen(args, env=env, stdout=self.out, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGTERM) -> int:
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                self.proc.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        if self.out is not subprocess.DEVNULL:
+            self.out.close()
+        return self.proc.returncode
+
+    def log_text(self) -> str:
+        return self.log_path.read_text() if self.log_path and self.log_path.exists() else ""
+
+
+def _yaml(v: object) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return v if v else '""'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_yaml(x) for x in v) + "]"
+    return repr(v)
+
+
+class Client:
+    """An rclpy node in the test process with helpers to wait on simulated-time conditions."""
+
+    def __init__(self, name: str = "test_client", namespace: str = "/cvt"):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.rclpy = rclpy
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+
+    def spin_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def spin_until(self, pred, timeout: float = WALL_TIMEOUT_S, what: str = "condition",
+                   proc: NodeProcess | None = None) -> None:
+        end = time.monotonic() + timeout
+        while not pred():
+            if proc is not None and not proc.alive():
+                raise AssertionError(f"node exited with {proc.proc.returncode} while waiting for {what}:\n"
+                                     + proc.log_text()[-3000:])
+            if time.monotonic() > end:
+                raise AssertionError(f"timed out after {timeout:g} s (wall) waiting for {what}")
+            self.ex.spin_once(timeout_sec=0.02)
+
+    def call(self, srv_type, name: str, request, timeout: float = 60.0):
+        cli = self.node.create_client(srv_type, name)
+        self.spin_until(lambda: cli.service_is_ready(), timeout, f"service {name}")
+        fut = cli.call_async(request)
+        self.spin_until(fut.done, timeout, f"answer of {name}")
+        self.node.destroy_client(cli)
+        return fut.result()
+
+    def close(self) -> None:
+        self.ex.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.ctx)
+
+
+def random_domain() -> int:
+    return random.SystemRandom().randint(1, 100)

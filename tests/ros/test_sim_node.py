@@ -1,0 +1,406 @@
+"""sim_node over real DDS in its own process (fast mode), driven by a client in this process.
+
+Assertions are on simulated time and physics; wall-clock timeouts only bound the waits.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosutil import Client, NodeProcess  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+N_ELEMENTS = 75
+PERIOD_NS = 1_000_000               # control period 1 ms: every stamp lies on this grid
+SPIN_TORQUE_NM = 10.0
+SPIN_SIM_S = 0.3                    # simulated time of the spin-up check
+SPIN_MIN_GAIN_RAD_S = 5.0           # 10 N m on ~0.06 kg m^2 of pulleys gains ~50 rad/s in 0.3 s; 5 is unambiguous
+SHIFT_SIM_S = 1.0                   # simulated time of each pressure-shift run
+SHIFT_MIN_RATIO_CHANGE = 0.02       # thrust ratio 1/3 or 3 shifts ~0.05-0.1 per second at 40 rad/s (README)
+HOLD_TORQUE_NM = 3.0                # keeps the chain near its settled speed during the shift runs
+TIMEOUT_SIM_S = 0.5                 # command_timeout of the node under test
+DIAG_PERIOD_S = 0.2
+# A Python client spinning one callback at a time reads a few thousand messages per wall second on a
+# loaded machine: at the default rates (3 x 1 kHz + 2 x 200 Hz) it would fall behind a fast-mode plant.
+# The tests lower the rates (the benchmark measures the defaults); /clock stays at the control rate.
+TEST_RATES = {"rate_status": 200.0, "rate_joint_states": 200.0, "rate_ratio": 100.0, "rate_chain": 50.0}
+
+
+class Collector:
+    def __init__(self, client: Client):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState, PointCloud2
+        from std_msgs.msg import Float64
+        from cvt_msgs_py import convert as C
+        from cvt_msgs_py import topics as T
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        # a deep reader history: the writers keep the last 10 (contract), a slow test process must not drop any
+        q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.C, self.T = C, T
+        self.clock: list[int] = []
+        self.joints: list = []
+        self.status: list = []
+        self.elements: list = []
+        self.elements_raw = None
+        self.ratio: list[float] = []
+        self.diag: dict | None = None
+        self.diag_count = 0
+        self.last_ns: dict[str, int] = {}
+        self.skipping: dict[str, bool] = {}
+        n = client.node
+        n.create_subscription(Clock, T.CLOCK, self._keep("clock", lambda m: C.stamp_to_ns(m.clock),
+                                                          lambda m: self.clock.append(C.stamp_to_ns(m.clock))), q)
+        n.create_subscription(JointState, T.PULLEY_JOINT_STATES, self._keep(
+            "joints", lambda m: C.stamp_to_ns(m.header.stamp), lambda m: self.joints.append(C.joint_states_from_msg(m))), q)
+        n.create_subscription(PointCloud2, T.STATUS, self._keep(
+            "status", lambda m: C.stamp_to_ns(m.header.stamp), lambda m: self.status.append(C.status_from_msg(m))), q)
+        n.create_subscription(PointCloud2, T.CHAIN_ELEMENTS, self._keep(
+            "elements", lambda m: C.stamp_to_ns(m.header.stamp), self._on_el), q)
+        n.create_subscription(Float64, T.RATIO, lambda m: self.ratio.append(m.data), q)
+        n.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
+
+    def _keep(self, topic, stamp_of, sink):
+        """Per-topic filter: after a reset, drop the backlog of pre-reset messages (time jumps back once)."""
+        def cb(m):
+            ns = stamp_of(m)
+            if self.skipping.get(topic):
+                if ns < self.last_ns.get(topic, 0) or ns == 0:
+                    self.skipping[topic] = False
+                else:
+                    self.last_ns[topic] = ns
+                    return
+            self.last_ns[topic] = ns
+            sink(m)
+        return cb
+
+    def expect_reset(self):
+        self.clear()
+        for k in ("clock", "joints", "status", "elements"):
+            self.skipping[k] = True
+
+    def _on_el(self, m):
+        self.elements_raw = m
+        self.elements.append(self.C.elements_from_msg(m))
+
+    def _on_diag(self, m):
+        d = self.C.diagnostic_values(m)
+        if d is not None:
+            self.diag = d
+            self.diag_count += 1
+
+    def clear(self):
+        self.clock.clear()
+        self.joints.clear()
+        self.status.clear()
+        self.elements.clear()
+        self.ratio.clear()
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the latest status (the 1 kHz /clock stream may lag behind the others)."""
+        return self.status[-1].t if self.status else -1.0
+
+
+class Plant:
+    def __init__(self, client, proc, col):
+        from sensor_msgs.msg import FluidPressure  # noqa: F401
+        from std_msgs.msg import Float64
+        from cvt_msgs_py import topics as T
+        self.client, self.proc, self.col, self.T = client, proc, col, T
+        n = client.node
+        self.pub = {name: n.create_publisher(typ, name, T.COMMAND_QOS) for name, typ in (
+            (T.CMD_PRIMARY_TORQUE, Float64), (T.CMD_LOAD_TORQUE, Float64),
+            (T.CMD_PRIMARY_PRESSURE, FluidPressure), (T.CMD_SECONDARY_PRESSURE, FluidPressure))}
+
+    def send(self, primary_torque=None, load_torque=None, p_primary=None, p_secondary=None):
+        C, T = self.col.C, self.T
+        for name, v, f in ((T.CMD_PRIMARY_TORQUE, primary_torque, C.float64_msg),
+                           (T.CMD_LOAD_TORQUE, load_torque, C.float64_msg),
+                           (T.CMD_PRIMARY_PRESSURE, p_primary, C.pressure_msg),
+                           (T.CMD_SECONDARY_PRESSURE, p_secondary, C.pressure_msg)):
+            if v is not None:
+                self.pub[name].publish(f(v))
+
+    def reset(self):
+        from std_srvs.srv import Trigger
+        self.col.expect_reset()
+        r = self.client.call(Trigger, "/cvt/sim_node/reset", Trigger.Request())
+        assert r.success, r.message
+        self.client.spin_until(lambda: len(self.col.status) > 2 and len(self.col.joints) > 2 and
+                               len(self.col.clock) > 2, what="status after reset", proc=self.proc)
+
+    def run_sim(self, seconds: float, keep_sending=None):
+        """Spin until the plant has advanced ``seconds`` of simulated time (re-sending commands)."""
+        t0 = self.col.t
+        end = t0 + seconds
+
+        def done():
+            if keep_sending:
+                keep_sending()
+            return self.col.t >= end
+        self.client.spin_until(done, what=f"{seconds} s of simulated time", proc=self.proc)
+
+    def diag_after(self, pred, what):
+        """Wait for a diagnostics record that satisfies ``pred``."""
+        self.client.spin_until(lambda: self.col.diag is not None and pred(self.col.diag), what=what, proc=self.proc)
+        return self.col.diag
+
+
+@pytest.fixture(scope="module")
+def plant(tmp_path_factory):
+    log = tmp_path_factory.mktemp("sim_node") / "sim_node.log"
+    proc = NodeProcess("sim_node", {"mode": "fast", "command_timeout": TIMEOUT_SIM_S,
+                                    "diagnostics_period": DIAG_PERIOD_S, **TEST_RATES}, log=log)
+    client = Client()
+    col = Collector(client)
+    p = Plant(client, proc, col)
+    try:
+        client.spin_until(lambda: len(col.status) > 2 and col.diag is not None, what="sim_node start-up", proc=proc)
+        yield p
+    finally:
+        client.close()
+        rc = proc.stop(signal.SIGTERM)
+        assert rc == 0, f"sim_node exited with {rc} on SIGTERM:\n{proc.log_text()[-3000:]}"
+
+
+def test_spin_up_is_drive_positive_and_every_stamp_is_simulated_time(plant):
+    plant.reset()
+    col = plant.col
+    plant.send(primary_torque=SPIN_TORQUE_NM, load_torque=0.0)
+    w0 = col.joints[-1].velocity.copy()
+    plant.run_sim(SPIN_SIM_S, keep_sending=lambda: plant.send(primary_torque=SPIN_TORQUE_NM, load_torque=0.0))
+    plant.client.spin_for(0.2)
+    w1 = col.joints[-1].velocity
+    assert np.all(w0 > 0) and np.all(w1 - w0 > SPIN_MIN_GAIN_RAD_S), (w0, w1)
+    # /clock strictly increasing, on the control grid; every stamp is one of the published times
+    clk = np.array(col.clock)
+    assert np.all(np.diff(clk) > 0) and np.all(clk % PERIOD_NS == 0)
+    stamps = {round(j.t * 1e9) for j in col.joints} | {round(s.t * 1e9) for s in col.status} | \
+             {round(e.t * 1e9) for e in col.elements}
+    assert all(s % PERIOD_NS == 0 for s in stamps)
+    # (not "every stamp is in /clock": a reader slower than the plant may lose samples of the 10-deep
+    # writer history, which the contract allows for best-effort readers; this test reads a little of all)
+    for stream in (col.joints, col.status, col.elements):
+        ts = np.array([round(x.t * 1e9) for x in stream])
+        assert np.all(np.diff(ts) > 0)
+    # the joint-state effort is the chain's torque on the pulley (status carries the same value)
+    by_t = {round(s.t * 1e9): s for s in col.status}
+    pairs = [(j, by_t[round(j.t * 1e9)]) for j in col.joints if round(j.t * 1e9) in by_t]
+    assert len(pairs) > 10
+    for j, s in pairs:
+        assert j.effort[0] == s["chain_torque_primary_Nm"] and j.effort[1] == s["chain_torque_secondary_Nm"]
+        assert j.velocity[0] == s["pulley_speed_primary_rad_per_s"]
+    # under drive the chain transmits torque: the secondary is driven forward on average
+    assert np.mean([j.effort[1] for j, _ in pairs[len(pairs) // 2:]]) > 0
+    assert np.mean([s["applied_torque_primary_Nm"] for _, s in pairs[-5:]]) == SPIN_TORQUE_NM
+
+
+def test_chain_elements_have_75_points_with_the_documented_fields(plant):
+    from cvt_msgs_py import ELEMENT_FIELDS
+    col = plant.col
+    plant.client.spin_until(lambda: col.elements_raw is not None, what="chain/elements", proc=plant.proc)
+    m = col.elements_raw
+    assert m.width == N_ELEMENTS and m.height == 1 and m.header.frame_id == "cvt"
+    assert [f.name for f in m.fields] == list(ELEMENT_FIELDS)
+    assert all(f.datatype == f.FLOAT64 for f in m.fields)
+    el = col.elements[-1]
+    pts = el.points
+    assert np.all(pts["z"] == 0) and np.all(np.isfinite(pts.view(np.float64)))
+    assert set(np.unique(pts["pulley"])) <= {0.0, 1.0, 2.0} and set(np.unique(pts["stick"])) <= {0.0, 1.0, 2.0, 3.0}
+    assert (pts["pulley"] > 0).sum() > 20 and np.all(pts["fn"][pts["pulley"] == 0] == 0)
+    radius = np.hypot(pts["x"], pts["y"])
+    assert radius.max() < 0.3                        # metres: the chain of a 168 mm centre distance
+    assert el.t * 1e9 % PERIOD_NS == pytest.approx(0, abs=1)
+
+
+def _shift(plant, kappa: float) -> float:
+    """Ratio change over SHIFT_SIM_S with F_p / F_s = kappa around the settled clamp level."""
+    plant.reset()
+    s0 = plant.col.status[-1]
+    r0 = s0["ratio_geometric"]
+    p_sum = s0["primary_pressure_Pa"] + s0["secondary_pressure_Pa"]
+    p_s = p_sum / (1 + kappa)
+    p_p = kappa * p_s
+
+    def send():
+        plant.send(primary_torque=HOLD_TORQUE_NM, load_torque=0.0, p_primary=p_p, p_secondary=p_s)
+    send()
+    plant.run_sim(SHIFT_SIM_S, keep_sending=send)
+    plant.client.spin_for(0.2)
+    s1 = plant.col.status[-1]
+    assert s1["primary_pressure_Pa"] == pytest.approx(p_p) and s1["secondary_pressure_Pa"] == pytest.approx(p_s)
+    return plant.col.status[-1]["ratio_geometric"] - r0
+
+
+def test_raising_one_clamp_pressure_against_the_other_moves_the_ratio_the_right_way(plant):
+    up = _shift(plant, 1 / 3)       # secondary clamps harder: the chain climbs the secondary, R_s / R_p rises
+    down = _shift(plant, 3.0)       # primary clamps harder: the ratio falls
+    assert up > SHIFT_MIN_RATIO_CHANGE, up
+    assert down < -SHIFT_MIN_RATIO_CHANGE, down
+
+
+def _set_param(plant, name, **value):
+    from rcl_interfaces.msg import Parameter, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(**value))])
+    return plant.client.call(SetParameters, "/cvt/sim_node/set_parameters", req).results[0]
+
+
+@pytest.fixture
+def no_timeout(plant):
+    """command_timeout 0 (never stale) for one test: a slow machine must not turn 'holds' into 'timed out'."""
+    from rcl_interfaces.msg import ParameterType
+    assert _set_param(plant, "command_timeout", type=ParameterType.PARAMETER_DOUBLE, double_value=0.0).successful
+    yield
+    assert _set_param(plant, "command_timeout", type=ParameterType.PARAMETER_DOUBLE,
+                      double_value=TIMEOUT_SIM_S).successful
+
+
+def test_bad_commands_are_rejected_counted_and_the_previous_value_holds(plant, no_timeout):
+    plant.reset()
+    col = plant.col
+    plant.send(primary_torque=2.0, load_torque=0.0)
+    plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=2.0))
+    d0 = plant.diag_after(lambda d: True, "diagnostics")
+    n0, r0, o0 = (int(d0[k]) for k in ("rejected_nonfinite", "rejected_commands", "rejected_out_of_range"))
+    bad_torque = [math.nan, math.inf, -math.inf, 1e6, -1e6]
+    for v in bad_torque:
+        plant.send(primary_torque=v)
+    plant.send(p_primary=math.nan, p_secondary=-5.0)
+    plant.send(p_primary=2e9)
+    d = plant.diag_after(lambda d: int(d["rejected_commands"]) >= r0 + 8, "rejections counted")
+    assert int(d["rejected_nonfinite"]) - n0 == 4
+    assert int(d["rejected_out_of_range"]) - o0 == 4
+    plant.run_sim(0.05)
+    plant.client.spin_for(0.2)
+    s = col.status[-1]
+    assert s["applied_torque_primary_Nm"] == 2.0        # the last valid command holds
+    assert math.isfinite(s["primary_pressure_Pa"]) and s["primary_pressure_Pa"] > 0
+    assert plant.proc.alive()
+
+
+def test_wrong_message_type_is_ignored_and_reported(plant, no_timeout):
+    from std_msgs.msg import String
+    other = Client("wrong_type_publisher")        # its own participant: one process may not mix types on a topic
+    pub = other.node.create_publisher(String, "cmd/primary_torque", 10)
+    try:
+        for _ in range(5):
+            pub.publish(String(data="fast please"))
+            plant.client.spin_for(0.05)
+        d = plant.diag_after(lambda d: int(d["wrong_type_publishers"]) >= 1, "wrong-type report")
+        assert d["level"] == 1 and "wrong type" in d["message"]
+        plant.send(primary_torque=1.5)
+        plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=1.5))
+        plant.client.spin_for(0.2)
+        assert plant.col.status[-1]["applied_torque_primary_Nm"] == 1.5
+    finally:
+        other.close()
+    plant.diag_after(lambda d: int(d["wrong_type_publishers"]) == 0, "wrong-type publisher gone")
+    assert plant.proc.alive()
+
+
+FLOOD_HZ = 10_000
+FLOOD_S = 2.0
+
+
+def test_command_flood_at_10_khz_for_2_s_keeps_the_node_alive_and_stepping(plant, no_timeout):
+    plant.reset()
+    col = plant.col
+    d0 = plant.diag_after(lambda d: True, "diagnostics")
+    recv0 = int(d0["commands_received"])
+    t_start = col.t
+    pub = plant.pub["cmd/primary_torque"]
+    C = col.C
+    sent = 0
+    w0 = time.monotonic()
+    while time.monotonic() - w0 < FLOOD_S:
+        target = int((time.monotonic() - w0) * FLOOD_HZ)
+        while sent < target:
+            pub.publish(C.float64_msg(1.0 + (sent % 100) * 0.01))
+            sent += 1
+        plant.client.ex.spin_once(timeout_sec=0)
+    last = 1.0 + ((sent - 1) % 100) * 0.01
+    plant.run_sim(0.02)
+    d = plant.diag_after(lambda d: int(d["commands_received"]) > recv0, "diagnostics after the flood")
+    plant.client.spin_for(3 * DIAG_PERIOD_S)
+    d = plant.col.diag
+    assert sent >= 0.5 * FLOOD_HZ * FLOOD_S       # the flood really was one (this process kept up)
+    assert int(d["commands_received"]) - recv0 > 0
+    assert int(d["rejected_commands"]) == int(d0["rejected_commands"])
+    assert col.t > t_start                       # it kept stepping through the flood
+    plant.client.spin_until(lambda: col.status[-1]["applied_torque_primary_Nm"] == last, what="last flood value",
+                            proc=plant.proc)
+    assert plant.proc.alive()
+
+
+def test_silent_controller_triggers_the_safe_action_then_recovers(plant):
+    plant.reset()
+    col = plant.col
+    p_p = col.status[-1]["primary_pressure_Pa"] * 1.01
+    plant.send(primary_torque=4.0, load_torque=1.0, p_primary=p_p)
+    plant.run_sim(0.1, keep_sending=lambda: plant.send(primary_torque=4.0, load_torque=1.0, p_primary=p_p))
+    d0 = plant.diag_after(lambda d: True, "diagnostics")
+    ev0 = int(d0["stale_events"])
+    plant.run_sim(TIMEOUT_SIM_S + 0.1)             # silence
+    plant.client.spin_for(0.1)
+    s = col.status[-1]
+    assert s["applied_torque_primary_Nm"] == 0.0 and s["applied_torque_secondary_Nm"] == 0.0
+    assert s["primary_pressure_Pa"] == p_p          # pressures held
+    d = plant.diag_after(lambda d: d["stale"] == "true", "stale report")
+    assert d["level"] == 1 and int(d["stale_events"]) == ev0 + 1 and "stale" in d["message"]
+    plant.send(primary_torque=3.0)
+    plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=3.0))
+    d = plant.diag_after(lambda d: d["stale"] == "false", "fresh commands")
+    plant.client.spin_for(0.1)
+    assert col.status[-1]["applied_torque_primary_Nm"] == 3.0
+    assert col.status[-1]["applied_torque_secondary_Nm"] == 0.0   # the zeroed load holds until replaced
+
+
+def test_pause_stops_simulated_time_and_reset_returns_to_the_settled_state(plant):
+    from std_srvs.srv import SetBool
+    col = plant.col
+    plant.reset()
+    r_init = col.status[0]["ratio_geometric"]
+    plant.run_sim(0.05)
+    assert plant.client.call(SetBool, "/cvt/sim_node/pause", SetBool.Request(data=True)).success
+    plant.client.spin_for(0.3)
+    t_paused = col.t
+    plant.client.spin_for(0.5)
+    assert col.t == t_paused
+    assert plant.client.call(SetBool, "/cvt/sim_node/pause", SetBool.Request(data=False)).success
+    plant.run_sim(0.02)
+    assert col.t > t_paused
+    plant.reset()
+    assert col.status[0].t < 0.01
+    assert col.status[0]["ratio_geometric"] == pytest.approx(r_init, abs=1e-3)
+
+
+def test_parameters_are_checked_at_run_time(plant):
+    from rcl_interfaces.msg import ParameterType
+
+    def set_param(name, **value):
+        return _set_param(plant, name, **value)
+
+    r = set_param("mode", type=ParameterType.PARAMETER_STRING, string_value="warp")
+    assert not r.successful and "realtime, fast, lockstep" in r.reason
+    r = set_param("rate_status", type=ParameterType.PARAMETER_DOUBLE, double_value=5000.0)
+    assert not r.successful and "control rate" in r.reason
+    r = set_param("config", type=ParameterType.PARAMETER_STRING, string_value="thesis_pinned")
+    assert not r.successful
+    r = set_param("command_timeout", type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+    assert not r.successful and "command_timeout" in r.reason
+    r = set_param("rate_chain", type=ParameterType.PARAMETER_DOUBLE, double_value=100.0)
+    assert r.successful
+    plant.col.elements.clear()
+    plant.run_sim(0.1)
+    plant.client.spin_for(0.2)
+    ts = np.array([round(e.t * 1e9) for e in plant.col.elements])
+    assert len(ts) >= 2 and np.all(ts % (10 * PERIOD_NS) == 0)    # 100 Hz: every 10th period
