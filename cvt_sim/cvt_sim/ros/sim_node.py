@@ -36,6 +36,7 @@ REJECT_BURST_GAP_S = 1.0       # a rejection after this long without one starts 
 OVERRUN_JITTER = 0.2           # a realtime period counts as overrun when it ends later than its deadline by more
                                # than this fraction of a period (the wake-up jitter of a sleeping thread)
 REANCHOR_PERIODS = 50          # further behind than this many periods: stop catching up, run on from now
+REPUBLISH_FRACTION = 0.5      # lockstep: re-publish the waiting period's outputs after half the ready timeout
 WAIT_SLICE_S = 0.05            # lockstep / pause waits in slices this long (stop, services, diagnostics)
 SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the loop handles it between periods)
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
@@ -538,6 +539,7 @@ class SimNode:
         if self._waiting_since is None:
             self._waiting_since = time.monotonic()
             self._timeout_counted = False
+            self._next_republish = REPUBLISH_FRACTION * self.p["ready_timeout"]
         while not self.stop:
             if self._ready_ns == want:
                 self._waiting_since = None
@@ -545,6 +547,11 @@ class SimNode:
             if self._handle_requests() or self._mode_changed or self.paused:
                 return False
             waited = time.monotonic() - self._waiting_since
+            if waited > self._next_republish:
+                # a controller that joined late (or lost a sample) gets this period's outputs again, same
+                # stamp and content; controllers answer each stamp once
+                self._next_republish += self.p["ready_timeout"]
+                self._publish()
             if waited > self.p["ready_timeout"] and not self._timeout_counted:
                 self._timeout_counted = True
                 self.cnt.ready_timeouts += 1

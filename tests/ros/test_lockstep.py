@@ -1,0 +1,175 @@
+"""Lockstep: the cmd/ready handshake of the contract, with this process as the controller."""
+from __future__ import annotations
+
+import math
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rosutil import WALL_TIMEOUT_S, Client, NodeProcess  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+PERIOD_NS = 1_000_000
+N_PERIODS = 150                 # 0.15 s of simulated time per run
+READY_TIMEOUT_S = 0.5           # wall: the plant warns after this long without cmd/ready
+SILENCE_WALL_S = 2.0            # how long the controller stays silent (4 ready timeouts)
+
+
+class Controller:
+    """Answers every period: reads status(t_k), publishes commands computed from k, then ready(t_k)."""
+
+    def __init__(self, client: Client):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import FluidPressure, JointState, PointCloud2
+        from std_msgs.msg import Float64, Header
+        from cvt_msgs_py import convert as C
+        from cvt_msgs_py import topics as T
+        self.C, self.T, self.client = C, T, client
+        q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        n = client.node
+        self.status: dict[int, np.ndarray] = {}
+        self.joints: dict[int, np.ndarray] = {}
+        self.elements: dict[int, np.ndarray] = {}
+        self.clock: list[int] = []
+        self.diag = None
+        self.accepting: set[str] = set()
+        n.create_subscription(PointCloud2, T.STATUS, self._on_status, q)
+        n.create_subscription(JointState, T.PULLEY_JOINT_STATES, self._on_joints, q)
+        n.create_subscription(PointCloud2, T.CHAIN_ELEMENTS, self._on_el, q)
+        n.create_subscription(Clock, T.CLOCK, self._on_clock, q)
+        n.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
+        self.pub_tq = n.create_publisher(Float64, T.CMD_PRIMARY_TORQUE, T.COMMAND_QOS)
+        self.pub_load = n.create_publisher(Float64, T.CMD_LOAD_TORQUE, T.COMMAND_QOS)
+        self.pub_pp = n.create_publisher(FluidPressure, T.CMD_PRIMARY_PRESSURE, T.COMMAND_QOS)
+        self.pub_ready = n.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
+
+    def _fresh(self, topic: str, ns: int) -> bool:
+        """After a reset, a topic's pre-reset samples (re-published while the plant waited) come before
+        its period-0 sample: accept from that one on."""
+        if ns == 0:
+            self.accepting.add(topic)
+        return topic in self.accepting
+
+    def _on_status(self, m):
+        ns = self.C.stamp_to_ns(m.header.stamp)
+        if self._fresh("status", ns):
+            self.status.setdefault(ns, self.C.cloud_array(m))
+
+    def _on_joints(self, m):
+        ns = self.C.stamp_to_ns(m.header.stamp)
+        if self._fresh("joints", ns):
+            js = self.C.joint_states_from_msg(m)
+            self.joints.setdefault(ns, np.concatenate([js.position, js.velocity, js.effort]))
+
+    def _on_el(self, m):
+        ns = self.C.stamp_to_ns(m.header.stamp)
+        if self._fresh("elements", ns):
+            self.elements.setdefault(ns, self.C.elements_from_msg(m).points)
+
+    def _on_clock(self, m):
+        ns = self.C.stamp_to_ns(m.clock)
+        if self._fresh("clock", ns):
+            self.clock.append(ns)
+
+    def _on_diag(self, m):
+        d = self.C.diagnostic_values(m)
+        if d is not None:
+            self.diag = d
+
+    def clear(self):
+        self.accepting.clear()
+        self.status.clear()
+        self.joints.clear()
+        self.elements.clear()
+        self.clock.clear()
+
+    def step(self, k: int, proc) -> None:
+        ns = k * PERIOD_NS
+        self.client.spin_until(lambda: ns in self.status, what=f"status at period {k}", proc=proc)
+        base = self.status[0]["primary_pressure_Pa"][0]
+        self.pub_tq.publish(self.C.float64_msg(5.0 + 3.0 * math.sin(k / 10)))
+        self.pub_load.publish(self.C.float64_msg(2.0))
+        self.pub_pp.publish(self.C.pressure_msg(base * (1.0 + 0.2 * math.sin(k / 7)), ns * 1e-9))
+        self.pub_ready.publish(self.C.ready_msg(ns * 1e-9))
+
+    def run(self, proc) -> dict:
+        for k in range(N_PERIODS):
+            self.step(k, proc)
+        end = N_PERIODS * PERIOD_NS
+        self.client.spin_until(lambda: end in self.status and end in self.elements and end in self.joints,
+                               what="last period", proc=proc)
+        return {"status": dict(self.status), "joints": dict(self.joints), "elements": dict(self.elements),
+                "clock": list(self.clock)}
+
+
+@pytest.fixture(scope="module")
+def lockstep(tmp_path_factory):
+    log = tmp_path_factory.mktemp("lockstep") / "sim_node.log"
+    proc = NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S,
+                                    "diagnostics_period": 0.2, "command_timeout": 0.0}, log=log)
+    client = Client("lockstep_controller")
+    ctl = Controller(client)
+    try:
+        # the plant publishes period 0 and re-publishes it while it waits: a late controller still finds it
+        client.spin_until(lambda: 0 in ctl.status, what="sim_node start-up", proc=proc)
+        yield client, proc, ctl
+    finally:
+        client.close()
+        rc = proc.stop(signal.SIGINT)
+        assert rc == 0, f"sim_node exited with {rc} on SIGINT:\n{proc.log_text()[-3000:]}"
+
+
+def _reset(client, ctl):
+    from std_srvs.srv import Trigger
+    ctl.clear()
+    assert client.call(Trigger, "/cvt/sim_node/reset", Trigger.Request()).success
+
+
+def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
+    client, proc, ctl = lockstep
+    _reset(client, ctl)
+    a = ctl.run(proc)
+    _reset(client, ctl)
+    b = ctl.run(proc)
+    ks = sorted(a["status"])
+    assert ks == [k * PERIOD_NS for k in range(N_PERIODS + 1)]          # one status per period, on the grid
+    assert sorted(a["joints"]) == ks
+    assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 5)]   # 200 Hz
+    for key in ("status", "joints", "elements"):
+        assert sorted(a[key]) == sorted(b[key])
+        for t in a[key]:
+            assert a[key][t].tobytes() == b[key][t].tobytes(), f"{key} differs at t = {t * 1e-9} s"
+    # the run did something: the commanded torque spun the chain up
+    v0 = a["joints"][0][2]
+    v1 = a["joints"][N_PERIODS * PERIOD_NS][2]
+    assert v1 > v0
+    clk = np.array(a["clock"])
+    assert np.all(np.diff(np.unique(clk)) == PERIOD_NS)
+
+
+def test_a_controller_that_stops_sending_ready_leaves_the_plant_paused_with_a_warning(lockstep):
+    client, proc, ctl = lockstep
+    _reset(client, ctl)
+    for k in range(10):
+        ctl.step(k, proc)
+    t_wait = 10 * PERIOD_NS
+    client.spin_until(lambda: t_wait in ctl.status, what="period 10", proc=proc)
+    w0 = time.monotonic()
+    while time.monotonic() - w0 < SILENCE_WALL_S:
+        client.ex.spin_once(timeout_sec=0.05)
+    assert max(ctl.status) == t_wait and max(ctl.clock) == t_wait          # not drifting
+    client.spin_until(lambda: ctl.diag is not None and ctl.diag["waiting_for_ready"] == "true", what="WARN",
+                      proc=proc)
+    d = ctl.diag
+    assert d["level"] == 1 and "cmd/ready" in d["message"] and int(d["ready_timeouts"]) >= 1
+    assert float(d["sim_time_s"]) == pytest.approx(t_wait * 1e-9, abs=1e-12)
+    ctl.step(10, proc)                                                        # resume
+    client.spin_until(lambda: 11 * PERIOD_NS in ctl.status, timeout=WALL_TIMEOUT_S, what="resume", proc=proc)
+    assert proc.alive()
