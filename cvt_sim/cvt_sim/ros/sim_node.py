@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .runtime import (EXIT_USAGE, ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
+from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
                       positive, quiet_rosidl_import, report_startup_error)
 
 PROG = "sim_node"
@@ -36,6 +36,7 @@ REJECT_BURST_GAP_S = 1.0       # a rejection after this long without one starts 
 OVERRUN_JITTER = 0.2           # a realtime period counts as overrun when it ends later than its deadline by more
                                # than this fraction of a period (the wake-up jitter of a sleeping thread)
 REANCHOR_PERIODS = 50          # further behind than this many periods: stop catching up, run on from now
+REPUBLISH_FRACTION = 0.5      # lockstep: re-publish the waiting period's outputs after half the ready timeout
 WAIT_SLICE_S = 0.05            # lockstep / pause waits in slices this long (stop, services, diagnostics)
 SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the loop handles it between periods)
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
@@ -113,6 +114,7 @@ class _Counters:
         self.step_limit_violations = 0
         self.reanchors = 0
         self.max_lateness_s = 0.0
+        self.received = 0
 
     @property
     def rejected(self) -> int:
@@ -221,6 +223,7 @@ class SimNode:
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
+        self.cnt.received += 1
         lo, hi = self.p[LIMIT_PARAMS[name]]
         v = float(value)
         if not math.isfinite(v):
@@ -458,7 +461,7 @@ class SimNode:
             "dt_s": f"{self.sim.dt:.6g}", "dt_limit_s": f"{self.step_limit_s:.6g}",
             "steps_per_period": str(self.steps_per_period), "control_period_s": f"{self.period:.6g}",
             "overruns": str(c.overruns), "max_lateness_s": f"{c.max_lateness_s:.6f}", "reanchors": str(c.reanchors),
-            "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
+            "commands_received": str(c.received), "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
             "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
             "stale": str(self.stale).lower(), "ready_timeouts": str(c.ready_timeouts),
             "waiting_for_ready": str(bool(waiting)).lower(), "paused": str(self.paused).lower(),
@@ -536,6 +539,7 @@ class SimNode:
         if self._waiting_since is None:
             self._waiting_since = time.monotonic()
             self._timeout_counted = False
+            self._next_republish = REPUBLISH_FRACTION * self.p["ready_timeout"]
         while not self.stop:
             if self._ready_ns == want:
                 self._waiting_since = None
@@ -543,6 +547,11 @@ class SimNode:
             if self._handle_requests() or self._mode_changed or self.paused:
                 return False
             waited = time.monotonic() - self._waiting_since
+            if waited > self._next_republish:
+                # a controller that joined late (or lost a sample) gets this period's outputs again, same
+                # stamp and content; controllers answer each stamp once
+                self._next_republish += self.p["ready_timeout"]
+                self._publish()
             if waited > self.p["ready_timeout"] and not self._timeout_counted:
                 self._timeout_counted = True
                 self.cnt.ready_timeouts += 1
