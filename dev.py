@@ -3,7 +3,8 @@
 
 Usage::
 
-    python3 dev.py run      # set-up + a short headless thesis simulation with a summary
+    python3 dev.py run      # set-up + the main job: plant + mock controller + Rerun logger on the default
+                            # scenario, a summary from the recording (options: cvt-sim session --help)
     python3 dev.py test     # set-up + the whole test suite
     python3 dev.py bench    # set-up + the speed benchmark
 
@@ -58,6 +59,26 @@ def ensure_venv() -> None:
     _sh([PY, "-m", "pip", "install", "--quiet", "--no-deps", "--config-settings", "editable_mode=compat",
          "-e", ROOT / "cvt_msgs_py"])
     STAMP.write_text(want)
+    analytics_off()
+
+
+def analytics_off() -> None:
+    """No usage data from the Rerun viewer/CLI: ``rerun analytics disable`` (under XDG_CONFIG_HOME if set)."""
+    rerun = VENV / "bin" / "rerun"
+    if rerun.exists():
+        r = subprocess.run([str(rerun), "analytics", "disable"], capture_output=True, text=True)
+        if r.returncode != 0:
+            print(f"note: 'rerun analytics disable' failed: {r.stderr.strip()[-200:]}", file=sys.stderr)
+
+
+def _call(cmd: list, **kw) -> int:
+    """Run ``cmd``; a Ctrl-C reaches it too (same terminal), so wait for it to stop cleanly."""
+    p = subprocess.Popen([str(c) for c in cmd], **kw)
+    while True:
+        try:
+            return p.wait()
+        except KeyboardInterrupt:
+            continue
 
 
 def env() -> dict[str, str]:
@@ -78,12 +99,11 @@ def main(argv: list[str]) -> int:
     if cmd == "run":
         out = ROOT / "out"
         out.mkdir(exist_ok=True)
-        args = rest or ["--config", "thesis_involute", "--duration", "0.02",
-                        "--out", str(out / "thesis_involute.npz")]
-        return subprocess.call([str(cli), "run", *args], env=env())
+        args = rest if any(a.startswith("--rrd") for a in rest) else [*rest, "--rrd", str(out / "session.rrd")]
+        return _call([cli, "session", *args], env=env())
     if cmd == "bench":
-        return subprocess.call([str(cli), "bench", *rest], env=env())
-    rc = subprocess.call([str(PY), "-m", "pytest", *rest], cwd=ROOT, env=env())
+        return _call([cli, "bench", *rest], env=env())
+    rc = _call([PY, "-m", "pytest", *rest], cwd=ROOT, env=env())
     if rc == 5:
         print("pytest collected no tests: treating as failure", file=sys.stderr)
         return 1

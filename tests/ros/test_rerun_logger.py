@@ -54,7 +54,6 @@ def ros_env(tmp_path, rerun_env):
 def rerun_env(tmp_path_factory):
     env = dict(os.environ)
     env["XDG_CONFIG_HOME"] = str(tmp_path_factory.mktemp("xdg"))
-    env["RERUN_ANALYTICS"] = "0"
     rr = Path(sys.executable).with_name("rerun")
     subprocess.run([str(rr), "analytics", "disable"], env=env, capture_output=True, timeout=60, check=True)
     return env

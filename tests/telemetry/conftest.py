@@ -19,7 +19,6 @@ def rerun_env(tmp_path_factory):
     """Environment for child processes: no Rerun analytics (private XDG_CONFIG_HOME with analytics disabled)."""
     env = dict(os.environ)
     env["XDG_CONFIG_HOME"] = str(tmp_path_factory.mktemp("xdg"))
-    env["RERUN_ANALYTICS"] = "0"
     if RERUN.exists():
         subprocess.run([str(RERUN), "analytics", "disable"], env=env, check=True, capture_output=True, timeout=60)
     return env

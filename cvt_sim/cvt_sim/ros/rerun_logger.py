@@ -32,6 +32,7 @@ from .runtime import ParamSpec, StartupError, StopFlag, declare, positive, quiet
 PROG = "rerun_logger"
 LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
 DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
+MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened), per topic
 
 
 def _specs() -> list[ParamSpec]:
@@ -63,16 +64,23 @@ class _Stream:
         self.data: list[object] = []
         self.received = 0
         self.missed = 0
+        self.duplicates = 0
+        self.gaps: list[list] = []                      # [stamp before, stamp after, missed, arrival ns]
         self.last: int | None = None
 
     def add(self, t_ns: int, wall_ns: int, payload) -> bool:
         """Append; False when the stamp went back (a reset of the plant): the caller rotates first."""
         if self.last is not None and t_ns < self.last:
             return False
+        if self.period_ns and t_ns == self.last:       # a re-publication (lockstep waits): keep the first
+            self.duplicates += 1
+            return True
         if self.period_ns and self.last is not None:
             gap = int(round((t_ns - self.last) / self.period_ns)) - 1
             if gap > 0:
                 self.missed += gap
+                if len(self.gaps) < MAX_GAPS_KEPT:
+                    self.gaps.append([self.last * 1e-9, t_ns * 1e-9, gap, wall_ns])
         self.last = t_ns
         if self.first is None:
             self.first = (t_ns, wall_ns)
@@ -341,7 +349,8 @@ class RerunLogger:
 
     def counts(self) -> dict:
         return {"received": self.received, "missed": self.missed, "resets": self.resets,
-                "per_topic": {n: {"received": s.received, "missed": s.missed} for n, s in self.streams.items()},
+                "per_topic": {n: {"received": s.received, "missed": s.missed, "duplicates": s.duplicates,
+                                  "gaps": s.gaps} for n, s in self.streams.items()},
                 "sim_time_s": max((s.last or 0) for s in self.streams.values()) * 1e-9,
                 "real_time_factor": self._rtf(),
                 "recording": str(self._segment_path()) if self.save_path else None}
@@ -421,8 +430,6 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
     from cvt_msgs_py import topics as T
-    from ..telemetry.recording import analytics_off
-    analytics_off()
     args = sys.argv if argv is None else argv
     ours = _parse(remove_ros_args(args)[1:])
     stop = StopFlag()

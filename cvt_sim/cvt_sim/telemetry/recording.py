@@ -31,11 +31,6 @@ def check_writable(path: str | os.PathLike, what: str = "--rrd") -> Path:
     return p
 
 
-def analytics_off(env: dict[str, str] | None = None) -> None:
-    """No usage analytics from the SDK of this process (the viewer reads its own config, see dev.py)."""
-    (env if env is not None else os.environ)["RERUN_ANALYTICS"] = "0"
-
-
 class Recording:
     """One Rerun recording stream; ``save`` writes a file as the run goes, ``connect`` streams to a viewer.
 
@@ -45,7 +40,6 @@ class Recording:
 
     def __init__(self, *, save: str | os.PathLike | None = None, connect: str | None = None,
                  spawn: bool = False, recording_id: str | None = None, application_id: str = tree.APP_ID):
-        analytics_off()
         self.path = Path(save) if save is not None else None
         self.stream = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex)
         bp = tree.blueprint()

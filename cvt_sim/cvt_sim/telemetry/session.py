@@ -30,8 +30,35 @@ STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
 
 
+PLANT_HISTORY_DEPTH = 2000    # samples each plant publisher keeps for a reliable reader that lags (2 s at 1 kHz)
+# The contract's output QoS keeps the last 10 samples: a reliable reader that falls 10 ms behind a 1 kHz
+# topic (a loaded machine, a block write) loses samples the writer has already dropped.  For the plant of
+# a session, Fast DDS takes its QoS from this profile instead (RMW_FASTRTPS_USE_QOS_FROM_XML), the same
+# reliability with a deep writer history, so the logger can catch up: "messages lost: 0".
+PLANT_QOS_XML = """<?xml version="1.0" encoding="UTF-8"?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="cvt_sim_plant_writer" is_default_profile="true">
+    <topic><historyQos><kind>KEEP_LAST</kind><depth>{depth}</depth></historyQos></topic>
+    <qos><reliability><kind>RELIABLE</kind></reliability><durability><kind>VOLATILE</kind></durability></qos>
+  </data_writer>
+  <data_reader profile_name="cvt_sim_plant_reader" is_default_profile="true">
+    <topic><historyQos><kind>KEEP_LAST</kind><depth>10</depth></historyQos></topic>
+    <qos><reliability><kind>RELIABLE</kind></reliability><durability><kind>VOLATILE</kind></durability></qos>
+  </data_reader>
+</profiles>
+"""
+
+
 class SessionError(ValueError):
     pass
+
+
+def plant_env(env: dict, tmp: Path) -> dict:
+    """The plant's environment: deep writer histories (see PLANT_QOS_XML)."""
+    xml = tmp / "plant_qos.xml"
+    xml.write_text(PLANT_QOS_XML.format(depth=PLANT_HISTORY_DEPTH))
+    return dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(xml), FASTDDS_DEFAULT_PROFILES_FILE=str(xml),
+                RMW_FASTRTPS_USE_QOS_FROM_XML="1")
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S) -> int:
@@ -123,7 +150,6 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
         raise SessionError(str(exc)) from None
     env = dict(env if env is not None else os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("RERUN_ANALYTICS", "0")
     tmp = Path(tempfile.mkdtemp(prefix="cvt_session_"))
     prog_file, sum_file = tmp / "progress.json", tmp / "counts.json"
     by_name = {Path(c[0]).name: c for c in cmds}
@@ -148,8 +174,8 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                 raise SessionError("rerun_logger stopped at start-up: "
                                    + (tmp / "rerun_logger.log").read_text().strip().splitlines()[-1:][0]
                                    if (tmp / "rerun_logger.log").read_text().strip() else "rerun_logger stopped")
-            for name, cmd in (("sim_node", plant_cmd), ("tcu_node", tcu_cmd)):
-                procs[name] = subprocess.Popen(cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT,
+            for name, cmd, e in (("sim_node", plant_cmd, plant_env(env, tmp)), ("tcu_node", tcu_cmd, env)):
+                procs[name] = subprocess.Popen(cmd, env=e, stdout=logs[name], stderr=subprocess.STDOUT,
                                                start_new_session=True)
             print(f"cvt-sim session: scenario {sc.name} ({sc.duration_s:g} s simulated, mode {mode}); "
                   f"recording to {rrd}", file=err, flush=True)
@@ -200,6 +226,8 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
             text = (tmp / f"{name}.log").read_text().strip().splitlines()
             if text:
                 print(f"  {name}: {text[-1]}", file=err)
+    import shutil
+    shutil.rmtree(tmp, ignore_errors=True)
     if not rrd.exists():
         return rc or 1, None
     sm = summarize(rrd)

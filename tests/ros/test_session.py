@@ -1,0 +1,105 @@
+"""The main job end to end: plant + mock controller + logger on a shortened scenario, summary from the recording."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from cvt_sim.telemetry import VIEW_NAMES  # noqa: E402
+from cvt_sim.telemetry.reader import read_chunks  # noqa: E402
+from cvt_sim.telemetry.session import summarize  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+SESSION_TIMEOUT_S = 400       # settling the plant + the run, on a loaded 2-core machine
+SCENARIO = """\
+name: short_sweep
+description: the default scenario's shape, shortened for the test suite
+channels:
+  ratio: {unit: "-", interpolation: linear}
+  input_torque: {unit: "N*m", interpolation: linear}
+  load_torque: {unit: "N*m", interpolation: linear}
+  load_damping: {unit: "N*m*s/rad", interpolation: step}
+table:
+  - [0.0,  1.0,  0.0,  0.0, 0.25]
+  - [0.1,  1.0,  20.0, 0.0, 0.25]
+  - [0.3,  1.05, 20.0, 0.0, 0.25]
+  - [0.4,  1.05, 30.0, 0.0, 0.25]
+"""
+
+
+@pytest.fixture
+def env(tmp_path):
+    e = dict(os.environ)
+    e["ROS_DOMAIN_ID"] = str(random.randint(1, 100))
+    e["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    e["ROS_LOG_DIR"] = str(tmp_path / "roslog")
+    e["XDG_CONFIG_HOME"] = str(tmp_path / "xdg")
+    rr = Path(sys.executable).with_name("rerun")
+    subprocess.run([str(rr), "analytics", "disable"], env=e, capture_output=True, timeout=60, check=True)
+    return e
+
+
+def _verify(env, path):
+    p = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)], env=env,
+                       capture_output=True, text=True, timeout=120, start_new_session=True)
+    return p.returncode, p.stdout + p.stderr
+
+
+def _advanced(text: str) -> bool:
+    import re
+    return any(float(x) > 0.05 for x in re.findall(r"\| ([0-9.]+)/", text))
+
+
+def _cmd(tmp_path, rrd, *extra):
+    sc = tmp_path / "short.yaml"
+    sc.write_text(SCENARIO)
+    return [sys.executable, "-m", "cvt_sim.cli", "session", "--scenario", str(sc), "--rrd", str(rrd), *extra]
+
+
+def test_main_job_end_to_end(tmp_path, env):
+    rrd = tmp_path / "session.rrd"
+    p = subprocess.run(_cmd(tmp_path, rrd, "--json", "--quiet"), env=env, capture_output=True, text=True,
+                       timeout=SESSION_TIMEOUT_S, start_new_session=True)
+    assert p.returncode == 0, p.stderr[-3000:]
+    sm = json.loads(p.stdout)
+    assert sm["messages_lost"] == 0 and sm["messages_received"] > 1000
+    assert sm["sim_time_s"] >= 0.4                          # the whole scenario was played
+    for key in ("ratio_error_rms", "ratio_error_max", "efficiency", "pins_slipping_mean", "real_time_factor"):
+        assert sm[key] is not None, key
+    assert sm == summarize(rrd)                              # every figure comes from the recording
+    assert _verify(env, rrd)[0] == 0
+    _, _, views = read_chunks(rrd)
+    for want in VIEW_NAMES:
+        assert any(v.startswith(want) for v in views), want
+
+
+def test_main_job_ctrl_c_keeps_the_recording_valid(tmp_path, env):
+    rrd = tmp_path / "stopped.rrd"
+    log = tmp_path / "session.err"
+    with open(log, "w") as err:
+        proc = subprocess.Popen(_cmd(tmp_path, rrd, "--json"), env=env, stdout=subprocess.PIPE, stderr=err,
+                                text=True, start_new_session=True)
+        deadline = time.monotonic() + SESSION_TIMEOUT_S
+        # wait until the bar shows simulated time going (settling the plant comes first)
+        while not _advanced(log.read_text()) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        os.kill(proc.pid, signal.SIGINT)
+        try:
+            out, _ = proc.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            raise
+    assert proc.returncode == 130, log.read_text()[-3000:]
+    assert _verify(env, rrd)[0] == 0
+    sm = json.loads(out)
+    assert sm["interrupted"] is True and sm["status_records"] > 0
