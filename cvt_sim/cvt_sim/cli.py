@@ -2,7 +2,8 @@
 
 Subcommands::
 
-    cvt-sim run --config NAME|FILE [--duration S] [--ratio R] [--set key=value ...] --out FILE.npz
+    cvt-sim run --config NAME|FILE [--duration S] [--ratio R] [--set key=value ...] [--out FILE.npz] [--rrd FILE.rrd]
+    cvt-sim session [--scenario default] [--rrd out/session.rrd]   # plant + controller + logger (ROS 2)
     cvt-sim validate [--case V3] [--set name=value ...] [--json]
     cvt-sim bench [--json] [--seconds S] [--no-scaling]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR

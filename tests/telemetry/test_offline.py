@@ -119,3 +119,12 @@ def test_signal_mid_run_leaves_a_valid_recording(tmp_path, thesis_state, rerun_e
     assert rec.meta["interrupted"] is True
     assert rec.t.size >= 3 and rec.t[-1] == pytest.approx(rec.meta["t_end_s"], abs=rec.meta["dt_s"] * 300)
     assert rec.element_series["poses"].shape[1:] == (75, 3)
+
+
+def test_chain_figure_from_read_back_data(tmp_path, thesis_state):
+    """The README's chain figure is drawn from a recording's read-back element frames."""
+    from cvt_sim.telemetry.figures import chain_figure
+    _, rrd = _run(tmp_path, thesis_state)
+    png = tmp_path / "chain.png"
+    chain_figure(rrd, t=0.002, out=png)
+    assert png.stat().st_size > 10_000

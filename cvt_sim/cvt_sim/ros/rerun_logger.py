@@ -37,7 +37,7 @@ MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened
 
 def _specs() -> list[ParamSpec]:
     return [
-        ParamSpec("save", "", "recording file (.rrd); '' = none (then connect or spawn)"),
+        ParamSpec("save", "", "recording file (.rrd); '' = cvt_sim_<UTC date-time>.rrd here unless connect/spawn"),
         ParamSpec("connect", "", "gRPC address of a Rerun viewer to stream to ('' = none)"),
         ParamSpec("spawn", False, "start a Rerun viewer and stream to it (needs a display)"),
         ParamSpec("config", "physical_involute", "the plant's configuration (pulley geometry of the chain view)"),
@@ -443,8 +443,8 @@ def main(argv: list[str] | None = None) -> int:
             save = ours.save or params["save"] or None
             connect = ours.connect or params["connect"] or None
             spawn = ours.spawn or params["spawn"]
-            if not (save or connect or spawn):
-                raise StartupError("nothing to write: give --save FILE.rrd (or parameter save), --connect or --spawn")
+            if not (save or connect or spawn):          # ros2 run / a launch file with no path: a dated file here
+                save = time.strftime("cvt_sim_%Y%m%d-%H%M%S.rrd", time.gmtime())
             logger = RerunLogger(node, params, stop, save=save, connect=connect, spawn=spawn)
         except (StartupError, ValueError) as exc:
             return report_startup_error(PROG, str(exc))

@@ -71,8 +71,8 @@ def frame_of(sim: Simulator, elements: bool = True) -> dict[str, object]:
     for k, v in out.energy_J.items():
         rec[f"energy_{k}_J"] = v
     rec["clamp_pressure_Pa"] = np.array([sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa])
-    rec["pin_counts"] = np.array([(out.stick == 2).sum(), (out.stick == 1).sum(), (out.pulley > 0).sum()],
-                                 dtype=np.float64)
+    rec["pin_counts"] = np.array([np.count_nonzero(out.stick == 2), np.count_nonzero(out.stick == 1),
+                                  np.count_nonzero(out.pulley)], dtype=np.float64)
     rec["_step"] = sim.state.steps
     rec["_t"] = sim.state.t
     return rec

@@ -47,7 +47,7 @@ from .schema import (APP_ID, CODE_FIELDS, ELEMENT_FIELDS, META_ENTITY, PAIR, SCA
 STICK_COLORS = np.array([[150, 150, 150, 255], [220, 40, 30, 255], [30, 160, 60, 255], [240, 160, 20, 255]],
                         dtype=np.uint8)
 CIRCLE_POINTS = 96
-BAR_EVERY = 4                # per-element tension bar chart: every 4th element frame (50 Hz at the default 200 Hz)
+BAR_EVERY = 10               # per-element tension bar chart: every 10th element frame (20 Hz at the default 200 Hz)
 
 
 def blueprint() -> rrb.Blueprint:
@@ -173,9 +173,9 @@ class ViewScales:
     def from_frame(cls, tension_N: np.ndarray, force_N: np.ndarray, centres, pitch_m: float) -> "ViewScales":
         t_max = float(np.nanmax(np.abs(tension_N))) if np.size(tension_N) else 0.0
         f_max = float(np.nanmax(np.abs(force_N))) if np.size(force_N) else 0.0
-        # headroom over the start so that a load step stays on the scale; the largest force at the start
-        # draws as two pitches (arrows stay readable beside the elements)
-        return cls(tension_max_N=max(1.0, 1.5 * t_max), arrow_m_per_N=2.0 * pitch_m / max(f_max, 1.0),
+        # headroom over the start so that load and clamp changes stay on the scale (the start is often the
+        # lightest load); the largest force at the start draws as two pitches (readable beside the elements)
+        return cls(tension_max_N=max(1.0, 3.0 * t_max), arrow_m_per_N=2.0 * pitch_m / max(f_max, 1.0),
                    centres=(tuple(map(float, centres[0])), tuple(map(float, centres[1]))))
 
 
@@ -238,7 +238,7 @@ def log_element_block(rec: rr.RecordingStream, t_ns: np.ndarray, cols: dict[str,
             rr.LineStrips2D.columns(colors=tension_colors(tension, scales.tension_max_N).reshape(-1, 4),
                                     radii=np.full(k * n, 6e-4, dtype=np.float32)).partition(lengths))])
         # the SDK takes a bar chart's 1-D tensor one row at a time (no columnar form for tensors of rows), at
-        # about a millisecond a row: the view gets every BAR_EVERY-th frame, /chain/state keeps them all
+        # about a millisecond a row on a loaded machine: the view gets every BAR_EVERY-th frame, /chain/state keeps them all
         for i in range(0, k, BAR_EVERY):
             rec.set_time(TIMELINE, duration=np.timedelta64(int(t_ns[i]), "ns"))
             if wall_ns is not None:

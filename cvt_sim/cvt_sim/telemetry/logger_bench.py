@@ -1,0 +1,130 @@
+"""Does ``rerun_logger`` keep up?  ``python -m cvt_sim.telemetry.logger_bench [--seconds 20] [--mode realtime]``
+
+Two runs of ``sim_node`` at its default publish rates (isolated on a random ROS domain, localhost):
+
+1. alone: the plant's real-time factor from its own ``/diagnostics`` (this process subscribes to
+   nothing else);
+2. with ``rerun_logger`` saving a recording: the plant's real-time factor again, and the logger's
+   messages received per second of wall time against those published (the stamped streams' slots
+   at their rates over the simulated span), and its missed count.
+
+Printed with the load average: on a shared machine the figures are noisy.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+STARTUP_TIMEOUT_S = 300.0
+WARMUP_S = 3.0
+
+
+def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float] | None:
+    """Spin a diagnostics-only subscriber; (sim time at start, at end of the window, last plant RTF)."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from cvt_msgs_py import convert as C
+    from cvt_msgs_py import topics as T
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("cvt_logger_bench", context=ctx)
+    seen: list[tuple[float, dict]] = []
+    node.create_subscription(DiagnosticArray, T.DIAGNOSTICS,
+                             lambda m: (lambda d: d and seen.append((time.monotonic(), d)))(C.diagnostic_values(m)),
+                             T.DIAGNOSTICS_QOS)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    try:
+        t_end = time.monotonic() + STARTUP_TIMEOUT_S
+        while not seen and time.monotonic() < t_end and not stop_when():
+            ex.spin_once(timeout_sec=0.1)
+        w0 = time.monotonic() + WARMUP_S
+        while time.monotonic() < w0 + seconds and not stop_when():
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    win = [d for t, d in seen if t >= w0]
+    if len(win) < 2:
+        return None
+    a, b = win[0], win[-1]
+    return float(a["sim_time_s"]), float(b["sim_time_s"]), float(b.get("real_time_factor", "nan"))
+
+
+def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
+    from ..ros.bringup import find_executable
+    ns = "/cvt"
+    procs = []
+    prog = tmp / "progress.json"
+    if with_logger:
+        procs.append(subprocess.Popen([find_executable("cvt_sim", "rerun_logger"), "--save", str(tmp / "b.rrd"),
+                                       "--ros-args", "-r", f"__ns:={ns}", "-p", f"progress_file:={prog}"],
+                                      env=env, start_new_session=True, stdout=open(tmp / "logger.log", "w"),
+                                      stderr=subprocess.STDOUT))
+    plant = subprocess.Popen([find_executable("cvt_sim", "sim_node"), "--ros-args", "-r", f"__ns:={ns}", "-p",
+                              f"mode:={mode}"], env=env, start_new_session=True,
+                             stdout=open(tmp / "sim_node.log", "w"), stderr=subprocess.STDOUT)
+    procs.append(plant)
+    try:
+        t_start = time.monotonic()
+        res = _diag_rtf(env, seconds, lambda: plant.poll() is not None)
+        wall = time.monotonic() - t_start
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+                try:
+                    p.wait(60)
+                except subprocess.TimeoutExpired:
+                    os.killpg(p.pid, signal.SIGKILL)
+    out = {"with_logger": with_logger, "wall_s": wall}
+    if res is not None:
+        s0, s1, rtf = res
+        out.update(sim_window_s=s1 - s0, plant_rtf_window=(s1 - s0) / seconds, plant_rtf_diag=rtf)
+    if with_logger:
+        out["logger"] = json.loads(prog.read_text()) if prog.exists() else None
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m cvt_sim.telemetry.logger_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds per run")
+    ap.add_argument("--mode", default="realtime", choices=("realtime", "fast"))
+    a = ap.parse_args(argv)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    with tempfile.TemporaryDirectory() as tmp:
+        env["ROS_LOG_DIR"] = str(Path(tmp) / "roslog")
+        alone = _run(env, Path(tmp), a.seconds, a.mode, False)
+        logged = _run(env, Path(tmp), a.seconds, a.mode, True)
+    load = os.getloadavg()
+    print(f"rerun_logger benchmark: sim_node {a.mode}, default publish rates, {a.seconds:g} s windows "
+          f"(load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})")
+    for r in (alone, logged):
+        print(f"  plant {'with' if r['with_logger'] else 'without'} the logger: real-time factor "
+              f"{r.get('plant_rtf_window', float('nan')):.3f} over the window (diagnostics: "
+              f"{r.get('plant_rtf_diag', float('nan')):.3f})")
+    lg = logged.get("logger") or {}
+    if lg:
+        per = lg["per_topic"]
+        rates = {"status": 1000.0, "pulleys/joint_states": 1000.0, "/clock": 1000.0, "ratio": 1000.0,
+                 "chain/elements": 200.0, "chain/poses": 200.0}
+        span = lg["sim_time_s"]
+        published = sum(rates[k] * span for k in rates)
+        received = sum(per[k]["received"] for k in rates)
+        print(f"  logger: {received} of about {published:.0f} plant messages over {span:.2f} s simulated "
+              f"({received / max(published, 1):.3f}), missed {lg['missed']}, real-time factor while logging "
+              f"{lg.get('real_time_factor') or float('nan'):.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
