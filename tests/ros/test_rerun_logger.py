@@ -257,3 +257,45 @@ def test_unwritable_save_path_is_one_line_error(tmp_path, ros_env):
                        timeout=120)
     assert p.returncode == 2
     assert p.stderr.startswith("rerun_logger: error:") and "cannot write" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_connect_streams_to_a_viewer_server(tmp_path, ros_env):
+    """--connect: the logger streams to a gRPC server (headless ``rerun --save``, localhost), which saves it."""
+    import socket
+    import warnings
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    got = tmp_path / "from_server.rrd"
+    rr = Path(sys.executable).with_name("rerun")
+    server = subprocess.Popen([str(rr), "--save", str(got), "--bind", "127.0.0.1", "--port", str(port)],
+                              env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    prog = tmp_path / "progress.json"
+    log = open(tmp_path / "logger.log", "w")
+    proc = subprocess.Popen([str(LOGGER), "--connect", f"rerun+http://127.0.0.1:{port}/proxy", "--ros-args", "-r",
+                             "__ns:=/cvt", "-p", f"progress_file:={prog}", "-p", "flush_period:=0.05"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc.log_file = log
+    player = Player(ros_env)
+    try:
+        player.wait_matched(START_WAIT_S)
+        time.sleep(0.5)
+        for k in range(50):
+            player.period(k)
+            time.sleep(0.001)
+        counts = _wait_received(prog, player.total(), DRAIN_WAIT_S)
+        assert counts.get("received") == player.total(), counts
+    finally:
+        rc = _stop(proc, signal.SIGINT)
+        player.close()
+        time.sleep(1.0)
+        os.killpg(server.pid, signal.SIGINT)
+        server.wait(timeout=60)
+    assert rc == 0, (tmp_path / "logger.log").read_text()
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="RRD file has no footer")   # a server's stream file has none
+        rec = load_run(got)
+    assert len(rec.t) == 50 and rec.meta["counts"]["missed"] == 0
+    assert np.array_equal(rec.series["ratio_setpoint"], np.array([v["ratio_setpoint"] for _, v in
+                                                                   player.sent[T.TCU_STATUS]]))
