@@ -16,6 +16,7 @@ close and the recording holds every record up to the signal.
 """
 from __future__ import annotations
 
+import gc
 import math
 import signal
 import threading
@@ -163,6 +164,17 @@ def record(sim: Simulator, duration: float, sinks: list[Sink], *, record_every: 
     stop = stop if stop is not None else StopFlag()
     # between stop checks: a record, or ~2 ms of stepping when records are far apart
     chunk = max(1, min(record_every, 200))
+    # everything alive now (model, compiled code, libraries) is left out of the cyclic garbage collector's
+    # scans, which the many small arrays of each record would otherwise trigger over and over
+    gc.collect()
+    gc.freeze()
+    try:
+        return _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, elements)
+    finally:
+        gc.unfreeze()
+
+
+def _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, elements) -> dict:
     clock = time.perf_counter
     t_rec = 0.0                    # wall time spent recording (outputs, buffering, logging), not stepping
     t0 = clock()

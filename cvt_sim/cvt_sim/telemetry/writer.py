@@ -21,8 +21,6 @@ class RrdSink(Sink):
         self.sim = sim
         self.element_every = max(1, int(element_every))
         self.elements = elements
-        self.scalars: list[dict] = []
-        self.frames: list[dict] = []
         self.scales: tree.ViewScales | None = None
         cd = sim.model.config.pulleys.centre_distance_m
         self.centres = np.array([[-0.5 * cd, 0.0], [0.5 * cd, 0.0]])
@@ -46,39 +44,65 @@ class RrdSink(Sink):
         self.meta = meta
         tree.log_static(self.stream, meta, centres=self.centres, pitch_radii=pitch_r)
 
+    def _layout(self, frame) -> None:
+        """Preallocated block buffers: records are copied in as they come (few live Python objects, so the
+        cyclic garbage collector stays cheap), and each full block is logged column-wise and reused."""
+        self.s_names = [s.name for s in tree.SCALARS if s.name in frame]
+        self.e_names = [k for k in frame if k.startswith("energy_")]
+        self.sbuf = {k: np.empty((BLOCK_RECORDS,) + np.shape(frame[k])) for k in self.s_names + self.e_names}
+        self.s_t = np.empty(BLOCK_RECORDS)
+        self.s_step = np.empty(BLOCK_RECORDS, dtype=np.int64)
+        self.s_n = 0
+        if self.elements:
+            self.ebuf = {k: np.empty((BLOCK_FRAMES,) + np.shape(frame[k]), dtype=np.asarray(frame[k]).dtype)
+                         for k in ELEMENT_SERIES}
+            self.e_cr = np.empty((BLOCK_FRAMES, 2))
+            self.e_t = np.empty(BLOCK_FRAMES)
+            self.e_n = 0
+
     def add(self, frame, index) -> None:
         if self.n_records == 0:
             self._start(frame)
-        self.scalars.append(frame)
+            self._layout(frame)
+        i = self.s_n
+        for k, buf in self.sbuf.items():
+            buf[i] = frame[k]
+        self.s_t[i] = frame["_t"]
+        self.s_step[i] = frame["_step"]
+        self.s_n += 1
         self.n_records += 1
         if self.elements and index % self.element_every == 0:
-            self.frames.append(frame)
-        if len(self.scalars) >= BLOCK_RECORDS:
+            j = self.e_n
+            for k, buf in self.ebuf.items():
+                buf[j] = frame[k]
+            self.e_cr[j] = frame["contact_radius_m"]
+            self.e_t[j] = frame["_t"]
+            self.e_n += 1
+            if self.e_n >= BLOCK_FRAMES:
+                self._flush_frames()
+        if self.s_n >= BLOCK_RECORDS:
             self._flush_scalars()
-        if len(self.frames) >= BLOCK_FRAMES:
-            self._flush_frames()
 
     def _flush_scalars(self) -> None:
-        if not self.scalars:
+        if self.n_records == 0 or self.s_n == 0:
             return
-        fr = self.scalars
-        t_ns = tree.seconds_to_ns([f["_t"] for f in fr])
-        cols = {s.name: np.array([f[s.name] for f in fr], dtype=np.float64) for s in tree.SCALARS if s.name in fr[0]}
-        energy = {k[len("energy_"):-2]: np.array([f[k] for f in fr]) for k in fr[0] if k.startswith("energy_")}
-        tree.log_scalar_block(self.stream, t_ns, cols, steps=np.array([f["_step"] for f in fr]), energy=energy)
-        self.n_scalar += len(fr)
-        self.scalars = []
+        k = self.s_n
+        cols = {name: self.sbuf[name][:k] for name in self.s_names}
+        energy = {name[len("energy_"):-2]: self.sbuf[name][:k] for name in self.e_names}
+        tree.log_scalar_block(self.stream, tree.seconds_to_ns(self.s_t[:k]), cols, steps=self.s_step[:k],
+                              energy=energy)
+        self.n_scalar += k
+        self.s_n = 0
 
     def _flush_frames(self) -> None:
-        if not self.frames:
+        if not self.elements or self.n_records == 0 or self.e_n == 0:
             return
-        fr = self.frames
-        t_ns = tree.seconds_to_ns([f["_t"] for f in fr])
-        cols = {k: np.array([f[k] for f in fr]) for k in ELEMENT_SERIES}
-        tree.log_element_block(self.stream, t_ns, cols, self.scales,
-                               contact_radius_m=np.array([f["contact_radius_m"] for f in fr]))
-        self.n_frames += len(fr)
-        self.frames = []
+        k = self.e_n
+        cols = {name: buf[:k] for name, buf in self.ebuf.items()}
+        tree.log_element_block(self.stream, tree.seconds_to_ns(self.e_t[:k]), cols, self.scales,
+                               contact_radius_m=self.e_cr[:k])
+        self.n_frames += k
+        self.e_n = 0
 
     def close(self, meta) -> None:
         self._flush_scalars()
@@ -87,3 +111,4 @@ class RrdSink(Sink):
         self.stream.log(tree.META_ENTITY, rr.AnyValues(json=json.dumps(dict(self.meta, **meta), default=float,
                                                                       sort_keys=True)), static=True)
         self.recording.close()
+
