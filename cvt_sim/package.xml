@@ -6,7 +6,10 @@
   <description>Discrete-element multibody simulator of a chain-type CVT (75 rigid elements, involute or pinned joints, Hertz contact, slip-stick friction).</description>
   <maintainer email="dev@cvt-sim.invalid">cvt_sim developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>cvt_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
