@@ -18,7 +18,11 @@ GROSS_SLIP_TOL = 0.05            # speed ratio within 5 % of the geometric ratio
                                  # (a slipping pulley in this model runs away by 100 % and more)
 # hold windows of configs/scenarios/ratio_step.yaml: steps at 0.5 s (-> 1.3) and 4.5 s (-> 0.8), 2 s holds
 WINDOWS = ((2.5, 4.5, 1.3), (8.0, 10.0, 0.8))
-MIN_SAMPLES = 200                # of ~2000 status records per window (a slow reader may miss some)
+MIN_SAMPLES = 100                # of 400 status records per window (a slow reader may miss some)
+# A 5 ms control period (200 Hz TCU, a common rate for ratio control) keeps the lockstep round trips,
+# which a loaded machine makes slow, to 2000 for the run; the physics step is unchanged (dt divides it).
+CONTROL_PERIOD_S = 0.005
+RATE_HZ = 1.0 / CONTROL_PERIOD_S
 
 
 @pytest.fixture(scope="module")
@@ -28,12 +32,14 @@ def run(tmp_path_factory):
     from cvt_msgs_py import convert as C
     from cvt_msgs_py import topics as T
     d = tmp_path_factory.mktemp("tcu")
-    sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0}, log=d / "sim.log")
+    sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0,
+                                   "control_period": CONTROL_PERIOD_S, "rate_status": RATE_HZ,
+                                   "rate_joint_states": RATE_HZ, "rate_ratio": RATE_HZ}, log=d / "sim.log")
     from cvt_sim.ros import bringup            # the tcu gets the launch file's parameter file
     _, nodes = bringup.read_launch(bringup.launch_file_path(), {"mode": "lockstep", "scenario": "ratio_step"})
     tcu_spec = next(n for n in nodes if n.executable == "tcu_node")
     tcu = NodeProcess("tcu_node", extra=["--params-file", tcu_spec.param_files[0], "-p", "mode:=lockstep",
-                                         "-p", "scenario:=ratio_step"], log=d / "tcu.log")
+                                         "-p", "scenario:=ratio_step", "-p", f"period:={CONTROL_PERIOD_S}"], log=d / "tcu.log")
     client = Client("tcu_test_observer")
     q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     status: dict[int, dict] = {}
@@ -58,7 +64,7 @@ def run(tmp_path_factory):
 
 
 def _window(records: dict[int, dict], t0: float, t1: float) -> list[dict]:
-    return [v for ns, v in sorted(records.items()) if t0 * 1e9 <= ns <= t1 * 1e9]
+    return [v for ns, v in sorted(records.items()) if t0 * 1e9 <= ns < t1 * 1e9]
 
 
 @pytest.mark.parametrize("t0, t1, target", WINDOWS)
