@@ -108,12 +108,12 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) ->
             ex.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - w0
         t1 = sink.clock_t
+        got = {k: sink.count[k] - c0[k] for k in sink.count}
         d1 = None
         w_end = time.monotonic() + 2.0          # one more diagnostics record covering the window
         while time.monotonic() < w_end:
             ex.spin_once(timeout_sec=0.05)
             d1 = sink.diag
-        got = {k: sink.count[k] - c0[k] for k in sink.count}
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
         proc.wait(timeout=30)

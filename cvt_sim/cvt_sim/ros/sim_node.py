@@ -368,7 +368,10 @@ class SimNode:
             self.div = self._divisors()
             self._rates_changed = False
         k, div, C = self.k, self.div, self.C
-        due = {r: d > 0 and k % d == 0 for r, d in div.items()}
+        # a topic nobody subscribes to costs nothing: its message is neither built nor published
+        listened = {"rate_joint_states": self.pub_joints, "rate_ratio": self.pub_ratio, "rate_status": self.pub_status,
+                    "rate_chain": (self.pub_poses, self.pub_elements)}
+        due = {r: d > 0 and k % d == 0 and _has_subscribers(listened[r]) for r, d in div.items()}
         if any(due.values()):
             o = self.sim.outputs()
             if not (np.all(np.isfinite(o.poses)) and np.all(np.isfinite(o.velocities))
@@ -384,9 +387,10 @@ class SimNode:
                 self.pub_ratio.publish(C.float64_msg(o.ratio_geometric))
             if due["rate_status"]:
                 self.pub_status.publish(C.record_to_msg(C.Record(t, self._status_values(o)), C.STATUS_FIELDS, fid))
-            if due["rate_chain"]:
+            if due["rate_chain"] and self.pub_poses.get_subscription_count() > 0:
                 self._poses_msg = C.poses_to_msg(o.poses, t, self._poses_msg, fid)
                 self.pub_poses.publish(self._poses_msg)
+            if due["rate_chain"] and self.pub_elements.get_subscription_count() > 0:
                 pts = self._elements.points
                 pts["x"], pts["y"], pts["theta"] = o.poses[:, 0], o.poses[:, 1], o.poses[:, 2]
                 pts["vx"], pts["vy"], pts["omega"] = o.velocities[:, 0], o.velocities[:, 1], o.velocities[:, 2]
@@ -395,7 +399,7 @@ class SimNode:
                 pts["stick"], pts["pulley"] = o.stick, o.pulley
                 self._elements.t = t
                 self.pub_elements.publish(C.elements_to_msg(self._elements, fid))
-        if self.p["publish_clock"]:
+        if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
             self.pub_clock.publish(C.clock_msg(self.sim.state.t))
 
     def _status_values(self, o) -> dict[str, float]:
@@ -626,6 +630,11 @@ class SimNode:
         if late > REANCHOR_PERIODS * self.period:
             self.cnt.reanchors += 1
             self._anchor()
+
+
+def _has_subscribers(pubs) -> bool:
+    pubs = pubs if isinstance(pubs, tuple) else (pubs,)
+    return any(p.get_subscription_count() > 0 for p in pubs)
 
 
 def main(argv: list[str] | None = None) -> int:
