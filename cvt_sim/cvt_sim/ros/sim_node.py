@@ -79,6 +79,9 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("ready_timeout", 1.0, "lockstep: WARN after this long [s, wall clock] without cmd/ready",
                   positive),
         ParamSpec("diagnostics_period", 1.0, "/diagnostics period [s, wall clock]", positive),
+        ParamSpec("qos_depth", 10, "history depth of the output writers (contract: 10); a subscriber that must "
+                  "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
+                  and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
@@ -195,14 +198,17 @@ class SimNode:
         from std_msgs.msg import Float64, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
+        from rclpy.qos import QoSProfile
         T, nd = self.T, self.node
         self.C = C
-        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, T.OUTPUT_QOS)
-        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, T.OUTPUT_QOS)
-        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, T.OUTPUT_QOS)
-        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, T.OUTPUT_QOS)
-        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, T.OUTPUT_QOS)
-        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS)
+        q = QoSProfile(depth=self.p["qos_depth"], history=T.OUTPUT_QOS.history, reliability=T.OUTPUT_QOS.reliability,
+                       durability=T.OUTPUT_QOS.durability)
+        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, q)
+        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q)
+        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, q)
+        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, q)
+        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, q)
+        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, q)
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         # command subscriptions first: when a command and cmd/ready are ready together, the executor
         # runs the callbacks in creation order, so the commands of a period land before its ready
