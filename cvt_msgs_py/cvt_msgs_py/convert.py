@@ -284,7 +284,7 @@ def tcu_status_from_msg(msg: PointCloud2) -> Record:
 def poses_to_msg(poses: np.ndarray, t: float, msg: PoseArray | None = None, frame_id: str = FRAME_ID) -> PoseArray:
     """(N, 3) x [m], y [m], theta [rad] -> PoseArray (z = 0, yaw = theta).
 
-    Pass the previous message as ``msg`` to refill its N poses in place (no per-element
+    Pass a message this function made as ``msg`` to refill its N poses in place (no per-element
     allocation on a publisher's hot path; it must not be in use by another thread).
     """
     p = np.asarray(poses, dtype=float)
@@ -296,13 +296,11 @@ def poses_to_msg(poses: np.ndarray, t: float, msg: PoseArray | None = None, fram
     msg.header = header(t, frame_id)
     half = 0.5 * p[:, 2]
     cols = zip(p[:, 0].tolist(), p[:, 1].tolist(), np.sin(half).tolist(), np.cos(half).tolist())
+    # z, q.x and q.y stay 0 from construction (a planar model): only four fields change per pose
     for pose, (x, y, qz, qw) in zip(msg.poses, cols):
         pos, q = pose.position, pose.orientation
         pos.x = x
         pos.y = y
-        pos.z = 0.0
-        q.x = 0.0
-        q.y = 0.0
         q.z = qz
         q.w = qw
     return msg
