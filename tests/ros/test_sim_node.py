@@ -29,14 +29,14 @@ TIMEOUT_SIM_S = 0.5                 # command_timeout of the node under test
 DIAG_PERIOD_S = 0.2
 # A Python client spinning one callback at a time reads a few thousand messages per wall second on a
 # loaded machine: at the default rates (3 x 1 kHz + 2 x 200 Hz) it would fall behind a fast-mode plant.
-# The tests lower the rates (the benchmark measures the defaults); /clock stays at the control rate.
+# The tests lower the rates (the benchmark measures the defaults) and do not subscribe to the 1 kHz
+# /clock (test_lockstep checks it, where the plant waits for its reader).
 TEST_RATES = {"rate_status": 200.0, "rate_joint_states": 200.0, "rate_ratio": 100.0, "rate_chain": 50.0}
 
 
 class Collector:
     def __init__(self, client: Client):
         from diagnostic_msgs.msg import DiagnosticArray
-        from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState, PointCloud2
         from std_msgs.msg import Float64
         from cvt_msgs_py import convert as C
@@ -56,8 +56,6 @@ class Collector:
         self.last_ns: dict[str, int] = {}
         self.skipping: dict[str, bool] = {}
         n = client.node
-        n.create_subscription(Clock, T.CLOCK, self._keep("clock", lambda m: C.stamp_to_ns(m.clock),
-                                                          lambda m: self.clock.append(C.stamp_to_ns(m.clock))), q)
         n.create_subscription(JointState, T.PULLEY_JOINT_STATES, self._keep(
             "joints", lambda m: C.stamp_to_ns(m.header.stamp), lambda m: self.joints.append(C.joint_states_from_msg(m))), q)
         n.create_subscription(PointCloud2, T.STATUS, self._keep(
@@ -83,7 +81,7 @@ class Collector:
 
     def expect_reset(self):
         self.clear()
-        for k in ("clock", "joints", "status", "elements"):
+        for k in ("joints", "status", "elements"):
             self.skipping[k] = True
 
     def _on_el(self, m):
@@ -105,7 +103,7 @@ class Collector:
 
     @property
     def t(self) -> float:
-        """Simulated time of the latest status (the 1 kHz /clock stream may lag behind the others)."""
+        """Simulated time of the latest status received."""
         return self.status[-1].t if self.status else -1.0
 
 
@@ -134,8 +132,8 @@ class Plant:
         self.col.expect_reset()
         r = self.client.call(Trigger, "/cvt/sim_node/reset", Trigger.Request())
         assert r.success, r.message
-        self.client.spin_until(lambda: len(self.col.status) > 2 and len(self.col.joints) > 2 and
-                               len(self.col.clock) > 2, what="status after reset", proc=self.proc)
+        self.client.spin_until(lambda: len(self.col.status) > 2 and len(self.col.joints) > 2,
+                               what="status after reset", proc=self.proc)
 
     def run_sim(self, seconds: float, keep_sending=None):
         """Spin until the plant has advanced ``seconds`` of simulated time (re-sending commands)."""
@@ -147,6 +145,20 @@ class Plant:
                 keep_sending()
             return self.col.t >= end
         self.client.spin_until(done, what=f"{seconds} s of simulated time", proc=self.proc)
+
+    def wait_status(self, pred, what, keep_sending=None):
+        """Wait for a status record that satisfies ``pred`` (commands take effect one period after arrival)."""
+        def done():
+            if keep_sending:
+                keep_sending()
+            return bool(self.col.status) and pred(self.col.status[-1])
+        self.client.spin_until(done, what=what, proc=self.proc)
+        return self.col.status[-1]
+
+    def status_after(self, t: float):
+        """The first status at or after simulated time ``t`` (this client may read behind the plant)."""
+        self.client.spin_until(lambda: self.col.t >= t, what=f"status at t >= {t}", proc=self.proc)
+        return next(s for s in self.col.status if s.t >= t)
 
     def diag_after(self, pred, what):
         """Wait for a diagnostics record that satisfies ``pred``."""
@@ -174,20 +186,17 @@ def plant(tmp_path_factory):
 def test_spin_up_is_drive_positive_and_every_stamp_is_simulated_time(plant):
     plant.reset()
     col = plant.col
-    plant.send(primary_torque=SPIN_TORQUE_NM, load_torque=0.0)
-    w0 = col.joints[-1].velocity.copy()
-    plant.run_sim(SPIN_SIM_S, keep_sending=lambda: plant.send(primary_torque=SPIN_TORQUE_NM, load_torque=0.0))
-    plant.client.spin_for(0.2)
+    def send():
+        plant.send(primary_torque=SPIN_TORQUE_NM, load_torque=0.0)
+    on = plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == SPIN_TORQUE_NM, "torque applied", send)
+    w0 = np.array([on["pulley_speed_primary_rad_per_s"], on["pulley_speed_secondary_rad_per_s"]])
+    plant.run_sim(SPIN_SIM_S, keep_sending=send)
     w1 = col.joints[-1].velocity
     assert np.all(w0 > 0) and np.all(w1 - w0 > SPIN_MIN_GAIN_RAD_S), (w0, w1)
-    # /clock strictly increasing, on the control grid; every stamp is one of the published times
-    clk = np.array(col.clock)
-    assert np.all(np.diff(clk) > 0) and np.all(clk % PERIOD_NS == 0)
+    # every stamp is simulated time on the control grid, increasing within each stream
     stamps = {round(j.t * 1e9) for j in col.joints} | {round(s.t * 1e9) for s in col.status} | \
              {round(e.t * 1e9) for e in col.elements}
     assert all(s % PERIOD_NS == 0 for s in stamps)
-    # (not "every stamp is in /clock": a reader slower than the plant may lose samples of the 10-deep
-    # writer history, which the contract allows for best-effort readers; this test reads a little of all)
     for stream in (col.joints, col.status, col.elements):
         ts = np.array([round(x.t * 1e9) for x in stream])
         assert np.all(np.diff(ts) > 0)
@@ -200,7 +209,7 @@ def test_spin_up_is_drive_positive_and_every_stamp_is_simulated_time(plant):
         assert j.velocity[0] == s["pulley_speed_primary_rad_per_s"]
     # under drive the chain transmits torque: the secondary is driven forward on average
     assert np.mean([j.effort[1] for j, _ in pairs[len(pairs) // 2:]]) > 0
-    assert np.mean([s["applied_torque_primary_Nm"] for _, s in pairs[-5:]]) == SPIN_TORQUE_NM
+    assert all(s["applied_torque_primary_Nm"] == SPIN_TORQUE_NM for s in col.status if s.t >= on.t)
 
 
 def test_chain_elements_have_75_points_with_the_documented_fields(plant):
@@ -225,19 +234,18 @@ def _shift(plant, kappa: float) -> float:
     """Ratio change over SHIFT_SIM_S with F_p / F_s = kappa around the settled clamp level."""
     plant.reset()
     s0 = plant.col.status[-1]
-    r0 = s0["ratio_geometric"]
     p_sum = s0["primary_pressure_Pa"] + s0["secondary_pressure_Pa"]
     p_s = p_sum / (1 + kappa)
     p_p = kappa * p_s
 
     def send():
         plant.send(primary_torque=HOLD_TORQUE_NM, load_torque=0.0, p_primary=p_p, p_secondary=p_s)
-    send()
+    on = plant.wait_status(lambda s: s["primary_pressure_Pa"] == p_p and s["secondary_pressure_Pa"] == p_s,
+                           "pressures applied", send)
     plant.run_sim(SHIFT_SIM_S, keep_sending=send)
-    plant.client.spin_for(0.2)
     s1 = plant.col.status[-1]
-    assert s1["primary_pressure_Pa"] == pytest.approx(p_p) and s1["secondary_pressure_Pa"] == pytest.approx(p_s)
-    return plant.col.status[-1]["ratio_geometric"] - r0
+    assert s1["primary_pressure_Pa"] == p_p and s1["secondary_pressure_Pa"] == p_s
+    return s1["ratio_geometric"] - on["ratio_geometric"]
 
 
 def test_raising_one_clamp_pressure_against_the_other_moves_the_ratio_the_right_way(plant):
@@ -271,8 +279,8 @@ def no_timeout(plant):
 def test_bad_commands_are_rejected_counted_and_the_previous_value_holds(plant, no_timeout):
     plant.reset()
     col = plant.col
-    plant.send(primary_torque=2.0, load_torque=0.0)
-    plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=2.0))
+    plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 2.0, "2 N m applied",
+                      lambda: plant.send(primary_torque=2.0, load_torque=0.0))
     d0 = plant.diag_after(lambda d: True, "diagnostics")
     n0, r0, o0 = (int(d0[k]) for k in ("rejected_nonfinite", "rejected_commands", "rejected_out_of_range"))
     bad_torque = [math.nan, math.inf, -math.inf, 1e6, -1e6]
@@ -283,9 +291,7 @@ def test_bad_commands_are_rejected_counted_and_the_previous_value_holds(plant, n
     d = plant.diag_after(lambda d: int(d["rejected_commands"]) >= r0 + 8, "rejections counted")
     assert int(d["rejected_nonfinite"]) - n0 == 4
     assert int(d["rejected_out_of_range"]) - o0 == 4
-    plant.run_sim(0.05)
-    plant.client.spin_for(0.2)
-    s = col.status[-1]
+    s = plant.status_after(float(d["sim_time_s"]) + 0.01)     # a state after every rejection
     assert s["applied_torque_primary_Nm"] == 2.0        # the last valid command holds
     assert math.isfinite(s["primary_pressure_Pa"]) and s["primary_pressure_Pa"] > 0
     assert plant.proc.alive()
@@ -301,10 +307,9 @@ def test_wrong_message_type_is_ignored_and_reported(plant, no_timeout):
             plant.client.spin_for(0.05)
         d = plant.diag_after(lambda d: int(d["wrong_type_publishers"]) >= 1, "wrong-type report")
         assert d["level"] == 1 and "wrong type" in d["message"]
-        plant.send(primary_torque=1.5)
-        plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=1.5))
-        plant.client.spin_for(0.2)
-        assert plant.col.status[-1]["applied_torque_primary_Nm"] == 1.5
+        # the valid command still gets through (a wall-clock bounded wait; failing it fails the test)
+        plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 1.5, "1.5 N m applied",
+                          lambda: plant.send(primary_torque=1.5))
     finally:
         other.close()
     plant.diag_after(lambda d: int(d["wrong_type_publishers"]) == 0, "wrong-type publisher gone")
@@ -349,23 +354,22 @@ def test_silent_controller_triggers_the_safe_action_then_recovers(plant):
     plant.reset()
     col = plant.col
     p_p = col.status[-1]["primary_pressure_Pa"] * 1.01
-    plant.send(primary_torque=4.0, load_torque=1.0, p_primary=p_p)
-    plant.run_sim(0.1, keep_sending=lambda: plant.send(primary_torque=4.0, load_torque=1.0, p_primary=p_p))
-    d0 = plant.diag_after(lambda d: True, "diagnostics")
-    ev0 = int(d0["stale_events"])
-    plant.run_sim(TIMEOUT_SIM_S + 0.1)             # silence
-    plant.client.spin_for(0.1)
-    s = col.status[-1]
+    on = plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 4.0 and s["primary_pressure_Pa"] == p_p,
+                           "commands applied", lambda: plant.send(primary_torque=4.0, load_torque=1.0, p_primary=p_p))
+    # (diagnostics by their simulated time: this client may still hold older records)
+    ev0 = int(plant.diag_after(lambda d: float(d["sim_time_s"]) >= on.t and d["stale"] == "false",
+                               "fresh diagnostics")["stale_events"])
+    # silence: after command_timeout of simulated time the safe action holds
+    d = plant.diag_after(lambda d: d["stale"] == "true" and float(d["sim_time_s"]) > on.t, "stale report")
+    assert d["level"] == 1 and int(d["stale_events"]) == ev0 + 1 and "stale" in d["message"]
+    s = plant.status_after(float(d["sim_time_s"]))
+    assert s.t - on.t > TIMEOUT_SIM_S
     assert s["applied_torque_primary_Nm"] == 0.0 and s["applied_torque_secondary_Nm"] == 0.0
     assert s["primary_pressure_Pa"] == p_p          # pressures held
-    d = plant.diag_after(lambda d: d["stale"] == "true", "stale report")
-    assert d["level"] == 1 and int(d["stale_events"]) == ev0 + 1 and "stale" in d["message"]
-    plant.send(primary_torque=3.0)
-    plant.run_sim(0.05, keep_sending=lambda: plant.send(primary_torque=3.0))
-    d = plant.diag_after(lambda d: d["stale"] == "false", "fresh commands")
-    plant.client.spin_for(0.1)
-    assert col.status[-1]["applied_torque_primary_Nm"] == 3.0
-    assert col.status[-1]["applied_torque_secondary_Nm"] == 0.0   # the zeroed load holds until replaced
+    s = plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 3.0, "fresh command applied",
+                          lambda: plant.send(primary_torque=3.0))
+    assert s["applied_torque_secondary_Nm"] == 0.0   # the zeroed load holds until replaced
+    plant.diag_after(lambda d: d["stale"] == "false", "fresh commands")
 
 
 def test_pause_stops_simulated_time_and_reset_returns_to_the_settled_state(plant):
