@@ -79,6 +79,9 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("ready_timeout", 1.0, "lockstep: WARN after this long [s, wall clock] without cmd/ready",
                   positive),
         ParamSpec("diagnostics_period", 1.0, "/diagnostics period [s, wall clock]", positive),
+        ParamSpec("qos_depth", 10, "history depth of the output writers (contract: 10); a subscriber that must "
+                  "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
+                  and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
@@ -195,14 +198,17 @@ class SimNode:
         from std_msgs.msg import Float64, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
+        from rclpy.qos import QoSProfile
         T, nd = self.T, self.node
         self.C = C
-        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, T.OUTPUT_QOS)
-        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, T.OUTPUT_QOS)
-        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, T.OUTPUT_QOS)
-        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, T.OUTPUT_QOS)
-        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, T.OUTPUT_QOS)
-        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, T.CLOCK_QOS)
+        q = QoSProfile(depth=self.p["qos_depth"], history=T.OUTPUT_QOS.history, reliability=T.OUTPUT_QOS.reliability,
+                       durability=T.OUTPUT_QOS.durability)
+        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, q)
+        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q)
+        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, q)
+        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, q)
+        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, q)
+        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, q)
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         # command subscriptions first: when a command and cmd/ready are ready together, the executor
         # runs the callbacks in creation order, so the commands of a period land before its ready
@@ -368,7 +374,10 @@ class SimNode:
             self.div = self._divisors()
             self._rates_changed = False
         k, div, C = self.k, self.div, self.C
-        due = {r: d > 0 and k % d == 0 for r, d in div.items()}
+        # a topic nobody subscribes to costs nothing: its message is neither built nor published
+        listened = {"rate_joint_states": self.pub_joints, "rate_ratio": self.pub_ratio, "rate_status": self.pub_status,
+                    "rate_chain": (self.pub_poses, self.pub_elements)}
+        due = {r: d > 0 and k % d == 0 and _has_subscribers(listened[r]) for r, d in div.items()}
         if any(due.values()):
             o = self.sim.outputs()
             if not (np.all(np.isfinite(o.poses)) and np.all(np.isfinite(o.velocities))
@@ -384,9 +393,10 @@ class SimNode:
                 self.pub_ratio.publish(C.float64_msg(o.ratio_geometric))
             if due["rate_status"]:
                 self.pub_status.publish(C.record_to_msg(C.Record(t, self._status_values(o)), C.STATUS_FIELDS, fid))
-            if due["rate_chain"]:
+            if due["rate_chain"] and self.pub_poses.get_subscription_count() > 0:
                 self._poses_msg = C.poses_to_msg(o.poses, t, self._poses_msg, fid)
                 self.pub_poses.publish(self._poses_msg)
+            if due["rate_chain"] and self.pub_elements.get_subscription_count() > 0:
                 pts = self._elements.points
                 pts["x"], pts["y"], pts["theta"] = o.poses[:, 0], o.poses[:, 1], o.poses[:, 2]
                 pts["vx"], pts["vy"], pts["omega"] = o.velocities[:, 0], o.velocities[:, 1], o.velocities[:, 2]
@@ -395,7 +405,7 @@ class SimNode:
                 pts["stick"], pts["pulley"] = o.stick, o.pulley
                 self._elements.t = t
                 self.pub_elements.publish(C.elements_to_msg(self._elements, fid))
-        if self.p["publish_clock"]:
+        if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
             self.pub_clock.publish(C.clock_msg(self.sim.state.t))
 
     def _status_values(self, o) -> dict[str, float]:
@@ -626,6 +636,11 @@ class SimNode:
         if late > REANCHOR_PERIODS * self.period:
             self.cnt.reanchors += 1
             self._anchor()
+
+
+def _has_subscribers(pubs) -> bool:
+    pubs = pubs if isinstance(pubs, tuple) else (pubs,)
+    return any(p.get_subscription_count() > 0 for p in pubs)
 
 
 def main(argv: list[str] | None = None) -> int:
