@@ -30,35 +30,14 @@ STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
 
 
-PLANT_HISTORY_DEPTH = 2000    # samples each plant publisher keeps for a reliable reader that lags (2 s at 1 kHz)
-# The contract's output QoS keeps the last 10 samples: a reliable reader that falls 10 ms behind a 1 kHz
-# topic (a loaded machine, a block write) loses samples the writer has already dropped.  For the plant of
-# a session, Fast DDS takes its QoS from this profile instead (RMW_FASTRTPS_USE_QOS_FROM_XML), the same
-# reliability with a deep writer history, so the logger can catch up: "messages lost: 0".
-PLANT_QOS_XML = """<?xml version="1.0" encoding="UTF-8"?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <data_writer profile_name="cvt_sim_plant_writer" is_default_profile="true">
-    <topic><historyQos><kind>KEEP_LAST</kind><depth>{depth}</depth></historyQos></topic>
-    <qos><reliability><kind>RELIABLE</kind></reliability><durability><kind>VOLATILE</kind></durability></qos>
-  </data_writer>
-  <data_reader profile_name="cvt_sim_plant_reader" is_default_profile="true">
-    <topic><historyQos><kind>KEEP_LAST</kind><depth>10</depth></historyQos></topic>
-    <qos><reliability><kind>RELIABLE</kind></reliability><durability><kind>VOLATILE</kind></durability></qos>
-  </data_reader>
-</profiles>
-"""
+PLANT_HISTORY_DEPTH = 2000    # sim_node's qos_depth: samples each output writer keeps for a reliable reader
+# that lags (2 s at 1 kHz).  The contract's depth of 10 loses samples for a reader 10 ms behind (seen on a
+# loaded machine: 425 of ~5000 in one session); the same reliability with a deep history lets the logger
+# catch up, so "messages lost: 0".
 
 
 class SessionError(ValueError):
     pass
-
-
-def plant_env(env: dict, tmp: Path) -> dict:
-    """The plant's environment: deep writer histories (see PLANT_QOS_XML)."""
-    xml = tmp / "plant_qos.xml"
-    xml.write_text(PLANT_QOS_XML.format(depth=PLANT_HISTORY_DEPTH))
-    return dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(xml), FASTDDS_DEFAULT_PROFILES_FILE=str(xml),
-                RMW_FASTRTPS_USE_QOS_FROM_XML="1")
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S) -> int:
@@ -155,7 +134,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
     by_name = {Path(c[0]).name: c for c in cmds}
     logger_cmd = by_name["rerun_logger"] + ["-p", f"save:={rrd}", "-p", f"progress_file:={prog_file}",
                                              "-p", f"summary_file:={sum_file}"]
-    plant_cmd = by_name["sim_node"]
+    plant_cmd = by_name["sim_node"] + ["-p", f"qos_depth:={PLANT_HISTORY_DEPTH}"]
     tcu_cmd = by_name["tcu_node"] + ["-p", "exit_after_scenario:=true"]
     procs: dict[str, subprocess.Popen] = {}
     logs = {name: open(tmp / f"{name}.log", "w") for name in ("rerun_logger", "sim_node", "tcu_node")}
@@ -174,8 +153,8 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                 raise SessionError("rerun_logger stopped at start-up: "
                                    + (tmp / "rerun_logger.log").read_text().strip().splitlines()[-1:][0]
                                    if (tmp / "rerun_logger.log").read_text().strip() else "rerun_logger stopped")
-            for name, cmd, e in (("sim_node", plant_cmd, plant_env(env, tmp)), ("tcu_node", tcu_cmd, env)):
-                procs[name] = subprocess.Popen(cmd, env=e, stdout=logs[name], stderr=subprocess.STDOUT,
+            for name, cmd in (("sim_node", plant_cmd), ("tcu_node", tcu_cmd)):
+                procs[name] = subprocess.Popen(cmd, env=env, stdout=logs[name], stderr=subprocess.STDOUT,
                                                start_new_session=True)
             print(f"cvt-sim session: scenario {sc.name} ({sc.duration_s:g} s simulated, mode {mode}); "
                   f"recording to {rrd}", file=err, flush=True)
