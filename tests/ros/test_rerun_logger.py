@@ -299,3 +299,29 @@ def test_connect_streams_to_a_viewer_server(tmp_path, ros_env):
     assert len(rec.t) == 50 and rec.meta["counts"]["missed"] == 0
     assert np.array_equal(rec.series["ratio_setpoint"], np.array([v["ratio_setpoint"] for _, v in
                                                                    player.sent[T.TCU_STATUS]]))
+
+
+def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
+    """Stamps going back (the plant's ~/reset): FILE.rrd closes valid, FILE.1.rrd continues."""
+    rrd = tmp_path / "reset.rrd"
+    proc, prog = _start_logger(ros_env, tmp_path, rrd)
+    player = Player(ros_env)
+    try:
+        player.wait_matched(START_WAIT_S)
+        time.sleep(0.5)
+        for k in list(range(60)) + list(range(40)):          # back to t = 0 after 60 periods
+            player.period(k)
+            time.sleep(0.001)
+        counts = _wait_received(prog, player.total(), DRAIN_WAIT_S)
+        assert counts.get("resets") == 1, counts
+    finally:
+        rc = _stop(proc, signal.SIGINT)
+        player.close()
+    assert rc == 0
+    second = tmp_path / "reset.1.rrd"
+    for path, n in ((rrd, 60), (second, 40)):
+        assert _verify(ros_env, path)[0] == 0, path
+        rec = load_run(path)
+        assert len(rec.t) == n and rec.t[0] == 0.0
+    assert load_run(rrd).meta["closed_by"] == "reset"
+    assert load_run(second).meta["counts"]["missed"] == 0
