@@ -77,6 +77,9 @@ def test_main_job_end_to_end(tmp_path, env):
     for key in ("ratio_error_rms", "ratio_error_max", "efficiency", "pins_slipping_mean", "real_time_factor"):
         assert sm[key] is not None, key
     assert sm == summarize(rrd)                              # every figure comes from the recording
+    from cvt_sim.telemetry import load_run
+    rec = load_run(rrd)                  # the plant's status over the whole scenario (drained at the stop)
+    assert rec.t[-1] - rec.t[0] >= 0.4
     assert _verify(env, rrd)[0] == 0
     _, _, views = read_chunks(rrd)
     for want in VIEW_NAMES:

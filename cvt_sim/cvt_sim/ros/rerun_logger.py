@@ -12,7 +12,8 @@ stamps (unstamped topics -- ``ratio``, the commands -- take the latest ``/clock`
 missing from a stamped stream at its known publish rate (parameters ``rate_*``, the plant's
 defaults) is counted as missed, reported at exit, on ``/diagnostics`` and in the recording.
 A stamp that goes back (the plant's ``~/reset``) closes the recording, valid, and opens the
-next one (``NAME.1.rrd``, ...).  SIGINT / SIGTERM flush and close the recording (exit 0).
+next one (``NAME.1.rrd``, ...).  SIGINT / SIGTERM: the messages already queued are taken
+(until none arrives for ``DRAIN_IDLE_S``), then the recording is flushed and closed (exit 0).
 """
 from __future__ import annotations
 
@@ -32,6 +33,8 @@ from .runtime import ParamSpec, StartupError, StopFlag, declare, positive, quiet
 PROG = "rerun_logger"
 LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
 DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
+DRAIN_IDLE_S = 0.5            # at a stop, keep taking queued messages until none came for this long
+DRAIN_MAX_S = 20.0            # ... or this long at most
 MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened), per topic
 
 
@@ -455,6 +458,14 @@ def main(argv: list[str] | None = None) -> int:
         while not stop:
             executor.spin_once(timeout_sec=0.05)
             logger.tick()
+        # drain: what DDS already holds for us (a backlog when the plant was faster) goes in the recording too
+        deadline = time.monotonic() + DRAIN_MAX_S
+        last_n, last_change = logger.received, time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - last_change < DRAIN_IDLE_S:
+            executor.spin_once(timeout_sec=0.02)
+            logger.tick()
+            if logger.received != last_n:
+                last_n, last_change = logger.received, time.monotonic()
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
