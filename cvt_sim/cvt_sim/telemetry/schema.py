@@ -8,7 +8,7 @@ WALL_TIMELINE = "wall_time"        # arrival time at the ROS logger (a timestamp
 APP_ID = "cvt_sim"
 
 PAIR = ("primary", "secondary")
-POWER_TERMS = ("in", "out", "pressure", "friction", "damp_joint", "damp_contact", "bearing", "sheave")
+POWER_TERMS = ("in", "out", "pressure", "friction", "stick", "damp_joint", "damp_contact", "bearing", "sheave")
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ Entity tree (every path absolute)::
     /clamp/force                   N          /clamp/pressure   Pa (the commanded inputs)
     /sheaves/travel                m          /radii/running /radii/contact   m
     /chain/speed                   m/s
-    /power/<term>                  W (in, out, pressure, friction, damp_joint, damp_contact, bearing, sheave)
+    /power/<term>                  W (in, out, pressure, friction, stick, damp_joint, damp_contact, bearing, sheave)
     /energy/<term>                 J (accumulators)
     /efficiency                    cumulative E_out / E_in
     /slip/pins                     [stick, slip, in contact] pin counts
