@@ -18,7 +18,6 @@ import platform
 import random
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
