@@ -361,3 +361,122 @@ def diagnostic_values(msg, name: str | None = None) -> dict[str, str] | None:
             d["message"] = st.message
             return d
     return None
+
+
+# ---- pre-serialized fast path --------------------------------------------------------------
+class Serialized:
+    """A message of fixed layout serialized once (CDR); each ``fill`` patches the stamp and the
+    payload blocks in place and returns bytes for ``Publisher.publish`` (rclpy publishes them raw).
+
+    Publishing a Python message converts every nested field on each call (31 PointFields of a
+    status record, 75 Poses of a PoseArray); the template path writes a few byte ranges instead.
+    ``msg`` must hold distinct marker values in each block; the round-trip tests check that the bytes
+    deserialize to the message the plain converters build.
+    """
+
+    def __init__(self, msg, blocks: Sequence[bytes], stamped: bool = True):
+        from rclpy.serialization import serialize_message
+        self._buf = bytearray(serialize_message(msg))
+        if self._buf[:2] != b"\x00\x01":
+            raise ValueError("pre-serialized path needs little-endian CDR")
+        self._stamped = stamped
+        self._blocks: list[tuple[int, int]] = []
+        for raw in blocks:
+            i = self._buf.find(raw)
+            if i < 0 or self._buf.find(raw, i + 1) >= 0:
+                raise ValueError("marker block not found exactly once in the serialized template")
+            self._blocks.append((i, len(raw)))
+
+    def fill(self, t: float | None, *blocks: bytes) -> bytes:
+        if self._stamped:
+            ns = stamp_ns(t)
+            self._buf[4:12] = np.array([ns // NS_PER_S, ns % NS_PER_S], dtype="<u4").tobytes()
+        for (i, n), raw in zip(self._blocks, blocks):
+            if len(raw) != n:
+                raise ValueError(f"block of {len(raw)} bytes where the layout has {n}")
+            self._buf[i:i + n] = raw
+        return bytes(self._buf)
+
+
+def _markers(n: int, seed: int) -> np.ndarray:
+    return (np.arange(n, dtype="<f8") + 1.0) * (math.pi * 1e-3) + seed * 1e3 + 0.123456789
+
+
+class RecordSerializer:
+    """Bytes of ``record_to_msg`` for a fixed field list (status, tcu/status)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = FRAME_ID):
+        self.names = tuple(names)
+        mk = _markers(len(self.names), 1)
+        msg = record_to_msg(Record(0.0, dict(zip(self.names, mk.tolist()))), self.names, frame_id)
+        self._s = Serialized(msg, [mk.tobytes()])
+
+    def to_bytes(self, t: float, values: Mapping[str, float]) -> bytes:
+        v = np.array([values[n] for n in self.names], dtype="<f8")
+        v[~np.isfinite(v)] = 0.0
+        return self._s.fill(t, v.tobytes())
+
+
+class ElementsSerializer:
+    """Bytes of ``elements_to_msg`` for N elements."""
+
+    def __init__(self, n: int, frame_id: str = FRAME_ID):
+        el = ChainElements.empty(n)
+        el.points.view("<f8")[:] = _markers(n * len(ELEMENT_FIELDS), 2)
+        self._s = Serialized(elements_to_msg(el, frame_id), [el.points.tobytes()])
+
+    def to_bytes(self, el: ChainElements) -> bytes:
+        return self._s.fill(el.t, np.ascontiguousarray(el.points).tobytes())
+
+
+class JointStatesSerializer:
+    """Bytes of ``joint_states_to_msg``."""
+
+    def __init__(self, frame_id: str = FRAME_ID):
+        m = [_markers(2, s) for s in (3, 4, 5)]
+        msg = joint_states_to_msg(PulleyStates(0.0, *m), frame_id)
+        self._s = Serialized(msg, [a.tobytes() for a in m])
+
+    def to_bytes(self, ps: PulleyStates) -> bytes:
+        return self._s.fill(ps.t, *(np.ascontiguousarray(a, dtype="<f8").tobytes()
+                                    for a in (ps.position, ps.velocity, ps.effort)))
+
+
+class PosesSerializer:
+    """Bytes of ``poses_to_msg`` for N elements (planar: z = 0, yaw about z)."""
+
+    def __init__(self, n: int, frame_id: str = FRAME_ID):
+        block = _markers(7 * n, 6).reshape(n, 7)
+        msg = PoseArray(header=header(0.0, frame_id), poses=[Pose() for _ in range(n)])
+        for pose, r in zip(msg.poses, block.tolist()):
+            pose.position.x, pose.position.y, pose.position.z = r[0], r[1], r[2]
+            q = pose.orientation
+            q.x, q.y, q.z, q.w = r[3], r[4], r[5], r[6]
+        self._s = Serialized(msg, [block.tobytes()])
+        self._block = np.zeros((n, 7), dtype="<f8")
+
+    def to_bytes(self, poses: np.ndarray, t: float) -> bytes:
+        b = self._block
+        b[:, 0] = poses[:, 0]
+        b[:, 1] = poses[:, 1]
+        half = 0.5 * poses[:, 2]
+        b[:, 5] = np.sin(half)
+        b[:, 6] = np.cos(half)
+        return self._s.fill(t, b.tobytes())
+
+
+class Float64Serializer:
+    def __init__(self):
+        mk = _markers(1, 7)
+        self._s = Serialized(Float64(data=float(mk[0])), [mk.tobytes()], stamped=False)
+
+    def to_bytes(self, value: float) -> bytes:
+        return self._s.fill(None, np.array([value], dtype="<f8").tobytes())
+
+
+class ClockSerializer:
+    def __init__(self):
+        self._s = Serialized(clock_msg(1.0), [], stamped=True)
+
+    def to_bytes(self, t: float) -> bytes:
+        return self._s.fill(t)

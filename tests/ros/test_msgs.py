@@ -156,3 +156,27 @@ def test_diagnostic_values_reads_the_plant_status():
     d = C.diagnostic_values(_wire(DiagnosticArray(status=[st])))
     assert d == {"overruns": "3", "level": 1, "message": "stale commands"}
     assert C.diagnostic_values(DiagnosticArray()) is None
+
+
+def test_pre_serialized_fast_path_gives_the_same_messages():
+    """Every *Serializer's bytes deserialize to exactly what the plain converters build."""
+    from geometry_msgs.msg import PoseArray
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, PointCloud2
+    from std_msgs.msg import Float64
+    rng = np.random.default_rng(11)
+    for t in (0.0, 0.001, 12.345678901):
+        vals = {f: float(v) for f, v in zip(C.STATUS_FIELDS, rng.normal(size=len(C.STATUS_FIELDS)))}
+        vals["efficiency"] = float("nan")
+        got = deserialize_message(C.RecordSerializer(C.STATUS_FIELDS).to_bytes(t, vals), PointCloud2)
+        assert got == C.status_to_msg(C.Record(t, vals))
+        el = C.ChainElements.empty(N_ELEMENTS, t)
+        el.points.view("<f8")[:] = rng.normal(size=N_ELEMENTS * len(C.ELEMENT_FIELDS))
+        assert deserialize_message(C.ElementsSerializer(N_ELEMENTS).to_bytes(el), PointCloud2) == C.elements_to_msg(el)
+        ps = C.PulleyStates(t, rng.normal(size=2), rng.normal(size=2), rng.normal(size=2))
+        assert deserialize_message(C.JointStatesSerializer().to_bytes(ps), JointState) == C.joint_states_to_msg(ps)
+        p = np.column_stack([rng.normal(size=N_ELEMENTS), rng.normal(size=N_ELEMENTS),
+                             rng.uniform(-3, 3, N_ELEMENTS)])
+        assert deserialize_message(C.PosesSerializer(N_ELEMENTS).to_bytes(p, t), PoseArray) == C.poses_to_msg(p, t)
+        assert deserialize_message(C.Float64Serializer().to_bytes(t + 0.5), Float64) == C.float64_msg(t + 0.5)
+        assert deserialize_message(C.ClockSerializer().to_bytes(t), Clock) == C.clock_msg(t)

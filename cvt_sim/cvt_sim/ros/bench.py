@@ -48,13 +48,13 @@ def core_rtf(config: str, control_period: float, seconds: float) -> dict:
 class _Sink:
     """Subscribes to every output of the contract; counts messages and reads diagnostics."""
 
-    def __init__(self, node, ns: str):
+    def __init__(self, node, ns: str, topics: list[str] | None = None):
         from diagnostic_msgs.msg import DiagnosticArray
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
         self.C = C
-        self.count = {name: 0 for name in (T.CHAIN_POSES, T.CHAIN_ELEMENTS, T.PULLEY_JOINT_STATES, T.RATIO,
-                                           T.STATUS, T.CLOCK)}
+        every = (T.CHAIN_POSES, T.CHAIN_ELEMENTS, T.PULLEY_JOINT_STATES, T.RATIO, T.STATUS, T.CLOCK)
+        self.count = {name: 0 for name in every if topics is None or name in topics or name == T.CLOCK}
         self.clock_t = None
         self.diag = None
         for name in self.count:
@@ -75,7 +75,8 @@ class _Sink:
             self.diag = d
 
 
-def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) -> dict:
+def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
+             topics: list[str] | None = None) -> dict:
     """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
     import rclpy
     from .bringup import find_executable
@@ -91,7 +92,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) ->
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    sink = _Sink(node, ns)
+    sink = _Sink(node, ns, topics)
     try:
         t_end = time.monotonic() + STARTUP_TIMEOUT_S
         while sink.clock_t is None:
@@ -120,8 +121,9 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) ->
         rclpy.shutdown(context=ctx)
     sim_s = t1 - t0
     periods = sim_s / 1e-3
-    due = {"/clock": periods, "pulleys/joint_states": periods, "ratio": periods, "status": periods,
+    due_all = {"/clock": periods, "pulleys/joint_states": periods, "ratio": periods, "status": periods,
            "chain/poses": periods / 5, "chain/elements": periods / 5}
+    due = {k: due_all[k] for k in got}
     out = {"mode": mode, "wall_s": wall, "sim_s": sim_s, "real_time_factor": sim_s / wall,
            "received": got, "received_fraction": {k: got[k] / due[k] if due[k] else float("nan") for k in got},
            "exit_code": proc.returncode}
@@ -129,6 +131,13 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str) ->
         out["overruns"] = int(d1.get("overruns", 0)) - int(d0.get("overruns", 0))
         out["max_lateness_s"] = float(d1.get("max_lateness_s", "nan"))
         out["reanchors"] = int(d1.get("reanchors", 0)) - int(d0.get("reanchors", 0))
+        dw = float(d1["wall_s"]) - float(d0["wall_s"])
+        # measured inside the node over the same window: immune to the machine's load changing between runs
+        out["stepping_fraction"] = (float(d1["stepping_wall_s"]) - float(d0["stepping_wall_s"])) / dw if dw > 0 \
+            else float("nan")
+        dc = float(d1["cpu_s"]) - float(d0["cpu_s"])
+        out["stepping_cpu_fraction"] = (float(d1["stepping_cpu_s"]) - float(d0["stepping_cpu_s"])) / dc if dc > 0 \
+            else float("nan")
     return out
 
 
@@ -144,10 +153,12 @@ def cmd_bench(a) -> int:
     res = {"machine": {"python": platform.python_version(), "cpu": _cpu(), "cores_visible": os.cpu_count(),
                        "load_average_start": os.getloadavg()}, "config": a.config}
     res["core"] = core_rtf(a.config, 1e-3, a.seconds)
-    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir)
+    topics = a.topics.split(",") if a.topics else None
+    res["subscribed"] = topics or "all"
+    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics)
     res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / res["core"]["real_time_factor"]
     if a.realtime_seconds > 0:
-        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir)
+        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics)
     res["machine"]["load_average_end"] = os.getloadavg()
     if a.json:
         print(json.dumps(res, indent=2))
@@ -158,8 +169,14 @@ def cmd_bench(a) -> int:
     print(f"  load average at start {res['machine']['load_average_start'][0]:.2f}, "
           f"at end {res['machine']['load_average_end'][0]:.2f} ({os.cpu_count()} cores)")
     print(f"  core (no ROS)          real-time factor {c['real_time_factor']:.3f} ({c['us_per_step']:.2f} us/step)")
+    print(f"  subscribed: {res['subscribed']} (+ /clock)")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
           f"{100 * res['telemetry_cost']:.1f} % of the core's speed (goal < 20 %)")
+    if "stepping_fraction" in f:
+        print(f"  inside the node (same window): {100 * f['stepping_fraction']:.1f} % of the wall time in the core's "
+              f"advance, {100 * (1 - f['stepping_fraction']):.1f} % in telemetry and the loop; of its main thread's CPU "
+              f"time {100 * f['stepping_cpu_fraction']:.1f} % in advance, "
+              f"{100 * (1 - f['stepping_cpu_fraction']):.1f} % in telemetry")
     print("  received / due in the window: " + ", ".join(f"{k} {v:.3f}" for k, v in f["received_fraction"].items()))
     if "node_realtime" in res:
         r = res["node_realtime"]
@@ -184,5 +201,7 @@ def add_parser(rs) -> None:
     b.add_argument("--config", default="physical_involute")
     b.add_argument("--seconds", type=float, default=10.0, help="wall time of the core and fast-mode windows")
     b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
+    b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
+                   "e.g. status for a plant that serves only a controller")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)

@@ -225,7 +225,14 @@ class SimNode:
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         nd.add_on_set_parameters_callback(self._on_set_parameters)
         self._elements = C.ChainElements.empty(self.sim.model.n)
-        self._poses_msg = None
+        # messages of fixed layout serialized once; each publish patches stamp and payload (cvt_msgs_py)
+        fid, n = self.p["frame_id"], self.sim.model.n
+        self.ser_joints = C.JointStatesSerializer(fid)
+        self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, fid)
+        self.ser_elements = C.ElementsSerializer(n, fid)
+        self.ser_poses = C.PosesSerializer(n, fid)
+        self.ser_ratio = C.Float64Serializer()
+        self.ser_clock = C.ClockSerializer()
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -385,17 +392,15 @@ class SimNode:
                 self._set_fault(f"non-finite state at t = {o.t:.6g} s")
                 return
             t = o.t
-            fid = self.p["frame_id"]
             if due["rate_joint_states"]:
-                self.pub_joints.publish(C.joint_states_to_msg(
-                    C.PulleyStates(t, o.pulley_angle_rad, o.pulley_speed_rad_per_s, o.chain_torque_Nm), fid))
+                self.pub_joints.publish(self.ser_joints.to_bytes(
+                    C.PulleyStates(t, o.pulley_angle_rad, o.pulley_speed_rad_per_s, o.chain_torque_Nm)))
             if due["rate_ratio"] and math.isfinite(o.ratio_geometric):
-                self.pub_ratio.publish(C.float64_msg(o.ratio_geometric))
+                self.pub_ratio.publish(self.ser_ratio.to_bytes(o.ratio_geometric))
             if due["rate_status"]:
-                self.pub_status.publish(C.record_to_msg(C.Record(t, self._status_values(o)), C.STATUS_FIELDS, fid))
+                self.pub_status.publish(self.ser_status.to_bytes(t, self._status_values(o)))
             if due["rate_chain"] and self.pub_poses.get_subscription_count() > 0:
-                self._poses_msg = C.poses_to_msg(o.poses, t, self._poses_msg, fid)
-                self.pub_poses.publish(self._poses_msg)
+                self.pub_poses.publish(self.ser_poses.to_bytes(o.poses, t))
             if due["rate_chain"] and self.pub_elements.get_subscription_count() > 0:
                 pts = self._elements.points
                 pts["x"], pts["y"], pts["theta"] = o.poses[:, 0], o.poses[:, 1], o.poses[:, 2]
@@ -404,9 +409,9 @@ class SimNode:
                 pts["f_radial"], pts["slip"] = o.force_radial_N, o.slip_m_per_s
                 pts["stick"], pts["pulley"] = o.stick, o.pulley
                 self._elements.t = t
-                self.pub_elements.publish(C.elements_to_msg(self._elements, fid))
+                self.pub_elements.publish(self.ser_elements.to_bytes(self._elements))
         if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
-            self.pub_clock.publish(C.clock_msg(self.sim.state.t))
+            self.pub_clock.publish(self.ser_clock.to_bytes(self.sim.state.t))
 
     def _status_values(self, o) -> dict[str, float]:
         pw = o.power_W
@@ -470,6 +475,8 @@ class SimNode:
             "mode": self.p["mode"], "sim_time_s": f"{t:.9f}", "real_time_factor": f"{rtf:.4f}",
             "dt_s": f"{self.sim.dt:.6g}", "dt_limit_s": f"{self.step_limit_s:.6g}",
             "steps_per_period": str(self.steps_per_period), "control_period_s": f"{self.period:.6g}",
+            "wall_s": f"{time.perf_counter() - self._start_wall:.6f}", "stepping_wall_s": f"{self.stepping_wall_s:.6f}",
+            "cpu_s": f"{time.thread_time() - self._start_cpu:.6f}", "stepping_cpu_s": f"{self.stepping_cpu_s:.6f}",
             "overruns": str(c.overruns), "max_lateness_s": f"{c.max_lateness_s:.6f}", "reanchors": str(c.reanchors),
             "commands_received": str(c.received), "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
             "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
@@ -577,6 +584,10 @@ class SimNode:
         from ..simulate import SimulationDiverged
         self._diag_wall = time.monotonic()
         self._diag_t = self.sim.state.t
+        self._start_wall = time.perf_counter()
+        self.stepping_wall_s = 0.0         # wall time spent in the core's advance (the rest: ROS, waits)
+        self.stepping_cpu_s = 0.0          # CPU time of this thread in advance (a loaded machine preempts)
+        self._start_cpu = time.thread_time()
         self._waiting_since = None
         self._published_k = None
         self.div = self._divisors()
@@ -608,6 +619,7 @@ class SimNode:
                 if not self._wait_ready():
                     continue
             self._apply_commands()
+            w, c = time.perf_counter(), time.thread_time()
             try:
                 self.sim.advance(self.steps_per_period)
             except SimulationDiverged as exc:
@@ -616,6 +628,8 @@ class SimNode:
             except Exception as exc:          # never die with the model: report and keep serving
                 self._set_fault(f"{type(exc).__name__}: {exc}")
                 continue
+            self.stepping_wall_s += time.perf_counter() - w
+            self.stepping_cpu_s += time.thread_time() - c
             self.k += 1
             if mode != "lockstep":
                 self._publish()
