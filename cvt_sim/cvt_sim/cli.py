@@ -317,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
         static_cli.add_parser(sub)
     except ImportError:      # static models not installed in this build
         pass
+    from .sweep import cli as sweep_cli
+    sweep_cli.add_parser(sub)
     return ap
 
 
