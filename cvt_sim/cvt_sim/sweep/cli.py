@@ -18,7 +18,6 @@ import json
 import sys
 from pathlib import Path
 
-SCHEDULER_CONNECT_TIMEOUT_S = 20     # a wrong address fails within this, with the address named
 
 
 def _err(msg: str) -> int:
@@ -40,7 +39,7 @@ def _run(spec, a: argparse.Namespace):
     from .sweep import run_sweep
     try:
         return run_sweep(spec, a.out, scheduler=a.scheduler, workers=a.workers, serial=a.serial,
-                         progress=not a.quiet)
+                         progress=not a.quiet, connect_timeout_s=a.connect_timeout)
     except OSError as exc:           # distributed raises OSError/TimeoutError for an unreachable scheduler
         if a.scheduler:
             raise ValueError(f"--scheduler {a.scheduler}: cannot reach the Dask scheduler ({exc})") from None
@@ -107,6 +106,8 @@ def _executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="results directory (a rerun resumes)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)")
+    p.add_argument("--connect-timeout", type=float, default=20.0, metavar="S",
+                   help="seconds to try to reach --scheduler (default 20)")
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster worker processes, one thread each (default: one per core)")
     p.add_argument("--serial", action="store_true", help="run the points in this process, without Dask")

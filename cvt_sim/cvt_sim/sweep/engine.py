@@ -137,10 +137,8 @@ def consolidate(out_dir: str | Path, points: Sequence[Mapping[str, Any]],
             continue
         inputs = flatten(p) if flatten else {k: v for k, v in p.items() if isinstance(v, (int, float, str, bool))}
         rec = {"index": i, **inputs}
-        clash = sorted(k for k in row if k in inputs)
-        if clash:
-            raise ValueError(f"point results reuse input column name(s) {clash}")
-        rec.update(row)
+        # the inputs are the point's own (same id); a stored Parquet row repeats them, and its index
+        rec.update({k: v for k, v in row.items() if k not in rec})
         recs.append(rec)
     df = pd.DataFrame.from_records(recs)
     if not df.empty:
@@ -169,7 +167,8 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
                out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
                serial: bool = False, warm: Callable[[], Any] | None = None, progress: bool = True,
                flatten: Callable[[Mapping[str, Any]], dict] | None = None,
-               units: Mapping[str, str] | Callable[[str], str] | None = None, desc: str = "sweep") -> SweepRun:
+               units: Mapping[str, str] | Callable[[str], str] | None = None, desc: str = "sweep",
+               connect_timeout_s: float = 20.0) -> SweepRun:
     """Run ``point_fn`` on every point not already stored in ``out_dir``; return the whole table.
 
     Parameters
@@ -181,6 +180,7 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
     workers : LocalCluster worker processes (one thread each); None = one per core.
     serial : run in this process, in order, without Dask (reference runs, debugging).
     warm : called once per worker process before its first point (e.g. load the compiled kernel).
+    connect_timeout_s : how long to try to reach ``scheduler`` before an ``OSError``.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -218,7 +218,7 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
             for p in todo:
                 store(_safe_call(point_fn, p))
         else:
-            n_workers = _run_dask(todo, point_fn, store, scheduler, workers, warm)
+            n_workers = _run_dask(todo, point_fn, store, scheduler, workers, warm, connect_timeout_s)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -242,17 +242,17 @@ def _json_default(v: Any) -> Any:
 
 
 def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None, workers: int | None,
-              warm: Callable[[], Any] | None) -> int:
+              warm: Callable[[], Any] | None, connect_timeout_s: float) -> int:
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler is None:
         n = workers or os.cpu_count() or 1
         # processes, one thread each: the kernel is single-threaded and holds the GIL
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
         client = Client(cluster)
     else:
-        client = Client(scheduler)
+        client = Client(scheduler, timeout=connect_timeout_s)
     try:
         if warm is not None:
             client.register_plugin(WarmPlugin(warm))

@@ -38,7 +38,7 @@ def sweep_units(columns) -> dict[str, str]:
 
 
 def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
-              serial: bool = False, progress: bool = True) -> SweepRun:
+              serial: bool = False, progress: bool = True, connect_timeout_s: float = 20.0) -> SweepRun:
     """Run every point of ``spec`` not yet stored in ``out_dir``; write the tables and ``sweep.json``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -46,7 +46,8 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = N
               "n_points": len(spec.points)}
     (out / SPEC_RECORD).write_text(json.dumps(record, indent=1, default=repr))
     run = run_points(spec.points, simulate_point, out, scheduler=scheduler, workers=workers, serial=serial,
-                     warm=warm_kernel, progress=progress, flatten=flatten_point, units=unit_of, desc=spec.name)
+                     warm=warm_kernel, progress=progress, flatten=flatten_point, units=unit_of, desc=spec.name,
+                     connect_timeout_s=connect_timeout_s)
     return run
 
 
