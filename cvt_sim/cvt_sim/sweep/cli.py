@@ -66,12 +66,21 @@ def _print_summary(s: dict, as_json: bool) -> None:
         print(f"  wrote {f}")
 
 
+def _integrator_note(table) -> str:
+    from .map import integrator_statement
+    st = integrator_statement(table)
+    dt = f", dt {st['dt_s_min']:.3g}-{st['dt_s_max']:.3g} s" if st["dt_s_min"] else ""
+    return ("" if st["meets_accuracy_tolerances"] else "WARNING: ") + st["accuracy"] + dt
+
+
 def cmd_sweep(a: argparse.Namespace) -> int:
+    from .figures import parse_plot, plot_study
     from .spec import load_spec
     bad = _check_executor(a)
     if bad:
         return _err(bad)
     spec = load_spec(a.spec)
+    plots = [parse_plot(p) for p in a.plot or []]
     out = Path(a.out)
     run = _run(spec, a)
     s = _summary(run, out, f"sweep {spec.name}")
@@ -79,6 +88,11 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         print(f"cvt-sim: interrupted; the finished points are in {out}: rerun the same command to resume",
               file=sys.stderr)
         return 130
+    files = []
+    for x, series, ys in plots:
+        files += plot_study(run.table, x, series, ys, out, spec.name,
+                            _integrator_note(run.table))
+    s["files"] = [str(f) for f in files]
     _print_summary(s, a.json)
     return 0
 
@@ -102,6 +116,18 @@ def cmd_map(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep_bench(a: argparse.Namespace) -> int:
+    from .bench import print_bench, run_bench
+    if a.points < 1 or (a.workers is not None and a.workers < 1):
+        return _err("--points and --workers must be >= 1")
+    r = run_bench(a.points, a.workers, a.warmup, a.window)
+    if a.json:
+        print(json.dumps(r, indent=2))
+    else:
+        print_bench(r)
+    return 0
+
+
 def _executor_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="results directory (a rerun resumes)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -121,9 +147,18 @@ def add_parser(subparsers) -> None:
     s = subparsers.add_parser("sweep", help="parameter study from a YAML spec, on Dask (Parquet + CSV)",
                               description=__doc__.split("\n\n")[0])
     s.add_argument("spec", help="sweep spec YAML (see cvt_sim/sweep/spec.py and the README)")
+    s.add_argument("--plot", action="append", metavar="X:SERIES:Y1,Y2",
+                   help="line plots of the results, e.g. ratio:chain.base_radius_m:efficiency (repeatable)")
     _executor_args(s)
     s.set_defaults(func=cmd_sweep)
     m = subparsers.add_parser("map", help="efficiency map: input torque x input speed x ratio, controlled clamping")
     add_map_arguments(m)
     _executor_args(m)
     m.set_defaults(func=cmd_map)
+    b = subparsers.add_parser("sweep-bench", help="points/min serial vs LocalCluster, per-point Dask overhead")
+    b.add_argument("--points", type=int, default=8, help="physical points per run (default 8)")
+    b.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: one per core)")
+    b.add_argument("--warmup", type=float, default=0.02, help="simulated warm-up per point [s]")
+    b.add_argument("--window", type=float, default=0.05, help="analysis window per point [s]")
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_sweep_bench)

@@ -208,7 +208,7 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
             bar.set_postfix_str(str(row.get("status")))
 
     interrupted = False
-    n_workers = 1
+    n_workers = 0 if not todo else 1
     try:
         if not todo:
             pass

@@ -49,13 +49,17 @@ MAP_QUANTITIES = (
 MAP_METRICS = ["efficiency", "losses", "slip", "tensions", "creep", "ripple", "clamp"]
 USABLE_STATUS = ("ok", "not steady")   # values kept in the lookup arrays (status array says which)
 
-# What is known of each integrator's accuracy against converged RK4 (fidelity study, issue 7).
-# A map made with an integrator that misses its tolerances says so on the figure and in the JSON.
+# Each integrator's accuracy against converged RK4, measured with this engine (README, "Design sweeps":
+# physical_involute, 60 N m, 40 rad/s, ratios 1.0 and 1.4, 0.2 s warm-up, 0.1 s window).  Tolerances as in
+# the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %, efficiency 0.5 points.
+# A map made with an integrator that misses them says so on the figure and in the JSON.
 INTEGRATOR_ACCURACY = {
-    "rk4": (True, "RK4 at its stability limit: the converged reference (matches half the step to 3-4 digits)"),
-    "linear_implicit": (False, "MISSES accuracy tolerances vs converged RK4: ratio creep ~3x, slip fraction "
-                               "~2.4x, span tension +5-8 %, friction loss -10 % (fidelity study)"),
-    "semi_implicit": (False, "not verified against converged RK4 at this step"),
+    "rk4": (True, "rk4 at its stability limit: converged (half the step changes slip fraction < 0.8 %, "
+                  "tension < 0.2 %, efficiency < 1e-5)"),
+    "linear_implicit": (False, "linear_implicit MISSES the accuracy tolerances vs converged RK4: slip fraction 2x, "
+                               "ratio creep 3-9x, span tension +9 %, friction loss +20 % (efficiency -0.1..-0.2 points)"),
+    "semi_implicit": (False, "semi_implicit at its limit: ratio creep up to 1.9x converged RK4 (misses 20 %); "
+                             "slip fraction +4 %, tension +2 %, efficiency within 0.02 points"),
 }
 
 
@@ -208,10 +212,10 @@ def _heatmap(path: Path, torque: np.ndarray, speed: np.ndarray, q2: dict[str, np
     panels = (("efficiency", "efficiency [-]", "viridis"), ("slip_fraction", "slip fraction of pins in contact [-]",
                                                              "magma"))
     for ax, (name, label, cmap) in zip(axs, panels):
-        z = np.ma.masked_invalid(q2[name])
+        z = np.ma.masked_where(status != "ok", np.ma.masked_invalid(q2[name]))   # drifting points: crossed out
         m = ax.pcolormesh(speed, torque, z, shading="nearest", cmap=cmap)
         fig.colorbar(m, ax=ax, label=label)
-        if z.count() == z.size and len(speed) >= 2 and len(torque) >= 2 and z.max() > z.min():
+        if z.count() >= 4 and len(speed) >= 2 and len(torque) >= 2 and z.max() > z.min():
             cs = ax.contour(speed, torque, z, levels=6, colors="white", linewidths=0.8)
             ax.clabel(cs, fmt="%.3g", fontsize=7)
         for i, t in enumerate(torque):
