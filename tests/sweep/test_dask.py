@@ -26,12 +26,14 @@ POWER_BALANCE_REL_TOL = 0.02   # linear-implicit joints dissipate numerically ou
                                # 0.01-0.5 % of the input over these windows
 PROTOCOL = {"warmup_s": 0.01, "window_s": 0.02, "record_dt_s": 1.0e-4, "steady_tolerance": STEADY_TOL}
 DIVERGING_LOAD_NM = 1.0e300   # the secondary's speed overflows in the first step: non-finite state
+REFUSED_DT_S = 1.0e-3          # about 40x the linear-implicit stability limit of the physical set
 MAP_WARMUP_S = 0.02        # the map's corners at 10 N m need 20 ms for the speed loop to steady within STEADY_TOL
 RUN_COLUMNS_NOT_COMPARED = {"wall_s", "setup_s", "worker"}   # walls and where it ran: not metrics
 
 SPEC = {"name": "t_sweep", "config": "physical_involute",
         "grid": {"ratio": [0.9, 1.1], "load_torque_Nm": [10.0, 30.0]},
-        "points": [{"ratio": 1.0, "drive.load_torque_Nm": DIVERGING_LOAD_NM}],
+        "points": [{"ratio": 1.0, "drive.load_torque_Nm": DIVERGING_LOAD_NM},
+                   {"ratio": 1.0, "protocol.dt": REFUSED_DT_S}],
         "protocol": PROTOCOL}
 
 
@@ -75,10 +77,12 @@ def assert_same_results(a: pd.DataFrame, b: pd.DataFrame) -> None:
 def test_cluster_equals_serial_and_failures_are_recorded(serial, on_cluster):
     out, run = on_cluster
     t = run.table
-    assert run.workers == N_WORKERS and run.ran == 5
+    assert run.workers == N_WORKERS and run.ran == 6
     assert list(t["status"][:4]) == ["ok"] * 4, t[["status", "message"]]
     assert t.loc[4, "status"] == "diverged" and "settling" in t.loc[4, "message"]
     assert np.isnan(t.loc[4, "efficiency"])
+    assert t.loc[5, "status"] == "step refused" and "exceeds the linear_implicit stability limit" in t.loc[5, "message"]
+    assert t.loc[5, "protocol_dt"] == str(REFUSED_DT_S)
     assert len(set(t["worker"])) == N_WORKERS            # the points really ran on both workers
     assert_same_results(serial, t)
     back = pd.read_parquet(out / RESULTS_PARQUET)
@@ -94,7 +98,7 @@ def test_resume_runs_only_the_missing_points(spec, cluster, on_cluster, tmp_path
         (tmp_path / "r" / POINTS_DIR / f"{pid}.json").unlink()
     (tmp_path / "r" / RESULTS_PARQUET).unlink()
     again = run_sweep(spec, tmp_path / "r", scheduler=cluster.scheduler_address, progress=False)
-    assert again.ran == 2 and again.skipped == 3
+    assert again.ran == 2 and again.skipped == 4
     assert_same_results(run.table, again.table)
 
 
@@ -106,10 +110,12 @@ def test_cli_with_scheduler_address(spec, cluster, on_cluster, tmp_path, capsys)
     (tmp_path / "c" / POINTS_DIR / f"{run.table.loc[2, 'point_id']}.json").unlink()
     (tmp_path / "c" / RESULTS_PARQUET).unlink()
     rc = main(["sweep", str(f), "--out", str(tmp_path / "c"), "--scheduler", cluster.scheduler_address,
-               "--quiet", "--json"])
+               "--quiet", "--json", "--plot", "load_torque_Nm:ratio:efficiency,slip_fraction"])
     assert rc == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["ran"] == 1 and s["skipped"] == 4 and s["status"] == {"ok": 4, "diverged": 1}
+    assert s["ran"] == 1 and s["skipped"] == 5 and s["status"] == {"ok": 4, "diverged": 1, "step refused": 1}
+    assert sorted(p.name for p in (tmp_path / "c").glob("study_*.png")) == [
+        "study_efficiency_vs_load_torque_Nm.png", "study_slip_fraction_vs_load_torque_Nm.png"]
     assert_same_results(run.table, pd.read_parquet(tmp_path / "c" / RESULTS_PARQUET))
 
 

@@ -54,6 +54,21 @@ def test_resume_runs_only_the_missing_points(tmp_path):
     assert set(stored_rows(tmp_path)) == set(run.table["point_id"])
 
 
+def stop_at_three(point):
+    if point["x"] == 3:
+        raise KeyboardInterrupt
+    return {"status": "ok", "y": point["x"]}
+
+
+def test_ctrl_c_keeps_the_finished_points(tmp_path):
+    run = run_points(points([1, 2, 3, 4]), stop_at_three, tmp_path, serial=True, progress=False)
+    assert run.interrupted and list(run.table["y"]) == [1.0, 2.0]
+    assert len(pd.read_parquet(tmp_path / RESULTS_PARQUET)) == 2
+    CALLS.clear()
+    again = run_points(points([1, 2, 3, 4]), square, tmp_path, serial=True, progress=False)
+    assert CALLS == [3.0, 4.0] and not again.interrupted and len(again.table) == 4
+
+
 def test_duplicate_points_are_refused(tmp_path):
     with pytest.raises(ValueError, match="same point more than once"):
         run_points(points([1, 1]), square, tmp_path, serial=True, progress=False)

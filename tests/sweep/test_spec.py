@@ -40,6 +40,10 @@ def test_grid_is_the_cartesian_product_in_order():
     ({"colour": "red"}, "unknown top-level key(s) ['colour']"),
     ({"config": "no_such_set"}, "config: no_such_set"),
     ({"grid": {"ratio": [1.0], "load_torque_Nm": [1], "input_torque_Nm": [2]}}, "not both"),
+    ({"grid": {"protocol.method": ["rk4", "leapfrog"]}}, "grid.protocol.method[1]: protocol.method: 'leapfrog'"),
+    ({"grid": {"protocol.colour": [1]}}, "unknown protocol key 'colour'"),
+    ({"set": {"ratio": 1.0}}, "are point axes"),
+    ({"points": [{"ratio": 1.0, "drive.load_torque_Nm": 5, "load_torque_Nm": 5}]}, "both set the load"),
 ])
 def test_bad_spec_is_one_clear_error(change, words):
     with pytest.raises(SpecError) as exc:
@@ -57,6 +61,13 @@ def test_bad_spec_on_the_command_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "out").exists()          # nothing ran, nothing written
     assert main(["sweep", str(tmp_path / "missing.yaml"), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_protocol_per_point():
+    s = spec(grid={"ratio": [1.0], "protocol.method": ["rk4", "linear_implicit"], "protocol.dt": ["auto", 2e-6]})
+    assert [(p["protocol"]["method"], p["protocol"]["dt"]) for p in s.points] == [
+        ("rk4", "auto"), ("rk4", 2e-6), ("linear_implicit", "auto"), ("linear_implicit", 2e-6)]
+    assert all(p["protocol"]["window_s"] == 0.02 for p in s.points)        # the rest from the spec's protocol
 
 
 def test_point_key_covers_every_input_but_not_the_file_path(tmp_path):

@@ -16,8 +16,8 @@ list of explicit points, the clamping strategy, the run protocol and the metrics
     protocol: {method: linear_implicit, dt: auto, warmup_s: 0.05, window_s: 0.1, record_dt_s: 1.0e-4}
     metrics: [efficiency, losses, slip, tensions, creep, ripple, polygonal, clamp]
 
-An axis is a configuration key (``section.field`` as in ``cvt_sim/params.py``, SI) or one of
-:data:`POINT_AXES`.  Every point's configuration is built and validated here, so a bad key, a
+An axis is a configuration key (``section.field`` as in ``cvt_sim/params.py``, SI), one of
+:data:`POINT_AXES`, or a protocol key per point (``protocol.method``, ``protocol.dt``, ...).  Every point's configuration is built and validated here, so a bad key, a
 bad value or an empty grid is one :class:`SpecError` naming the spec file and the key.
 """
 from __future__ import annotations
@@ -47,6 +47,7 @@ POINT_AXES: dict[str, str] = {
     "clamp_safety_factor": "-",        # SF of the clamp rule
 }
 CLAMP_STRATEGIES = ("config", "rule")
+PROTOCOL_AXIS_PREFIX = "protocol."   # e.g. protocol.method, protocol.dt: the run protocol per point
 
 METRIC_GROUPS: dict[str, str] = {
     "efficiency": "window efficiency and power balance",
@@ -135,6 +136,14 @@ def _check_axis_value(where: str, axis: str, v: Any) -> Any:
         if v not in CLAMP_STRATEGIES:
             raise SpecError(f"{where}: {v!r} is not one of {', '.join(CLAMP_STRATEGIES)}")
         return v
+    if axis.startswith(PROTOCOL_AXIS_PREFIX):
+        key = axis[len(PROTOCOL_AXIS_PREFIX):]
+        if key not in PROTOCOL_DEFAULTS:
+            raise SpecError(f"{where}: unknown protocol key {key!r}; allowed: {', '.join(PROTOCOL_DEFAULTS)}")
+        try:
+            return _check_protocol("protocol", {key: v})[key]
+        except SpecError as exc:
+            raise SpecError(f"{where}: {exc}") from None
     if axis in POINT_AXES:
         x = _number(where, v, positive=axis in ("ratio", "clamp_safety_factor"))
         if axis == "ratio" and not 0.3 <= x <= 3.0:
@@ -197,10 +206,14 @@ def _check_metrics(where: str, raw: Any) -> list[str]:
     return [m for m in METRIC_GROUPS if m in raw]
 
 
+def _is_axis(key: str) -> bool:
+    return key in POINT_AXES or key.startswith(PROTOCOL_AXIS_PREFIX)
+
+
 def _split(values: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
     """(point axes, config overrides) of one point's values."""
-    axes = {k: v for k, v in values.items() if k in POINT_AXES}
-    cfg = {k: v for k, v in values.items() if k not in POINT_AXES}
+    axes = {k: v for k, v in values.items() if _is_axis(k)}
+    cfg = {k: v for k, v in values.items() if not _is_axis(k)}
     return axes, cfg
 
 
@@ -274,6 +287,9 @@ def resolve_point(spec: SweepSpec, base: Config, base_cfg: Mapping[str, Any], va
         cfg = base.with_overrides(overrides)
     except ConfigError as exc:
         raise SpecError(f"{where}: {exc}") from None
+    proto = dict(spec.protocol)
+    proto.update({k[len(PROTOCOL_AXIS_PREFIX):]: ax.pop(k) for k in list(ax) if k.startswith(PROTOCOL_AXIS_PREFIX)})
+    proto = _check_protocol(where, proto)
     clamp = dict(spec.clamp)
     if "clamp_strategy" in ax:
         clamp["strategy"] = ax.pop("clamp_strategy")
@@ -285,7 +301,7 @@ def resolve_point(spec: SweepSpec, base: Config, base_cfg: Mapping[str, Any], va
         "ratio": float(ax.get("ratio", cfg.initial.ratio)),
         "primary_speed_rad_per_s": float(ax.get("primary_speed_rad_per_s", cfg.drive.primary_speed_rad_per_s)),
         "load_torque_Nm": ax.get("load_torque_Nm"), "input_torque_Nm": ax.get("input_torque_Nm"),
-        "clamp": clamp, "protocol": dict(spec.protocol), "metrics": list(spec.metrics),
+        "clamp": clamp, "protocol": proto, "metrics": list(spec.metrics),
         "cvt_sim_version": __version__,
     }
     point["point_id"] = point_key(point)
