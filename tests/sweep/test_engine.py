@@ -62,7 +62,7 @@ def stop_at_three(point):
 
 def test_ctrl_c_keeps_the_finished_points(tmp_path):
     run = run_points(points([1, 2, 3, 4]), stop_at_three, tmp_path, serial=True, progress=False)
-    assert run.interrupted and list(run.table["y"]) == [1.0, 2.0]
+    assert run.interrupted and run.ran == 2 and list(run.table["y"]) == [1.0, 2.0]
     assert len(pd.read_parquet(tmp_path / RESULTS_PARQUET)) == 2
     CALLS.clear()
     again = run_points(points([1, 2, 3, 4]), square, tmp_path, serial=True, progress=False)

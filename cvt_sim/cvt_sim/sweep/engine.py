@@ -52,8 +52,8 @@ class SweepRun:
     """What :func:`run_points` did: the table of every point of the sweep and the counts."""
 
     table: pd.DataFrame
-    ran: int
-    skipped: int
+    ran: int                 # points run (and stored) by this call
+    skipped: int             # points found stored already
     wall_s: float
     interrupted: bool = False
     workers: int = 0
@@ -201,7 +201,10 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
     if bar is not None and skipped:
         bar.update(skipped)
 
+    ran = [0]
+
     def store(row: dict[str, Any]) -> None:
+        ran[0] += 1
         _atomic_write(out / POINTS_DIR / f"{row['point_id']}.json", json.dumps(row, default=_json_default))
         if bar is not None:
             bar.update(1)
@@ -225,8 +228,7 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
         if bar is not None:
             bar.close()
     table = consolidate(out, pts, flatten, units)
-    return SweepRun(table, len(todo) if not interrupted else -1, skipped, time.perf_counter() - t_start,
-                    interrupted, n_workers)
+    return SweepRun(table, ran[0], skipped, time.perf_counter() - t_start, interrupted, n_workers)
 
 
 def _json_default(v: Any) -> Any:

@@ -123,6 +123,9 @@ def build_map_spec(a: argparse.Namespace) -> SweepSpec:
         raise SpecError("--torque: input torques must be >= 0 (drive-positive)")
     if any(w <= 0 for w in raw["grid"]["primary_speed_rad_per_s"]):
         raise SpecError("--speed: input speeds must be > 0")
+    bad = [r for r in raw["grid"]["ratio"] if not 0.3 <= r <= 3.0]
+    if bad:
+        raise SpecError(f"--ratio: {bad} outside [0.3, 3]")
     return build_spec(raw, source="cvt-sim map", base_dir=Path.cwd())
 
 
