@@ -40,6 +40,7 @@ AXIS_LABELS = {"input_torque_Nm": ("input_torque_Nm", "N*m", "input torque"),
 MAP_QUANTITIES = (
     "efficiency", "power_in_W", "power_out_W", "power_loss_total_W", "power_balance_rel",
     "loss_friction_W", "loss_damp_joint_W", "loss_damp_contact_W", "loss_bearing_W", "loss_sheave_W",
+    "loss_numerical_W",
     "slip_fraction", "slip_fraction_primary", "slip_fraction_secondary", "speed_loss",
     "clamp_force_primary_N", "clamp_force_secondary_N", "primary_pressure_Pa", "secondary_pressure_Pa",
     "input_torque_measured_Nm", "output_torque_measured_Nm", "input_speed_measured_rad_per_s",

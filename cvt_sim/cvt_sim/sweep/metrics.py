@@ -18,7 +18,8 @@ LOSS_TERMS = {             # accumulator -> loss column stem
     "E_friction": "friction", "E_damp_joint": "damp_joint", "E_damp_contact": "damp_contact",
     "E_bearing": "bearing", "E_sheave": "sheave",
 }
-NOT_LOSSES = ("E_in", "E_out", "E_pressure", "E_kin", "E_pot")   # every other accumulator is a loss
+NOT_LOSSES = ("E_in", "E_out", "E_pressure", "E_kin", "E_pot", "E_stick")   # every other accumulator is a loss
+PARTS = {"E_stick": "friction_stick"}   # reported on their own, already inside a loss (stick work: in E_friction)
 
 
 def loss_terms(res: Result) -> dict[str, str]:
@@ -61,7 +62,8 @@ def efficiency_metrics(res: Result) -> dict[str, float]:
 
 
 def loss_metrics(res: Result) -> dict[str, float]:
-    """Each loss term as a mean power [W] and as a fraction of the input energy."""
+    """Each loss term as a mean power [W] and as a fraction of the input energy (``loss_numerical``:
+    the work the integrator's step takes out, where the kernel reports it)."""
     e_in = float(_e(res, "E_in")[-1])
     w = window_s(res)
     out: dict[str, float] = {}
@@ -69,6 +71,9 @@ def loss_metrics(res: Result) -> dict[str, float]:
         e = float(_e(res, acc)[-1])
         out[f"loss_{stem}_W"] = e / w
         out[f"loss_{stem}_frac"] = e / e_in if e_in > 0 else float("nan")
+    for acc, stem in PARTS.items():
+        if f"energy_{acc}_J" in res.series:
+            out[f"{stem}_W"] = float(_e(res, acc)[-1]) / w
     return out
 
 

@@ -103,6 +103,9 @@ def _simulate_point(point: Mapping[str, Any]) -> dict[str, Any]:
                     "primary_pressure_Pa": sim.inputs.primary_pressure_Pa,
                     "secondary_pressure_Pa": sim.inputs.secondary_pressure_Pa,
                     "setup_s": time.perf_counter() - t0})
+        report = getattr(sim, "settle_report", None)
+        if report is not None:
+            row.update({"settled_after_s": float(report.time_s), "settle_stationary": bool(report.stationary)})
         stage = "warm-up"
         sim.advance_time(proto["warmup_s"])
         sim.reset_accumulators()
@@ -118,6 +121,8 @@ def _simulate_point(point: Mapping[str, Any]) -> dict[str, Any]:
         if not steady:
             row["message"] = (f"output speed/torque changed by {row['steadiness']:.3g} between the window halves "
                               f"(tolerance {proto['steady_tolerance']:g}): lengthen warmup_s")
+        if report is not None and not report.stationary:
+            row["message"] = (row["message"] + "; " if row["message"] else "") + f"settling not stationary: {report.summary()}"
     except SimulationDiverged as exc:
         row.update(status=STATUS_DIVERGED, message=f"{stage}: {exc}")
     except StepTooLargeError as exc:
