@@ -9,12 +9,13 @@ Default executor: a ``distributed.LocalCluster`` with one single-threaded worker
 core; ``--scheduler`` runs on an existing Dask cluster instead (its workers need this package
 installed, the same version, and a writable ``NUMBA_CACHE_DIR``).  A rerun with the same
 ``--out`` skips the points already there.  Bad input is one ``cvt-sim: error: ...`` line,
-exit status 2; Ctrl-C keeps every finished point (exit status 130, rerun to resume).
+exit status 2; Ctrl-C or SIGTERM keeps every finished point (exit status 130, rerun to resume).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -35,8 +36,16 @@ def _check_executor(a: argparse.Namespace) -> str | None:
     return None
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt          # a batch system's SIGTERM stops the sweep like Ctrl-C: finished points kept
+
+
 def _run(spec, a: argparse.Namespace):
     from .sweep import run_sweep
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:               # not the main thread: leave signals alone
+        previous = None
     try:
         return run_sweep(spec, a.out, scheduler=a.scheduler, workers=a.workers, serial=a.serial,
                          progress=not a.quiet, connect_timeout_s=a.connect_timeout)
@@ -44,6 +53,9 @@ def _run(spec, a: argparse.Namespace):
         if a.scheduler:
             raise ValueError(f"--scheduler {a.scheduler}: cannot reach the Dask scheduler ({exc})") from None
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _summary(run, out: Path, label: str) -> dict:

@@ -9,7 +9,7 @@ import pandas as pd
 from .metrics import unit_of
 from .spec import SpecError
 
-PLOTTED_STATUS = ("ok", "not steady")     # failed points are left out; 'not steady' ones drawn hollow
+PLOTTED_STATUS = ("ok",)     # the others (a sliding chain's efficiency can be far below 0) are listed under the plot
 
 
 def parse_plot(text: str) -> tuple[str, str | None, list[str]]:
@@ -31,6 +31,12 @@ def plot_study(table: pd.DataFrame, x: str, series: str | None, ys: list[str], o
         raise SpecError(f"--plot: no column(s) {missing} in the results; columns: {', '.join(table.columns)}")
     files = []
     use = table[table["status"].isin(PLOTTED_STATUS)]
+    left = table[~table["status"].isin(PLOTTED_STATUS)]
+    keys = [x] + ([series] if series else [])
+    if len(left):
+        gone = "; ".join(", ".join(f"{k} = {r[k]:.4g}" if isinstance(r[k], float) else f"{k} = {r[k]}" for k in keys)
+                         + f": {r['status']}" for _, r in left.iterrows())
+        note = (note + "\n" if note else "") + "not shown: " + gone
     groups = [(None, use)] if series is None else list(use.groupby(series, sort=True))
     for y in ys:
         fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
@@ -38,9 +44,7 @@ def plot_study(table: pd.DataFrame, x: str, series: str | None, ys: list[str], o
             g = g.sort_values(x)
             label = None if val is None else f"{series} = {val:.4g}" if isinstance(val, float) else f"{series} = {val}"
             line, = ax.plot(g[x], g[y], "-", label=label)
-            steady = g["status"].to_numpy() == "ok"
-            ax.plot(g[x][steady], g[y][steady], "o", color=line.get_color())
-            ax.plot(g[x][~steady], g[y][~steady], "o", mfc="none", color=line.get_color())
+            ax.plot(g[x], g[y], "o", color=line.get_color())
         ax.set_xlabel(f"{x} [{unit_of(x)}]")
         ax.set_ylabel(f"{y} [{unit_of(y)}]")
         ax.grid(alpha=0.3)
@@ -49,7 +53,7 @@ def plot_study(table: pd.DataFrame, x: str, series: str | None, ys: list[str], o
         ax.set_title(title, fontsize=9)
         if note:
             fig.text(0.01, 0.005, note, fontsize=6.5)
-            fig.get_layout_engine().set(rect=(0, 0.04, 1, 0.96))
+            fig.get_layout_engine().set(rect=(0, 0.04 * (1 + note.count("\n")), 1, 0.96 - 0.04 * note.count("\n")))
         f = out / f"study_{y}_vs_{x}.png"
         fig.savefig(f, dpi=110)
         plt.close(fig)

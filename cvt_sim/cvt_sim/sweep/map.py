@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from ..control import DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_SAFETY_FACTOR
-from ..params import load_config, parse_set_args
+from ..params import INTEGRATORS, load_config, parse_set_args
 from .metrics import unit_of
 from .spec import SpecError, SweepSpec, build_spec
 
@@ -94,7 +94,7 @@ def add_map_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"clamp safety factor of the secondary rule (default {DEFAULT_SAFETY_FACTOR})")
     p.add_argument("--min-clamp-force", type=float, default=DEFAULT_MIN_CLAMP_FORCE_N,
                    help=f"floor of the secondary clamp force [N] (default {DEFAULT_MIN_CLAMP_FORCE_N:g})")
-    p.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default=None,
+    p.add_argument("--method", choices=INTEGRATORS, default=None,
                    help="integrator (default: the configuration's)")
     p.add_argument("--dt", type=float, default=None, help="step [s] (default: the stability limit)")
     p.add_argument("--settle-time", type=float, default=None, help="settling time [s] (default: config)")
