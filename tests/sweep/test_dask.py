@@ -16,11 +16,14 @@ import yaml
 
 from cvt_sim.cli import main
 from cvt_sim.sweep import build_spec, run_sweep
+from cvt_sim.params import load_config
 from cvt_sim.sweep.engine import POINTS_DIR, RESULTS_PARQUET
+from cvt_sim.sweep.map import INTEGRATOR_ACCURACY
 
 pytestmark = pytest.mark.slow
 
 N_WORKERS = 2
+DEFAULT_METHOD = load_config("physical_involute").integrator.method
 STEADY_TOL = 0.05          # 20 ms windows after a short warm-up still drift by 1-2 % (PI loop settling)
 POWER_BALANCE_REL_TOL = 0.05   # the linear-implicit step dissipates numerically outside the physical losses:
                                # 0.01-2.5 % of the input over these windows (10 W at 10 N m, 40 rad/s)
@@ -84,7 +87,7 @@ def test_cluster_equals_serial_and_failures_are_recorded(serial, on_cluster):
     assert list(t["status"][:2]) == ["ok"] * 2, t[["status", "message"]]
     assert t.loc[2, "status"] == "diverged" and "settling" in t.loc[2, "message"]
     assert np.isnan(t.loc[2, "efficiency"])
-    assert t.loc[3, "status"] == "step refused" and "exceeds the linear_implicit stability limit" in t.loc[3, "message"]
+    assert t.loc[3, "status"] == "step refused" and f"exceeds the {DEFAULT_METHOD} stability limit" in t.loc[3, "message"]
     assert t.loc[3, "protocol_dt"] == str(REFUSED_DT_S)
     assert len(set(t["worker"])) == N_WORKERS            # the points really ran on both workers
     assert_same_results(serial, t)
@@ -144,7 +147,8 @@ def test_map_2x2x2_default_local_cluster(tmp_path, capsys):
     doc = json.loads((out / "map_lookup.json").read_text())
     assert [a["name"] for a in doc["axes"]] == ["input_torque_Nm", "input_speed_rad_per_s", "ratio"]
     assert doc["axes"][0]["unit"] == "N*m" and doc["config"]["name"] == "physical_involute"
-    assert doc["integrator"]["methods"] == ["linear_implicit"] and not doc["integrator"]["meets_accuracy_tolerances"]
+    assert doc["integrator"]["methods"] == [DEFAULT_METHOD]
+    assert doc["integrator"]["meets_accuracy_tolerances"] == INTEGRATOR_ACCURACY.get(DEFAULT_METHOD, (False,))[0]
     q = {k: np.array(v["values"], dtype=float) for k, v in doc["quantities"].items()}
     eff = q["efficiency"]
     assert eff.shape == (2, 2, 2) and np.all((eff > 0) & (eff < 1))

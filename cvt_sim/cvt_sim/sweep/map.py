@@ -55,12 +55,14 @@ USABLE_STATUS = ("ok", "not steady")   # values kept in the lookup arrays (statu
 # the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %, efficiency 0.5 points.
 # A map made with an integrator that misses them says so on the figure and in the JSON.
 INTEGRATOR_ACCURACY = {
-    "rk4": (True, "rk4 at its stability limit: converged (half the step changes slip fraction < 0.8 %, "
-                  "tension < 0.2 %, efficiency < 1e-5)"),
-    "linear_implicit": (False, "linear_implicit MISSES the accuracy tolerances vs converged RK4: slip fraction 2x, "
-                               "ratio creep 3-9x, span tension +9 %, friction loss +20 % (efficiency -0.1..-0.2 points)"),
-    "semi_implicit": (False, "semi_implicit at its limit: ratio creep up to 1.9x converged RK4 (misses 20 %); "
-                             "slip fraction +4 %, tension +2 %, efficiency within 0.02 points"),
+    "rk4": (True, "rk4 at its stability limit: converged (half the step changes the creep by < 3 %, "
+                  "every other metric by < 1.3 %, efficiency by < 1e-5)"),
+    "linear_implicit": (False, "linear_implicit MISSES the accuracy tolerances vs converged RK4: slip fraction "
+                               "1.2-1.6x, ratio creep off (-2.8x..0.9x), span tension +6-8 %, friction loss +15 %"),
+    "semi_implicit": (False, "semi_implicit at its limit MISSES the creep tolerance vs converged RK4 (0.2-0.6x); "
+                             "slip fraction -6..-9 %, tension +2 %, efficiency within 0.01 points"),
+    "linear_implicit_stick": (False, "linear_implicit_stick MISSES the accuracy tolerances vs converged RK4: "
+                                     "friction loss 27-48x, efficiency -4..-16 points (as merged from fidelity)"),
 }
 
 
