@@ -317,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .sweep import cli as sweep_cli
+    sweep_cli.add_parser(sub)
     return ap
 
 
