@@ -7,6 +7,7 @@ Subcommands::
     cvt-sim bench [--json] [--seconds S] [--no-scaling]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR
     cvt-sim configs            # list the shipped parameter sets
+    cvt-sim analyze FILE --out DIR / compare A B --out DIR / polygonal-sweep --speeds 1.4:3.4:0.25 --out DIR
 
 Every bad input -- unknown config key, wrong unit, unphysical value, a step above
 the stability limit, an unknown case parameter -- is reported as one line
@@ -295,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
-    v = sub.add_parser("validate", help="run the thesis validation cases V1-V7")
+    v = sub.add_parser("validate", help="run the thesis validation cases V1-V8")
     v.add_argument("--case", action="append", help="case id (repeatable); default: all")
     v.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a case parameter (SI)")
     v.add_argument("--json", action="store_true", help="machine-readable results")
@@ -317,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
         static_cli.add_parser(sub)
     except ImportError:      # static models not installed in this build
         pass
+    from .analysis import cli as analysis_cli
+    analysis_cli.add_parser(sub)
     return ap
 
 

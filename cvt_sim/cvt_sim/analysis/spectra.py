@@ -5,7 +5,12 @@ as they travel along the chain span".  Here the y-force on an element is the sum
 of its two joint forces (span elements touch no sheave); the signal is sampled
 Eulerian -- the element nearest a fixed observation point of the tight (top)
 span, mid-way between the pulleys by default -- so consecutive elements passing
-the point give the polygonal frequency ``v / p`` and its orders.
+the point give the polygonal frequency and its orders.  The polygonal frequency
+is counted from the pitch passings (:func:`cvt_sim.analysis.polygonal.polygonal_frequency`),
+not ``v / p`` from the mean element speed (biased 1-2 % by the polygonal speed
+variation); lines are searched within +-3 % of each order (validation-targets V8);
+the torque ripple is the low-passed peak-to-peak.  :func:`cvt_sim.analysis.analyze`
+gives the full set (band powers, span points, span modes, entry kinematics).
 """
 from __future__ import annotations
 
@@ -20,7 +25,7 @@ from ..simulate import Result
 class SpanSpectrum:
     freq_Hz: np.ndarray
     amplitude_N: np.ndarray          # single-sided amplitude spectrum of the y-force (Hann window, coherent gain removed)
-    polygonal_Hz: float              # v / p with v the mean chain speed of the window
+    polygonal_Hz: float              # counted pitch passings per second at mid-span
     signal_N: np.ndarray
     t_s: np.ndarray
 
@@ -45,11 +50,16 @@ def span_force_spectrum(res: Result, pitch_m: float, x_obs_m: float = 0.0, t_sta
     win = np.hanning(sig.size)
     spec = np.abs(np.fft.rfft((sig - sig.mean()) * win)) * 2.0 / win.sum()
     freq = np.fft.rfftfreq(sig.size, dt[0])
-    v = float(np.mean(res.series["chain_speed_m_per_s"][keep]))
-    return SpanSpectrum(freq, spec, v / pitch_m, sig, t)
+    from dataclasses import replace
+    from ..params import load_config
+    from .io import Run
+    from .polygonal import Geometry, polygonal_frequency, window
+    g = replace(Geometry.from_config(load_config(res.config)), pitch_m=pitch_m)
+    w = window(Run("<result>", res.t, res.series, dict(res.meta)), t_start_s)
+    return SpanSpectrum(freq, spec, polygonal_frequency(w, g).f_p_Hz, sig, t)
 
 
-def order_amplitude(s: SpanSpectrum, order: int, band: float = 0.1) -> tuple[float, float]:
+def order_amplitude(s: SpanSpectrum, order: int, band: float = 0.03) -> tuple[float, float]:
     """Largest amplitude and its frequency within ``+-band`` of ``order x v/p``."""
     f0 = order * s.polygonal_Hz
     m = (s.freq_Hz > (1 - band) * f0) & (s.freq_Hz < (1 + band) * f0)
@@ -59,7 +69,8 @@ def order_amplitude(s: SpanSpectrum, order: int, band: float = 0.1) -> tuple[flo
     return float(s.amplitude_N[m][k]), float(s.freq_Hz[m][k])
 
 
-def torque_ripple(res: Result, pulley: int = 1, t_start_s: float = 0.0) -> float:
-    """Peak-to-peak chain torque on a pulley (0 primary, 1 secondary) over the window [N m]."""
-    keep = res.t >= t_start_s
-    return float(np.ptp(res.series["chain_torque_Nm"][keep][:, pulley]))
+def torque_ripple(res: Result, pulley: int = 1, t_start_s: float = 0.0, cutoff_Hz: float = 2000.0) -> float:
+    """Low-passed (``cutoff_Hz``) peak-to-peak chain torque on a pulley (0 primary, 1 secondary) [N m]."""
+    from .io import Run
+    from .polygonal import torque_ripple as _ripple, window
+    return _ripple(window(Run("<result>", res.t, res.series, dict(res.meta)), t_start_s), pulley, cutoff_Hz).pp_lowpass_Nm

@@ -1,11 +1,11 @@
-"""Validation cases V1-V7 of ``../shared/validation-targets.md``, shared by the tests and ``cvt-sim validate``."""
+"""Validation cases V1-V8 of ``../shared/validation-targets.md``, shared by the tests and ``cvt-sim validate``."""
 from __future__ import annotations
 
 import importlib
 
 from .base import Case, CaseParamError, CaseResult, Check, run_case
 
-CASE_MODULES = ("v1", "v2", "v3", "v4", "v5", "v6", "v7")
+CASE_MODULES = ("v1", "v2", "v3", "v4", "v5", "v6", "v7", "v8")
 
 
 def all_cases() -> dict[str, Case]:

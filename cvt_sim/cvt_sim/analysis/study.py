@@ -1,0 +1,103 @@
+"""The involute-vs-pinned polygonal study at one operating point (V8 set-up), and over chain speeds.
+
+One operating point (validation-targets.md, "V8 in detail"): 75 elements, the
+physical parameter set of each variant, no load, the primary held at the speed
+that gives the requested chain speed at the wrapped ratio, the secondary free
+(torque mode, zero load), physical element inertia.  Both variants are clamped
+*identically*: the configured, equal primary and secondary pressures (never the
+ratio-holding pressure that settling derives, which differs between variants),
+or ``clamp="fixed"``: both sheaves held at their wrapped positions.  After a
+warm-up the run is recorded over the analysis window and analysed in the
+worker; only the JSON-ready summary travels back, so the function is
+picklable and runs in a process pool or a sweep engine unchanged.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from ..initial import wrap_chain
+from ..model import ChainModel, Inputs
+from ..params import load_config
+from ..simulate import Simulator, simulate
+from .io import Run
+from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ, analyze
+
+VARIANTS = ("involute", "pinned")
+DEFAULT_RECORD_DT_S = 1e-4     # 10 kHz: order 2 of f_p up to ~800 Hz and the 2 kHz torque low-pass
+
+
+def config_name(variant: str) -> str:
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    return f"physical_{variant}"
+
+
+def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.0, clamp: str = "pressure",
+                           overrides: dict[str, Any] | None = None):
+    """The configuration of one V8 run, the primary speed set-point and the overrides applied."""
+    if not (math.isfinite(speed_m_per_s) and speed_m_per_s > 0):
+        raise ValueError(f"chain speed must be positive, got {speed_m_per_s!r}")
+    if clamp not in ("pressure", "fixed"):
+        raise ValueError(f"clamp must be 'pressure' or 'fixed', got {clamp!r}")
+    base = {"drive.load_torque_Nm": 0.0, "drive.primary_mode": "speed", "drive.secondary_mode": "torque",
+            "initial.chain_speed_m_per_s": speed_m_per_s, "initial.ratio": ratio}
+    if clamp == "fixed":
+        base["sheaves.mode"] = "fixed"
+    base.update(overrides or {})
+    cfg = load_config(config_name(variant), base)
+    wr = wrap_chain(ChainModel.from_config(cfg), ratio, speed_m_per_s)
+    omega = speed_m_per_s / wr.joint_radius_m[0]
+    base["drive.primary_speed_rad_per_s"] = omega
+    cfg = cfg.with_overrides({"drive.primary_speed_rad_per_s": omega})
+    return cfg, omega, base
+
+
+def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method: str = "semi_implicit",
+              dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
+              record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
+              overrides: dict[str, Any] | None = None, save_npz: str | None = None,
+              with_static: bool = True, points_m=SPAN_POINTS_M, band_rel: float = ORDER_BAND_REL,
+              torque_cutoff_Hz: float = TORQUE_CUTOFF_HZ) -> dict[str, Any]:
+    """Simulate one variant at one operating point and return its analysis summary (JSON-ready).
+
+    ``dt_s`` fixes the step; otherwise ``dt_fraction`` of the method's limit at the settled state.
+    """
+    t0 = time.perf_counter()
+    cfg, omega, applied = operating_point_config(variant, speed_m_per_s, ratio, clamp, overrides)
+    probe = Simulator.from_config(cfg, ratio=ratio, method=method, inputs=Inputs.from_config(cfg))
+    lim = probe.limit.dt_limit_s[method]
+    dt = dt_s if dt_s is not None else dt_fraction * lim
+    sim = Simulator(probe.model, probe.state, probe.inputs, method, dt, probe.limit) if dt != probe.dt else probe
+    sim.advance_time(warmup_s)
+    every = max(1, int(round(record_dt_s / sim.dt)))
+    res = simulate(sim, window_s, record_every=every)
+    res.meta.update(config=cfg.name, overrides=applied, label=f"{variant} {speed_m_per_s:g} m/s")
+    if save_npz:
+        res.save_npz(save_npz)
+    run = Run.from_result(res, cfg)
+    an = analyze(run, points_m=points_m, band_rel=band_rel, torque_cutoff_Hz=torque_cutoff_Hz,
+                 with_static=with_static)
+    out = an.summary()
+    out["setup"] = {"variant": variant, "config": cfg.name, "speed_m_per_s": speed_m_per_s, "ratio": ratio,
+                    "primary_speed_rad_per_s": omega, "method": method, "dt_s": sim.dt, "dt_limit_s": lim,
+                    "warmup_s": warmup_s, "window_s": window_s, "record_dt_s": every * sim.dt, "clamp": clamp,
+                    "pressures_Pa": [sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa],
+                    "element_inertia_kgm2": cfg.chain.inertia_kgm2, "load_torque_Nm": 0.0,
+                    "wall_s": time.perf_counter() - t0}
+    out["analysis"] = an       # dropped by callers that pickle or print (see strip)
+    return out
+
+
+def strip(summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary without the in-memory :class:`Analysis` (for JSON and for process pools)."""
+    return {k: v for k, v in summary.items() if k != "analysis"}
+
+
+def run_point_summary(args: tuple) -> dict[str, Any]:
+    """Picklable worker: ``(variant, speed, ratio, kwargs)`` -> summary without the arrays."""
+    variant, speed, ratio, kw = args
+    return strip(run_point(variant, speed, ratio, **kw))

@@ -1,0 +1,244 @@
+"""V8: dynamic involute vs pinned polygonal action, averaged over operating points (thesis Figs. 30-34).
+
+Set-up (validation-targets.md, "V8 in detail"): the physical parameter sets of the
+two variants (75 elements, physical element inertia 4.83e-7 kg m^2), 1:1, no
+load, the primary held at the speed that gives each chain speed, the secondary
+free; both variants clamped identically by the configured, equal pressures
+(243 psi each; never the settle-derived ratio-holding pressure, which differs
+between the variants).  ``n_speeds`` chain speeds from ``speed_min`` to
+``speed_max``; per run a warm-up, then an analysis window recorded at
+``record_dt`` (:func:`cvt_sim.analysis.study.run_point`).
+
+Checks:
+* steady: over the window the chain speed (50 ms block means) stays within 0.5 %
+  of its mean, the speed ratio drifts < 0.1 % (first to last block), and at every speed the two variants' span tensions
+  agree within 10 %;
+* polygonal frequency ``f_p`` counted from pitch passings at mid-span; the span
+  force spectrum has its line within 2 % of it, searched in a +-3 % band;
+* span transverse displacement and force at mid-span and +-``span_offset``:
+  band-power amplitudes at orders 1 and 2; geometric mean of the involute/pinned
+  ratio over speeds x points <= 0.8 at each order, and the involute lower in
+  >= 2/3 of the speed x point cases (never a single point);
+* secondary chain-torque ripple RMS: geometric-mean ratio <= 0.8 (the thesis's
+  "more than halved" is reported, not asserted);
+* landing dh of the pins entering the secondary pulley, averaged over the
+  speeds, within +-0.05 mm of the discrete static model at the same contact
+  radius and element geometry (per speed in the note).
+
+Inequalities are encoded as checks with ``expected`` the ideal and an absolute
+tolerance: a ratio ``r <= 0.8`` is ``|r - 0| <= 0.8``; a share ``f >= 2/3`` is
+``|f - 1| <= 1/3``.  Every ratio per speed and point is in the notes.
+"""
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, Callable
+
+import numpy as np
+
+from .base import Case, CaseParamError, Check
+
+# --- tolerances (validation-targets.md, V8 in detail) --------------------------
+SPEED_STEADY_TOL = 5e-3          # chain speed steady within 0.5 % over the window
+RATIO_DRIFT_TOL = 1e-3           # ratio drifts < 0.1 % over the window
+TENSION_AGREE_TOL = 0.10         # the variants' span tensions agree within 10 %
+LINE_FREQ_TOL = 0.02             # a spectral line within 2 % of the counted f_p
+GEOMEAN_RATIO_MAX = 0.8          # geometric-mean involute/pinned ratio at orders 1, 2 and torque RMS
+SHARE_LOWER_MIN = 2.0 / 3.0      # involute lower in >= 2/3 of the speed x point cases
+LANDING_DH_TOL_M = 5e-5          # dynamic landing dh within +-0.05 mm of the static model
+THESIS_TORQUE_RATIO = 0.5        # thesis: secondary peak-to-peak torque "more than halved" (reported only)
+MIN_SPEEDS = 7                   # V8: a sweep of >= 7 chain speeds
+
+INTEGRATOR_CODES = {0: "rk4", 1: "semi_implicit", 2: "linear_implicit"}
+
+
+def speeds_of(params: dict[str, float]) -> np.ndarray:
+    n = int(round(params["n_speeds"]))
+    if n != params["n_speeds"] or n < MIN_SPEEDS:
+        raise CaseParamError(f"V8: n_speeds must be an integer >= {MIN_SPEEDS} (never assert on a single point)")
+    lo, hi = params["speed_min_m_per_s"], params["speed_max_m_per_s"]
+    if not 0.0 < lo < hi:
+        raise CaseParamError("V8: need 0 < speed_min_m_per_s < speed_max_m_per_s")
+    return np.linspace(lo, hi, n)
+
+
+def point_kwargs(params: dict[str, float]) -> dict[str, Any]:
+    code = int(params["integrator"])
+    if code not in INTEGRATOR_CODES or code != params["integrator"]:
+        raise CaseParamError(f"V8: integrator must be one of {INTEGRATOR_CODES}")
+    for key in ("warmup_s", "window_s", "record_dt_s", "dt_fraction", "span_offset_m", "band_rel",
+                "torque_cutoff_Hz"):
+        if not params[key] > 0:
+            raise CaseParamError(f"V8: {key} must be positive")
+    if params["warmup_s"] < 0.3 or params["window_s"] < 0.5:
+        raise CaseParamError("V8: warm-up >= 0.3 s and analysis window >= 0.5 s (validation-targets.md)")
+    off = params["span_offset_m"]
+    return {"method": INTEGRATOR_CODES[code], "dt_fraction": params["dt_fraction"],
+            "dt_s": params["dt_s"] if params["dt_s"] > 0 else None,
+            "warmup_s": params["warmup_s"], "window_s": params["window_s"], "record_dt_s": params["record_dt_s"],
+            "points_m": (-off, 0.0, off), "band_rel": params["band_rel"],
+            "torque_cutoff_Hz": params["torque_cutoff_Hz"]}
+
+
+# the sweep runner; replaced by the sweep engine where it is installed
+def _pool_map(fn: Callable, jobs: list, workers: int) -> list:
+    if workers <= 1:
+        return [fn(j) for j in jobs]
+    with ProcessPoolExecutor(workers) as ex:
+        return list(ex.map(fn, jobs))
+
+
+def run_sweep(params: dict[str, float], variants=("involute", "pinned")) -> list[dict[str, Any]]:
+    """Every (speed, variant) run of the case; summaries in speed-major order."""
+    from ..analysis.study import run_point_summary
+    kw = point_kwargs(params)
+    speeds = speeds_of(params)
+    jobs = [(var, float(v), params["ratio"], kw) for v in speeds for var in variants]
+    workers = int(params["workers"]) if params["workers"] >= 1 else min(2, os.cpu_count() or 1)
+    return _pool_map(run_point_summary, jobs, workers)
+
+
+def geomean(x) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(np.exp(np.mean(np.log(x)))) if x.size and np.all(x > 0) else math.nan
+
+
+def compare(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Involute/pinned ratios per speed and point from the run summaries of both variants."""
+    by = {}
+    for s in summaries:
+        by.setdefault(s["setup"]["speed_m_per_s"], {})[s["variant"]] = s
+    speeds = sorted(by)
+    out: dict[str, Any] = {"speeds_m_per_s": speeds, "f_p_over_f1": {}, "ratios": {}, "torque_rms_ratio": [],
+                           "torque_pp_lowpass_ratio": []}
+    for var in ("involute", "pinned"):
+        out["f_p_over_f1"][var] = [by[v][var]["span_modes"]["f_p_over_f1"] for v in speeds]
+    for order in ("order1", "order2"):
+        for q in ("displacement_m", "force_N"):
+            out["ratios"][f"{order}_{q}"] = [
+                list(np.asarray(by[v]["involute"]["amplitudes"][order][q]) /
+                     np.asarray(by[v]["pinned"]["amplitudes"][order][q])) for v in speeds]
+        for q in ("lagrangian_displacement_m", "lagrangian_force_N"):
+            out["ratios"][f"{order}_{q}"] = [by[v]["involute"]["amplitudes"][order][q] /
+                                             by[v]["pinned"]["amplitudes"][order][q] for v in speeds]
+    for v in speeds:
+        ti, tp = by[v]["involute"]["torque_secondary"], by[v]["pinned"]["torque_secondary"]
+        out["torque_rms_ratio"].append(ti["rms_Nm"] / tp["rms_Nm"])
+        out["torque_pp_lowpass_ratio"].append(ti["pp_lowpass_Nm"] / tp["pp_lowpass_Nm"])
+    out["geomean"] = {k: geomean(np.ravel(v)) for k, v in out["ratios"].items()}
+    out["share_lower"] = {k: float(np.mean(np.ravel(v) < 1.0)) for k, v in out["ratios"].items()}
+    out["geomean"]["torque_rms"] = geomean(out["torque_rms_ratio"])
+    out["geomean"]["torque_pp_lowpass"] = geomean(out["torque_pp_lowpass_ratio"])
+    return out
+
+
+def checks_of(params: dict[str, float], summaries: list[dict[str, Any]]) -> list[Check]:
+    cmp = compare(summaries)
+    speeds = cmp["speeds_m_per_s"]
+    setup = summaries[0]["setup"]
+    how = (f"{len(speeds)} speeds {speeds[0]:.3g}-{speeds[-1]:.3g} m/s at ratio {params['ratio']:g}; "
+           f"{setup['method']} at dt = {setup['dt_s']:.3g} s; warm-up {setup['warmup_s']:g} s, window "
+           f"{setup['window_s']:g} s at {1 / setup['record_dt_s']:.0f} Hz; equal pressures "
+           f"{setup['pressures_Pa'][0]:.4g} / {setup['pressures_Pa'][1]:.4g} Pa; I = {setup['element_inertia_kgm2']:.4g} kg m^2")
+    checks: list[Check] = []
+    # --- steadiness ---------------------------------------------------------------
+    sp = max(s["steadiness"]["speed_rel_dev"] for s in summaries)
+    dr = max(s["steadiness"]["ratio_rel_drift"] for s in summaries)
+    by = {}
+    for s in summaries:
+        by.setdefault(s["setup"]["speed_m_per_s"], {})[s["variant"]] = s
+    tens = [abs(by[v]["involute"]["span_modes"]["tension_N"] / by[v]["pinned"]["span_modes"]["tension_N"] - 1.0)
+            for v in speeds]
+    steady_note = "not steady" if (sp > SPEED_STEADY_TOL or dr > RATIO_DRIFT_TOL or max(tens) > TENSION_AGREE_TOL) \
+        else "steady"
+    checks += [
+        Check("steady_chain_speed_deviation", sp, 0.0, SPEED_STEADY_TOL, relative=False,
+              note=f"{steady_note}; worst max |block - mean| / mean of {summaries[0]['steadiness']['block_s'] * 1e3:.0f} ms "
+                   f"block means over the window; {how}"),
+        Check("steady_ratio_drift", dr, 0.0, RATIO_DRIFT_TOL, relative=False, note=steady_note),
+        Check("steady_span_tension_mismatch", max(tens), 0.0, TENSION_AGREE_TOL, relative=False,
+              note=f"{steady_note}; |T_inv / T_pin - 1| per speed: " + ", ".join(f"{x:.3f}" for x in tens)),
+    ]
+    # --- polygonal frequency --------------------------------------------------------
+    worst, where = 0.0, ""
+    for s in summaries:
+        fp = s["polygonal"]["f_p_Hz"]
+        for f in s["lines"]["order1"]["force_line_Hz"]:
+            e = abs(f / fp - 1.0) if math.isfinite(f) else math.inf
+            if e > worst:
+                worst, where = e, f"{s['variant']} {s['setup']['speed_m_per_s']:.3g} m/s"
+    bias = [s["polygonal"]["mean_speed_bias"] for s in summaries]
+    checks.append(Check("polygonal_line_offset", worst, 0.0, LINE_FREQ_TOL, relative=False,
+                        note=f"worst |f_line / f_p - 1| (span force, 3 points, +-{params['band_rel']:.0%} search) "
+                             f"at {where}; f_p counted from pitch passings; v/p from the mean speed is biased "
+                             f"{min(bias):+.2%} .. {max(bias):+.2%}"))
+    # --- span quantity ----------------------------------------------------------------
+    fpf1 = ", ".join(f"{v:.3g}: {a:.2f}" for v, a in zip(speeds, cmp["f_p_over_f1"]["involute"]))
+    for order in ("order1", "order2"):
+        for q, qname in (("displacement_m", "displacement"), ("force_N", "force")):
+            key = f"{order}_{q}"
+            per = "; ".join(f"{v:.3g} m/s [" + ", ".join(f"{x:.2f}" for x in r) + "]"
+                            for v, r in zip(speeds, cmp["ratios"][key]))
+            lag = cmp["geomean"][f"{order}_lagrangian_{q}"]
+            checks.append(Check(f"geomean_ratio_{order}_{qname}", cmp["geomean"][key], 0.0, GEOMEAN_RATIO_MAX,
+                                relative=False,
+                                note=f"involute/pinned band-power amplitude at points (-{params['span_offset_m']:g}, 0, "
+                                     f"+{params['span_offset_m']:g}) m per speed: {per}; following single elements: "
+                                     f"geometric mean {lag:.3f}; f_p/f_1 (involute) per speed: {fpf1}"))
+            checks.append(Check(f"share_involute_lower_{order}_{qname}", cmp["share_lower"][key], 1.0,
+                                1.0 - SHARE_LOWER_MIN, relative=False,
+                                note=f"share of the {len(speeds)} x 3 speed x point cases with ratio < 1"))
+    # --- torque ----------------------------------------------------------------------
+    per = ", ".join(f"{x:.2f}" for x in cmp["torque_rms_ratio"])
+    pp = cmp["geomean"]["torque_pp_lowpass"]
+    checks.append(Check("geomean_ratio_torque_rms", cmp["geomean"]["torque_rms"], 0.0, GEOMEAN_RATIO_MAX,
+                        relative=False,
+                        note=f"secondary chain torque RMS involute/pinned per speed: {per}; low-passed "
+                             f"(<= {params['torque_cutoff_Hz']:g} Hz) peak-to-peak geometric mean {pp:.3f} (thesis "
+                             f"<= {THESIS_TORQUE_RATIO:g}: {'met' if pp <= THESIS_TORQUE_RATIO else 'not met'}; "
+                             "reported, not asserted)"))
+    # --- landing kinematics: speed-averaged, like the span quantity (never a single point) ---
+    for var in ("involute", "pinned"):
+        rows = [(s["landing"]["dh_mean_m"], s["landing_static"]["dh_m"], s["setup"]["speed_m_per_s"])
+                for s in summaries if s["variant"] == var]
+        dyn = float(np.mean([a for a, _, _ in rows]))
+        stat = float(np.mean([b for _, b, _ in rows]))
+        off = [v for a, b, v in rows if abs(a - b) > LANDING_DH_TOL_M]
+        per = ", ".join(f"{v:.3g}: {a * 1e3:.3f}/{b * 1e3:.3f}" for a, b, v in rows)
+        checks.append(Check(f"landing_dh_{var}_m", dyn, stat, LANDING_DH_TOL_M, relative=False,
+                            note=f"mean over the speeds of the mean landing dh; dynamic/static [mm] per speed "
+                                 f"{per}; {len(off)} of {len(rows)} speeds alone are off by more than "
+                                 f"{LANDING_DH_TOL_M * 1e3:g} mm (the span vibration moves the entry)"))
+    return checks
+
+
+def run(params: dict[str, float]) -> list[Check]:
+    return checks_of(params, run_sweep(params))
+
+
+CASE = Case(
+    id="V8",
+    title="Dynamic involute vs pinned: polygonal action averaged over chain speeds (thesis Figs. 30-34)",
+    defaults={
+        "speed_min_m_per_s": 1.4,       # V8: e.g. 1.4-3.4 m/s
+        "speed_max_m_per_s": 3.4,
+        "n_speeds": 9.0,                # >= 7; 0.25 m/s steps
+        "ratio": 1.0,                   # 1:1
+        "warmup_s": 0.3,                # >= 0.3 s
+        "window_s": 0.5,                # >= 0.5 s (doubling it: see the README's V8 section)
+        "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
+        "integrator": 1.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit
+        "dt_fraction": 1.0,             # of the method's step limit at the settled state
+        "dt_s": 0.0,                    # > 0: a fixed step instead
+        "span_offset_m": 0.04,          # observation points: mid-span and +- this
+        "band_rel": 0.03,               # order band +-3 % (at least the window's main lobe)
+        "torque_cutoff_Hz": 2000.0,
+        "workers": 0.0,                 # processes; 0 = min(2, CPUs)
+    },
+    run=run,
+    description=__doc__.split("\n\n")[0],
+)
+
+__all__ = ["CASE", "run", "run_sweep", "compare", "checks_of", "geomean"]
