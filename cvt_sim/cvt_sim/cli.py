@@ -320,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
+    from .sweep import cli as sweep_cli
+    sweep_cli.add_parser(sub)
     return ap
 
 
