@@ -10,7 +10,8 @@
 ``compare`` the same figures with both runs and ``compare.json`` with the
 ratios A/B; ``polygonal-sweep`` runs the involute and pinned physical sets over
 the chain speeds (V8 set-up: no load, equal clamp pressures, physical inertia)
-in parallel processes and draws the resonance map and landing dh against speed
+on the sweep engine (parallel worker processes, resumable: runs already in
+``DIR/runs`` are not repeated) and draws the resonance map and landing dh against speed
 (``sweep.json``, ``resonance_map.png/.csv``, ``landing_dh.png/.csv``).
 """
 from __future__ import annotations
@@ -183,38 +184,10 @@ def cmd_compare(a: argparse.Namespace) -> int:
 
 
 # ---- polygonal sweep ---------------------------------------------------------
-def sweep_runs(speeds, ratio: float, kw: dict[str, Any], workers: int, progress: bool = True) -> list[dict[str, Any]]:
-    """Both variants at every speed, in ``workers`` processes; summaries in speed-major order."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from .study import VARIANTS, run_point_summary
-    jobs = [(var, float(v), ratio, kw) for v in speeds for var in VARIANTS]
-    out: list[Any] = [None] * len(jobs)
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=len(jobs), desc="polygonal sweep", unit="run", file=sys.stderr)
-    try:
-        if workers <= 1:
-            for k, j in enumerate(jobs):
-                out[k] = run_point_summary(j)
-                if bar:
-                    bar.update(1)
-        else:
-            with ProcessPoolExecutor(workers) as ex:
-                futs = {ex.submit(run_point_summary, j): k for k, j in enumerate(jobs)}
-                for f in as_completed(futs):
-                    out[futs[f]] = f.result()
-                    if bar:
-                        bar.update(1)
-    finally:
-        if bar:
-            bar.close()
-    return out
-
-
 def cmd_polygonal_sweep(a: argparse.Namespace) -> int:
     from ..validation.v8 import compare
     from .figures import resonance_map
+    from .study import make_points, run_study
     speeds = parse_speeds(a.speeds)
     if len(speeds) < 2:
         raise RunReadError("--speeds: a sweep needs at least two speeds")
@@ -225,9 +198,9 @@ def cmd_polygonal_sweep(a: argparse.Namespace) -> int:
     workers = a.workers if a.workers and a.workers > 0 else min(2, os.cpu_count() or 1)
     kw = {"method": a.method, "warmup_s": a.warmup, "window_s": a.window, "record_dt_s": a.record_dt,
           "dt_fraction": a.dt_fraction}
-    summaries = sweep_runs(speeds, a.ratio, kw, workers, progress=not a.quiet)
-    cmp = compare(summaries)
     out = Path(a.out)
+    summaries = run_study(make_points(speeds, a.ratio, kw), out / "runs", workers=workers, progress=not a.quiet)
+    cmp = compare(summaries)
     figs = resonance_map(cmp, summaries, out)
     dump_json({"speeds_m_per_s": speeds, "ratio": a.ratio, "settings": kw, "workers": workers, "comparison": cmp,
                "runs": summaries, "figures": [p.name for p in figs]}, out / SWEEP_JSON)

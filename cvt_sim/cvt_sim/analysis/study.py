@@ -27,6 +27,8 @@ from .io import Run
 from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ, analyze
 
 VARIANTS = ("involute", "pinned")
+STEADY_SPEED_REL = 5e-3        # validation-targets V8: chain speed steady within 0.5 % over the window
+STEADY_RATIO_REL = 1e-3        # ... and the ratio drifts < 0.1 % (the sweep row's "not steady" status)
 DEFAULT_RECORD_DT_S = 1e-4     # 10 kHz: order 2 of f_p up to ~800 Hz and the 2 kHz torque low-pass
 
 
@@ -101,3 +103,63 @@ def run_point_summary(args: tuple) -> dict[str, Any]:
     """Picklable worker: ``(variant, speed, ratio, kwargs)`` -> summary without the arrays."""
     variant, speed, ratio, kw = args
     return strip(run_point(variant, speed, ratio, **kw))
+
+
+# ---- on the sweep engine ("one mechanism for every study") --------------------
+POINT_KEYS = ("method", "dt_s", "dt_fraction", "warmup_s", "window_s", "record_dt_s", "clamp", "points_m",
+              "band_rel", "torque_cutoff_Hz")
+
+
+def make_points(speeds, ratio: float, kw: dict[str, Any], variants=VARIANTS) -> list[dict[str, Any]]:
+    """Sweep-engine points (JSON-serialisable), speed-major, one per variant and speed."""
+    unknown = set(kw) - set(POINT_KEYS)
+    if unknown:
+        raise ValueError(f"unknown run settings {sorted(unknown)}; known: {', '.join(POINT_KEYS)}")
+    pts = []
+    for v in speeds:
+        for var in variants:
+            p = {"study": "polygonal", "variant": var, "speed_m_per_s": float(v), "ratio": float(ratio)}
+            p.update({k: (list(x) if isinstance(x, tuple) else x) for k, x in kw.items()})
+            pts.append(p)
+    return pts
+
+
+def polygonal_point(point: dict[str, Any]) -> dict[str, Any]:
+    """Sweep-engine point function: one variant at one speed; the summary travels as JSON text."""
+    import json
+    kw = {k: (tuple(point[k]) if k == "points_m" else point[k]) for k in POINT_KEYS if k in point}
+    s = strip(run_point(point["variant"], point["speed_m_per_s"], point["ratio"], **kw))
+    st = s["steadiness"]
+    steady = st["speed_rel_dev"] <= STEADY_SPEED_REL and st["ratio_rel_drift"] <= STEADY_RATIO_REL
+    return {"status": "ok" if steady else "not steady",
+            "message": "" if steady else (f"chain speed within {st['speed_rel_dev']:.2%}, ratio drift "
+                                          f"{st['ratio_rel_drift']:.2%} over the window"), "f_p_Hz": s["polygonal"]["f_p_Hz"],
+            "f_p_over_f1": s["span_modes"]["f_p_over_f1"], "span_tension_N": s["span_modes"]["tension_N"],
+            "speed_rel_dev": st["speed_rel_dev"], "ratio_rel_drift": st["ratio_rel_drift"],
+            "wall_s": s["setup"]["wall_s"], "summary_json": json.dumps(s, default=float)}
+
+
+def point_columns(point: dict[str, Any]) -> dict[str, Any]:
+    """The input columns of a point in the sweep table (scalars; the id is the row's own)."""
+    return {k: v for k, v in point.items() if k != "point_id" and isinstance(v, (int, float, str, bool))}
+
+
+def run_study(points: list[dict[str, Any]], out_dir, *, workers: int | None = None,
+              progress: bool = False) -> list[dict[str, Any]]:
+    """Run the points on the sweep engine (resumable in ``out_dir``); summaries in the points' order."""
+    import json
+    from ..sweep import run_points, warm_kernel
+    run = run_points(points, polygonal_point, out_dir, workers=workers, serial=workers == 1, warm=warm_kernel,
+                     progress=progress, desc="polygonal sweep", flatten=point_columns)
+    if run.interrupted:
+        raise KeyboardInterrupt
+    rows = {r["point_id"]: r for r in run.table.to_dict("records")}
+    from ..sweep import point_key
+    out = []
+    for p in points:
+        r = rows.get(p.get("point_id") or point_key(p))
+        if r is None or r.get("status") not in ("ok", "not steady") or not isinstance(r.get("summary_json"), str):
+            msg = r.get("message") if r else "no result"
+            raise RuntimeError(f"polygonal run {p['variant']} at {p['speed_m_per_s']:g} m/s failed: {msg}")
+        out.append(json.loads(r["summary_json"]))
+    return out

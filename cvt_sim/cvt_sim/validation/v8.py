@@ -33,8 +33,7 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -82,22 +81,15 @@ def point_kwargs(params: dict[str, float]) -> dict[str, Any]:
             "torque_cutoff_Hz": params["torque_cutoff_Hz"]}
 
 
-# the sweep runner; replaced by the sweep engine where it is installed
-def _pool_map(fn: Callable, jobs: list, workers: int) -> list:
-    if workers <= 1:
-        return [fn(j) for j in jobs]
-    with ProcessPoolExecutor(workers) as ex:
-        return list(ex.map(fn, jobs))
-
-
 def run_sweep(params: dict[str, float], variants=("involute", "pinned")) -> list[dict[str, Any]]:
-    """Every (speed, variant) run of the case; summaries in speed-major order."""
-    from ..analysis.study import run_point_summary
+    """Every (speed, variant) run of the case on the sweep engine; summaries in speed-major order."""
+    import tempfile
+    from ..analysis.study import make_points, run_study
     kw = point_kwargs(params)
-    speeds = speeds_of(params)
-    jobs = [(var, float(v), params["ratio"], kw) for v in speeds for var in variants]
+    pts = make_points(speeds_of(params), params["ratio"], kw, variants)
     workers = int(params["workers"]) if params["workers"] >= 1 else min(2, os.cpu_count() or 1)
-    return _pool_map(run_point_summary, jobs, workers)
+    with tempfile.TemporaryDirectory(prefix="cvt-sim-v8-") as tmp:
+        return run_study(pts, tmp, workers=workers)
 
 
 def geomean(x) -> float:
