@@ -208,15 +208,18 @@ def resonance_map(cmp: dict, summaries: list[dict], out: Path) -> list[Path]:
     by = {(s["setup"]["speed_m_per_s"], s["variant"]): s for s in summaries}
     fp = np.array([by[(x, "involute")]["polygonal"]["f_p_Hz"] for x in v])
     fn = np.array([by[(x, "involute")]["span_modes"]["f_n_Hz"] for x in v])       # (speeds, modes)
-    for order, ls in ((1, "-"), (2, "--")):
+    ytop = ax.get_ylim()[1]
+    for order, ls, col in ((1, "-", "tab:green"), (2, "--", "tab:purple")):
         for n in range(fn.shape[1]):
+            if order == 2 and (n + 1) % 2 == 0:
+                continue                    # 2 f_p = f_2k is the same speed as f_p = f_k
             d = order * fp / fn[:, n] - 1.0
             for j in range(v.size - 1):
                 if d[j] == 0 or d[j] * d[j + 1] < 0:
                     vc = v[j] - d[j] * (v[j + 1] - v[j]) / (d[j + 1] - d[j])
-                    ax.axvline(vc, color="tab:green" if order == 1 else "tab:purple", ls=ls, lw=0.7)
-                    ax.text(vc, ax.get_ylim()[1], f"{'2' if order == 2 else ''}f_p=f{n + 1}", rotation=90, fontsize=6,
-                            va="top", ha="right")
+                    ax.axvline(vc, color=col, ls=ls, lw=1.0)
+                    ax.text(vc, ytop, f"{'2 ' if order == 2 else ''}f_p = f{n + 1}", rotation=90, fontsize=7,
+                            va="top", ha="right", color=col)
     ax.legend(fontsize=7, loc="lower right")
     dh_i = [by[(x, "involute")]["landing"]["dh_mean_m"] * 1e3 for x in v]
     dh_p = [by[(x, "pinned")]["landing"]["dh_mean_m"] * 1e3 for x in v]

@@ -46,6 +46,7 @@ TORQUE_CUTOFF_HZ = 2000.0    # issue 8: low-pass cut-off of the torque peak-to-p
 SPAN_POINTS_M = (-0.04, 0.0, 0.04)   # V8: mid-span and +-0.04 m
 SPAN_EDGE_MARGIN_PITCHES = 1.5       # free-span elements: at least this far from the tangent points
 N_SPAN_MODES = 8
+LAGRANGIAN_MIN_SHARE = 0.8   # a complete single-element crossing of the free span: >= 80 % of the median one
 PAD_FACTOR = 8               # zero padding for locating a line's frequency (not for the band power)
 
 
@@ -297,6 +298,15 @@ def span_signals(w: Window, g: Geometry, fr: SpanFrame, points_m=SPAN_POINTS_M) 
                 continue
             passes_d.append(n[a:b, i])
             passes_f.append(fy[a:b, i])
+    if passes_d:
+        # a crossing split by a brief touch of a sheave (large vibration near the span ends) is
+        # not a crossing: keep those at least LAGRANGIAN_MIN_SHARE of the typical length
+        typical = float(np.median([len(x) for x in passes_d]))
+        keep = [k for k, x in enumerate(passes_d) if len(x) >= LAGRANGIAN_MIN_SHARE * typical]
+        passes_d = [passes_d[k] for k in keep]
+        passes_f = [passes_f[k] for k in keep]
+    if passes_d and min(len(x) for x in passes_d) < 64:
+        passes_d, passes_f = [], []            # too short for a spectrum (e.g. a very short window)
     if passes_d:
         L = min(len(x) for x in passes_d)
         passes_d = [x[(len(x) - L) // 2:(len(x) - L) // 2 + L] for x in passes_d]
