@@ -237,7 +237,8 @@ def add_parser(sub) -> None:
     s.add_argument("--ratio", type=float, default=1.0, help="geometric ratio (default %(default)s)")
     s.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default="semi_implicit",
                    help="integrator (default %(default)s: converged in the step, see README)")
-    s.add_argument("--dt-fraction", type=float, default=1.0, help="step as a fraction of the method's limit")
+    s.add_argument("--dt-fraction", type=float, default=0.5,
+                   help="step as a fraction of the method's limit (default %(default)s, as V8)")
     s.add_argument("--warmup", type=float, default=0.3, help="warm-up before the window [s]")
     s.add_argument("--window", type=float, default=0.5, help="analysis window [s]")
     s.add_argument("--record-dt", type=float, default=1e-4, help="record interval [s]")
