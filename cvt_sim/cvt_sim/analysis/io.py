@@ -80,14 +80,35 @@ def _load_npz(path: Path) -> Run:
 
 
 def _load_rrd(path: Path) -> Run:
+    """A Rerun recording through ``cvt_sim.telemetry.load_run`` (``t``, ``series``, ``meta``, and the
+    element series with their own time base ``element_t`` when they were recorded decimated)."""
     try:
-        from ..telemetry import load_run as telemetry_load_run      # provided by the telemetry package
+        from ..telemetry import load_run as telemetry_load_run      # the telemetry package's one reader
     except ImportError:
         raise RunReadError(f"{path}: reading .rrd recordings needs cvt_sim.telemetry (not in this build); "
                            "record with 'cvt-sim run --out FILE.npz' instead") from None
-    rec = telemetry_load_run(path)
+    try:
+        rec = telemetry_load_run(path)
+    except ValueError as exc:                    # the reader's RecordingReadError is a ValueError
+        raise RunReadError(str(exc)) from None
     meta = dict(getattr(rec, "meta", {}) or {})
-    return Run(str(path), np.asarray(rec.t), dict(rec.series), meta, config_of(meta, str(path)))
+    t = np.asarray(rec.t)
+    series = dict(rec.series)
+    el_t = getattr(rec, "element_t", None)
+    el = dict(getattr(rec, "element_series", {}) or {})
+    if el and el_t is not None and not (len(el_t) == len(t) and np.array_equal(el_t, t)):
+        # element series decimated: analyse on their time base, scalar series taken at those instants
+        el_t = np.asarray(el_t)
+        idx = np.searchsorted(t, el_t)
+        idx = np.clip(idx, 0, t.size - 1)
+        if not np.allclose(t[idx], el_t, rtol=0, atol=1e-9):
+            raise RunReadError(f"{path}: element records do not fall on the scalar records' times")
+        series = {k: np.asarray(v)[idx] for k, v in series.items() if len(v) == t.size and k not in el}
+        series.update(el)
+        t = el_t
+    elif el:
+        series.update({k: v for k, v in el.items() if k not in series})
+    return Run(str(path), t, series, meta, config_of(meta, str(path)))
 
 
 def load_run(path) -> Run:
