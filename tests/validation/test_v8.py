@@ -71,6 +71,8 @@ def test_v8_converged_in_the_step(sweep):
     with tempfile.TemporaryDirectory() as tmp:
         rk4 = run_study(make_points(RK4_SPEEDS_M_PER_S, params["ratio"], kw), tmp, workers=2)
     a, b = v8.compare(sub)["geomean"], v8.compare(rk4)["geomean"]
+    print("V8 step check, geometric means semi-implicit 0.5 x limit / RK4 at limit:",
+          {q: (round(a[q], 4), round(b[q], 4)) for q in a})
     for q in ("order1_displacement_m", "order2_displacement_m", "order1_force_N", "order2_force_N", "torque_rms"):
         assert a[q] == pytest.approx(b[q], rel=STEP_GEOMEAN_REL_TOL), q
 
