@@ -7,7 +7,6 @@ objects (one run, or involute and pinned side by side), writes ``NAME.png`` and
 from __future__ import annotations
 
 import csv
-import math
 from pathlib import Path
 from typing import Sequence
 

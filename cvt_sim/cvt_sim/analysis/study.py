@@ -8,8 +8,9 @@ that gives the requested chain speed at the wrapped ratio, the secondary free
 ratio-holding pressure that settling derives, which differs between variants),
 or ``clamp="fixed"``: both sheaves held at their wrapped positions.  After a
 warm-up the run is recorded over the analysis window and analysed in the
-worker; only the JSON-ready summary travels back, so the function is
-picklable and runs in a process pool or a sweep engine unchanged.
+worker; only the JSON-ready summary travels back: :func:`polygonal_point` is the
+sweep engine's point function (``cvt_sim.sweep.run_points``), :func:`run_study`
+runs a list of points on it.
 """
 from __future__ import annotations
 
@@ -17,7 +18,6 @@ import math
 import time
 from typing import Any
 
-import numpy as np
 
 from ..initial import wrap_chain
 from ..model import ChainModel, Inputs
@@ -95,14 +95,8 @@ def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method:
 
 
 def strip(summary: dict[str, Any]) -> dict[str, Any]:
-    """The summary without the in-memory :class:`Analysis` (for JSON and for process pools)."""
+    """The summary without the in-memory :class:`Analysis` (for JSON and for the sweep engine's rows)."""
     return {k: v for k, v in summary.items() if k != "analysis"}
-
-
-def run_point_summary(args: tuple) -> dict[str, Any]:
-    """Picklable worker: ``(variant, speed, ratio, kwargs)`` -> summary without the arrays."""
-    variant, speed, ratio, kw = args
-    return strip(run_point(variant, speed, ratio, **kw))
 
 
 # ---- on the sweep engine ("one mechanism for every study") --------------------
