@@ -222,8 +222,8 @@ CASE = Case(
         "window_s": 0.5,                # >= 0.5 s (doubling it: see the README's V8 section)
         "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
         "integrator": 1.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit
-        "dt_fraction": 0.5,             # of the method's step limit: at 1.0 the speed-averaged ratios move by
-                                        # up to 15 % on halving; at 0.5 they agree with RK4 (README, V8 section)
+        "dt_fraction": 0.5,             # of the method's step limit: at 1.0 the speed-averaged ratios moved by
+                                        # up to 15 % on halving (not converged either: README, V8 section)
         "dt_s": 0.0,                    # > 0: a fixed step instead
         "span_offset_m": 0.04,          # observation points: mid-span and +- this
         "band_rel": 0.03,               # order band +-3 % (at least the window's main lobe)
