@@ -8,6 +8,7 @@ Subcommands::
     cvt-sim bench [--json] [--seconds S] [--no-scaling] [--accuracy [--fractions F ...]]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR
     cvt-sim configs            # list the shipped parameter sets
+    cvt-sim analyze FILE --out DIR / compare A B --out DIR / polygonal-sweep --speeds 1.4:3.4:0.25 --out DIR
 
 Every bad input -- unknown config key, wrong unit, unphysical value, a step above
 the stability limit, an unknown case parameter -- is reported as one line
@@ -295,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
-    v = sub.add_parser("validate", help="run the validation cases (V1-V7, conservation; V8 not implemented)")
+    v = sub.add_parser("validate", help="run the validation cases (V1-V8, conservation)")
     v.add_argument("--case", action="append",
                    help="case id (repeatable); default: every implemented case, the missing ones listed")
     v.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a case parameter (SI)")
@@ -317,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .analysis import cli as analysis_cli
+    analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli
     sweep_cli.add_parser(sub)
     return ap

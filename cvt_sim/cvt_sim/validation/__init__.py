@@ -1,4 +1,4 @@
-"""Validation cases of ``../shared/validation-targets.md``, shared by the tests and ``cvt-sim validate``.
+"""Validation cases V1-V8 and conservation of ``../shared/validation-targets.md``, shared by the tests and ``cvt-sim validate``.
 
 ``SPECIFIED_CASES`` lists every case the targets document asks for; ``CASE_MODULES`` the ones
 implemented here.  A specified case without a module is reported as not implemented (never
@@ -10,7 +10,7 @@ import importlib
 
 from .base import Case, CaseParamError, CaseResult, Check, json_safe, not_implemented_json, run_case
 
-CASE_MODULES = ("v1", "v2", "v3", "v4", "v5", "v6", "v7", "conservation")
+CASE_MODULES = ("v1", "v2", "v3", "v4", "v5", "v6", "v7", "v8", "conservation")
 # every case of validation-targets.md, in its order, with its title
 SPECIFIED_CASES = {
     "V1": "Element natural period", "V2": "Span first mode", "V3": "Central Hertz impact",
