@@ -202,7 +202,7 @@ def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACC
     wall += time.perf_counter() - t0
     cpu += time.process_time() - c0
     e0 = dict(sim.outputs().energy_J)
-    rows = {k: [] for k in ("t", "ratio", "up", "lo", "slipfrac", "tq", "poses", "jf", "v")}
+    rows = {k: [] for k in ("t", "ratio", "up", "lo", "slipfrac", "tq", "poses", "jf", "v", "cr", "pul", "om")}
     for _ in range(n_rec):
         t0, c0 = time.perf_counter(), time.process_time()
         sim.advance(every)
@@ -220,6 +220,9 @@ def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACC
         rows["poses"].append(o.poses)
         rows["jf"].append(o.joint_force_N)
         rows["v"].append(o.chain_speed_m_per_s)
+        rows["cr"].append(o.contact_radius_m)            # the span frame and counted f_p of cvt_sim.analysis
+        rows["pul"].append(o.pulley)
+        rows["om"].append(o.pulley_speed_rad_per_s)
     e1 = sim.outputs().energy_J
     t = np.asarray(rows["t"])
     span = t[-1] - t[0] + every * sim.dt
@@ -229,7 +232,8 @@ def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACC
     tq = np.asarray(rows["tq"])
     res = Result(sim.model.config.name, sim.integrator.name, sim.dt, t,
                  {"poses": np.asarray(rows["poses"]), "joint_force_N": np.asarray(rows["jf"]),
-                  "chain_speed_m_per_s": np.asarray(rows["v"])})
+                  "chain_speed_m_per_s": np.asarray(rows["v"]), "contact_radius_m": np.asarray(rows["cr"]),
+                  "pulley": np.asarray(rows["pul"]), "pulley_speed_rad_per_s": np.asarray(rows["om"])})
     spec = span_force_spectrum(res, sim.model.config.chain.pitch_m)
     orders = {str(k): order_amplitude(spec, k)[0] for k in POLYGONAL_ORDERS}
     sim_time = (n_burn + n_rec * every) * sim.dt

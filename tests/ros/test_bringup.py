@@ -76,16 +76,27 @@ def _cli(*args, timeout=60):
     return subprocess.run([executable("cvt-sim"), *args], capture_output=True, text=True, timeout=timeout)
 
 
-def test_logger_flag_without_the_logger_installed_is_one_clear_line():
-    from cvt_sim.ros import bringup
-    try:
-        bringup.find_executable("cvt_sim", "rerun_logger")
-        pytest.skip("rerun_logger is installed: the flag starts it")
-    except bringup.BringupError:
-        pass
+def test_logger_flag_adds_the_installed_logger():
     r = _cli("ros", "up", "--logger", "--print")
-    assert r.returncode == 2
-    assert r.stderr.count("\n") == 1 and "rerun_logger" in r.stderr and "not installed" in r.stderr
+    assert r.returncode == 0, r.stderr
+    assert [Path(line.split()[0]).name for line in r.stdout.splitlines() if line.strip()] == \
+        ["sim_node", "tcu_node", "rerun_logger"]
+
+
+def test_logger_flag_without_the_logger_installed_is_one_clear_line(monkeypatch, capsys):
+    from cvt_sim.cli import main
+    from cvt_sim.ros import bringup
+    real = bringup.find_executable
+
+    def without_logger(pkg, exe):
+        if exe == "rerun_logger":
+            raise bringup.BringupError(f"executable {exe!r} of package {pkg} is not installed (looked in a test)")
+        return real(pkg, exe)
+    monkeypatch.setattr(bringup, "find_executable", without_logger)
+    rc = main(["ros", "up", "--logger", "--print"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and "rerun_logger" in err and "not installed" in err
 
 
 def test_cvt_sim_ros_up_runs_the_pair_and_stops_both_on_sigint(tmp_path):
