@@ -142,7 +142,8 @@ def _scaled(cfg, n: int):
                                "sheaves.travel_max_m": cfg.sheaves.travel_max_m * s})
 
 
-SPEED_ORDER = ("linear_implicit", "semi_implicit", "rk4", "linear_implicit_stick", "linear_implicit_synced")
+SPEED_ORDER = ("linear_implicit", "semi_implicit", "rk4", "linear_implicit_stick", "linear_implicit_synced",
+               "linear_implicit_2", "linear_implicit_2d")
 
 
 def _methods(a, cfg) -> list[str]:

@@ -6,15 +6,19 @@ that names them, gives their linear stability bound and is what ``simulate`` tak
 from __future__ import annotations
 
 import math
+
+import numpy as np
 from dataclasses import dataclass
 from functools import lru_cache
 
-from .kernel.step import (METHOD_LINEAR_IMPLICIT, METHOD_LINEAR_IMPLICIT_STICK, METHOD_LINEAR_IMPLICIT_SYNCED, METHOD_RK4,
-                          METHOD_SEMI_IMPLICIT)
+from .kernel.step import (LI2_RHO_INF, LI2D_RHO_INF, METHOD_LINEAR_IMPLICIT, METHOD_LINEAR_IMPLICIT_2,
+                          METHOD_LINEAR_IMPLICIT_2D, METHOD_LINEAR_IMPLICIT_STICK, METHOD_LINEAR_IMPLICIT_SYNCED,
+                          METHOD_RK4, METHOD_SEMI_IMPLICIT)
 
 RK4_IMAGINARY_AXIS_BOUND = 2.8284271247461903   # RK4 stability interval on the imaginary axis: 2 sqrt(2)
 RK4_ZETA_DIGITS = 4          # damping ratios rounded for the cache: the bound moves < 1e-4 per 1e-4 of zeta
 RK4_SCAN_STEP = 1e-3         # scan of h omega for the first exit from the stability region, then bisection
+SYNCED_RADIUS_TOL = 1e-12    # round-off of the 3x3 eigenvalues: a radius of 1 + 1e-12 still counts as stable
 
 
 def _rk4_amplification(z: complex) -> float:
@@ -38,6 +42,34 @@ def rk4_stable_h_omega(zeta: float) -> float:
     while hi - lo > 1e-12:
         mid = 0.5 * (lo + hi)
         if _rk4_amplification(mid * d) <= 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def _synced_leapfrog_radius(x: float, zeta: float) -> float:
+    """Spectral radius of kick-drift on ``q'' = -w^2 q - 2 zeta w q'`` with the damping at the
+    synchronised rate ``1.5 v_n - 0.5 v_{n-1}`` (state ``q, v_n, v_{n-1}``; ``x = h w``)."""
+    vp = (-x * x, 1.0 - 3.0 * zeta * x, zeta * x)
+    amp = np.array([[1.0 + vp[0], vp[1], vp[2]], vp, (0.0, 1.0, 0.0)])
+    return float(np.max(np.abs(np.linalg.eigvals(amp))))
+
+
+@lru_cache(maxsize=4096)
+def synced_stable_h_omega(zeta: float) -> float:
+    """Largest ``h omega`` at which the synchronised-rate kick-drift step is stable for a mode of damping
+    ratio ``zeta``: 2 undamped as semi-implicit Euler, but lower with damping (0.83 at zeta = 0.5 against
+    1.24), because the extrapolated rate amplifies the damping force's phase error."""
+    if zeta <= 0.0:
+        return 2.0
+    x = RK4_SCAN_STEP
+    while _synced_leapfrog_radius(x, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
+        x += RK4_SCAN_STEP
+    lo, hi = x - RK4_SCAN_STEP, x
+    while hi - lo > 1e-9:
+        mid = 0.5 * (lo + hi)
+        if _synced_leapfrog_radius(mid, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
             lo = mid
         else:
             hi = mid
@@ -122,8 +154,46 @@ class LinearImplicitSynced(LinearImplicitEuler):
     code: int = METHOD_LINEAR_IMPLICIT_SYNCED
 
 
+@dataclass(frozen=True)
+class LinearImplicit2(LinearImplicitEuler):
+    """Second-order IMEX leapfrog: joints by Newmark average acceleration, explicit forces kick-drift.
+
+    The joint spring-dampers are trapezoidal (stiffness at ``(q_{n+1} + 2 q_n + q_{n-1}) / 4``,
+    damping at the mean of the two half-step rates: energy conserving, ``rho_inf = 1``), every other
+    force explicit at ``q_n`` with rates synchronised to ``q_n`` (as ``linear_implicit_synced``),
+    the friction anchors drifted by the pin point's motion from ``q_n`` to ``q_{n+1}`` (not by the
+    mid-step rates projected on the frame of ``q_n``); one banded solve per step.  Second order on
+    smooth problems.  The joint modes are unconditionally stable; the explicit modes' bound is
+    that of kick-drift with synchronised rates (``synced_stable_h_omega``: lower than semi-implicit
+    Euler's once a mode is damped).
+    """
+
+    name: str = "linear_implicit_2"
+    code: int = METHOD_LINEAR_IMPLICIT_2
+    order: int = 2
+    rho_inf: float = LI2_RHO_INF
+
+    def stable_h_omega(self, zeta: float) -> float:
+        # the explicit modes see kick-drift with synchronised (extrapolated) rates
+        return synced_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
+
+
+@dataclass(frozen=True)
+class LinearImplicit2Damped(LinearImplicit2):
+    """``linear_implicit_2`` with ``rho_inf = 0.5``: unresolved joint modes lose 3/4 of their energy per
+    step (stiffness at ``q_n + a h v_n + b h dv``, ``b = 1/(1+rho)^2``, ``a = b (1 - rho^2)``).  The ``a h v_n``
+    shift makes it first order (error constant a third of backward Euler's on the joints).
+    """
+
+    name: str = "linear_implicit_2d"
+    code: int = METHOD_LINEAR_IMPLICIT_2D
+    order: int = 1
+    rho_inf: float = LI2D_RHO_INF
+
+
 INTEGRATORS = {"rk4": RK4(), "semi_implicit": SemiImplicitEuler(), "linear_implicit": LinearImplicitEuler(),
-               "linear_implicit_stick": LinearImplicitStick(), "linear_implicit_synced": LinearImplicitSynced()}
+               "linear_implicit_stick": LinearImplicitStick(), "linear_implicit_synced": LinearImplicitSynced(),
+               "linear_implicit_2": LinearImplicit2(), "linear_implicit_2d": LinearImplicit2Damped()}
 
 
 def get_integrator(name: str) -> Integrator:

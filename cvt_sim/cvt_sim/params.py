@@ -23,7 +23,8 @@ CONTACT_LAWS = ("linear", "hertz", "hertz_series")
 FRICTION_LAWS = ("coulomb", "karnopp", "leine", "elastoplastic")
 SHEAVE_MODES = ("fixed", "pressure")
 DRIVE_MODES = ("torque", "speed")
-INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit", "linear_implicit_stick", "linear_implicit_synced")
+INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit", "linear_implicit_stick", "linear_implicit_synced",
+               "linear_implicit_2", "linear_implicit_2d")
 
 
 # The listing's contact points are rounded to 0.1 um: |B_b - A_b| = 9.3301 mm for the 9.33 mm pitch.

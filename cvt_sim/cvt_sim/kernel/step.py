@@ -20,13 +20,17 @@ from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
                      G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
-                     P_CT, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+                     P_CD, P_CT, P_CX, P_CY, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
 METHOD_LINEAR_IMPLICIT = 2
 METHOD_LINEAR_IMPLICIT_STICK = 3
 METHOD_LINEAR_IMPLICIT_SYNCED = 4
+METHOD_LINEAR_IMPLICIT_2 = 5        # trapezoidal joints (rho_inf = 1) + synchronised explicit rates
+METHOD_LINEAR_IMPLICIT_2D = 6       # the same family with rho_inf = 0.5 (damps unresolved joint modes)
+LI2_RHO_INF = 1.0
+LI2D_RHO_INF = 0.5
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
@@ -84,7 +88,7 @@ def _kick_others(ip, y, k1, dt, n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _drift(p, ip, free, y, k1, u, dt, el, n):
+def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
     """Drift: every coordinate (and the friction anchors) with the new rates."""
     b = 6 * n
     oanc = b + 10
@@ -108,8 +112,10 @@ def _drift(p, ip, free, y, k1, u, dt, el, n):
     # oscillator, which gains energy every step.
     sin_b = math.sin(p[P_BETA])
     cos_b = math.cos(p[P_BETA])
+    if exact:
+        _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b)
     for i in range(n):
-        if el[i, E_INC] == 0.0:
+        if exact or el[i, E_INC] == 0.0:
             continue
         lx = el[i, E_LX]
         ly = el[i, E_LY]
@@ -130,6 +136,44 @@ def _drift(p, ip, free, y, k1, u, dt, el, n):
         y[a] += dt * k1[a]
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b):
+    """Anchor drift from the pin point's motion over the step (``linear_implicit_2``).
+
+    The slip integrates to ``int u_g dt = cos b (rho_{n+1} - rho_n) - sin b dz_0`` and
+    ``int u_c dt = int rho (psi' - omega_k) dt ~ rho_mid (d psi - h omega_k)`` (``psi`` the pin's polar
+    angle about its pulley axis): taken from the pin positions at ``q_n`` and ``q_{n+1}``, exact in
+    the generatrix and second order in the circumference.  The frame-of-``q_n`` projection of the
+    mid-step rates instead misses the frame's turn over half a step: a spurious generatrix slip
+    ``~ v_t^2 h / (2 rho)`` per step (the centripetal term), first order.
+    """
+    half_cd = 0.5 * p[P_CD]
+    cx0 = p[P_CX]
+    cy0 = p[P_CY]
+    for i in range(n):
+        if el[i, E_INC] == 0.0:
+            continue
+        k = int(el[i, E_PULLEY]) - 1
+        rho = el[i, E_RHO]
+        erx = el[i, E_ETY]             # e_t = (-e_ry, e_rx)
+        ery = -el[i, E_ETX]
+        th = y[2 * n + i]
+        c = math.cos(th)
+        s = math.sin(th)
+        px = y[i] + c * cx0 - s * cy0
+        py = y[n + i] + s * cx0 + c * cy0
+        dx = px - half_cd if k == 1 else px + half_cd
+        rho1 = math.sqrt(dx * dx + py * py)
+        if rho1 <= 0.0:
+            continue
+        fx = dx / rho1
+        fy = py / rho1
+        dpsi = math.atan2(erx * fy - ery * fx, erx * fx + ery * fy)
+        z0d = 0.5 * y[b + 6 + k] if pressure else 0.0
+        y[oanc + 2 * i] += 0.5 * (rho + rho1) * (dpsi - dt * y[b + 2 + k])
+        y[oanc + 2 * i + 1] += cos_b * (rho1 - rho) - dt * z0d * sin_b
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     """Kick (all rates with the forces at ``q_n``) then drift (all coordinates with the new rates)."""
@@ -143,7 +187,8 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced):
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced,
+                         rho_inf=-1.0):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -157,10 +202,19 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     unresolved joint modes), semi-implicit Euler for everything else.  ``K`` is block
     tridiagonal with two corner blocks (the ring); it is solved by block elimination
     with the last element as a border (Schur complement), O(N).
+
+    ``rho_inf >= 0`` selects the second-order family (``linear_implicit_2``): the rate-dependent
+    explicit forces at synchronised rates (as ``synced``) and the joint stiffness evaluated at
+    ``q_n + a h v_n + b h dv`` with ``b = 1 / (1 + rho)^2``, ``a = b (1 - rho^2)`` (``rho = 1``:
+    ``(q_{n+1} + 2 q_n + q_{n-1}) / 4``, Newmark average acceleration in leapfrog form, energy
+    conserving, second order; ``rho = 0`` gives back backward Euler), the joint damping at
+    ``(v_n + v_{n+1}) / 2`` (its synchronised explicit share is replaced, ``J`` exact).  ``rho``
+    is the spectral radius of the step for ``h omega -> inf`` of the joint modes.
     """
     n = free.shape[0]
+    trap = rho_inf >= 0.0
     k1 = wy[0]
-    if synced:
+    if synced or trap:
         _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n)
     else:
         deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
@@ -169,6 +223,13 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     kj = p[P_K]
     alpha = dt * p[P_C] + dt * dt * kj
     hk = dt * dt * kj
+    hc = 0.0
+    if trap:
+        bj = 1.0 / ((1.0 + rho_inf) * (1.0 + rho_inf))
+        alpha = 0.5 * dt * p[P_C] + bj * dt * dt * kj
+        hk = bj * (1.0 - rho_inf * rho_inf) * dt * dt * kj
+        hc = dt * p[P_C]
+    yt = wy[4]
     D = wb[0]
     E = wb[1]
     Dinv = wb[2]
@@ -205,10 +266,20 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
         oml = y[5 * n + l]
         w0 = -vxi + bwy * omi + vxl - awy * oml       # s' = J_i v_i + J_l v_l
         w1 = -vyi - bwx * omi + vyl + awx * oml
+        if trap:
+            # stiffness at q_n + a h v_n (scaled into w), damping moved from the synchronised rates to v_n
+            ws0 = -yt[3 * n + i] + bwy * yt[5 * n + i] + yt[3 * n + l] - awy * yt[5 * n + l]
+            ws1 = -yt[4 * n + i] - bwx * yt[5 * n + i] + yt[4 * n + l] + awx * yt[5 * n + l]
+            w0 = hk * w0 + hc * (w0 - ws0)
+            w1 = hk * w1 + hc * (w1 - ws1)
+            if free[i] != 0:
+                _add_joint_side(D, R, i, -1.0, bwx, bwy, w0, w1, alpha, 1.0)
+            if free[l] != 0:
+                _add_joint_side(D, R, l, 1.0, awx, awy, w0, w1, alpha, 1.0)
         # R -= h^2 k J^T s';  D += alpha J^T J  -- J = sign [[1, 0, -ly], [0, 1, lx]] with the lever l
-        if free[i] != 0:
+        if not trap and free[i] != 0:
             _add_joint_side(D, R, i, -1.0, bwx, bwy, w0, w1, alpha, hk)
-        if free[l] != 0:
+        if not trap and free[l] != 0:
             _add_joint_side(D, R, l, 1.0, awx, awy, w0, w1, alpha, hk)
         if free[i] != 0 and free[l] != 0:
             # E[j] = alpha J_i^T J_l = A_{j, j+1}; for the closing joint E[n-1] = A_{n-1, 0}
@@ -228,7 +299,7 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, n)
+    _drift(p, ip, free, y, k1, u, dt, el, n, trap)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -429,6 +500,12 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
             _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True, False)
         elif method == METHOD_LINEAR_IMPLICIT_SYNCED:
             _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True)
+        elif method == METHOD_LINEAR_IMPLICIT_2:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
+                                  LI2_RHO_INF)
+        elif method == METHOD_LINEAR_IMPLICIT_2D:
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
+                                  LI2D_RHO_INF)
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
