@@ -135,10 +135,10 @@ def test_linear_implicit_2_is_bit_identical_however_chunked(settled_physical, me
     assert a.state.y.tobytes() == b.state.y.tobytes()
 
 
-def test_linear_implicit_2_power_balance_closes_with_the_numerical_entry(settled_physical):
+@pytest.mark.parametrize("method", ["linear_implicit_2", "linear_implicit_2d"])
+def test_linear_implicit_2_power_balance_closes_with_the_numerical_entry(settled_physical, method):
     cfg, st = settled_physical
-    sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "linear_implicit_2",
-                    CHUNK_TEST_DT_S)
+    sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
     e0 = sim.outputs().energy_J
     sim.advance(BALANCE_STEPS)
     e = sim.outputs().energy_J

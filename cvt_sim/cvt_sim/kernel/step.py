@@ -1,5 +1,6 @@
-"""Fixed-step integrators, compiled: classical RK4, semi-implicit (symplectic) Euler, and semi-implicit
-Euler with linearly implicit joints (model-spec §7; the banded cyclic solve the issue allows).
+"""Fixed-step integrators, compiled: classical RK4, semi-implicit (symplectic) Euler, semi-implicit
+Euler with linearly implicit joints (model-spec §7; the banded cyclic solve the issue allows), and
+its Newmark-family variants ``linear_implicit_2`` / ``_2d`` (see ``_linear_implicit_step``).
 
 ``advance`` runs ``n_steps`` steps in compiled code with no allocation; the
 ``leine`` friction mode is decided once per step (first stage) and frozen
