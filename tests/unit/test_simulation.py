@@ -238,4 +238,4 @@ def test_step_limit_can_be_rechecked_under_new_loads(settled_physical):
     sim.advance_time(0.05)
     lim = sim.current_step_limit()
     # stiffer contacts lower the limit a little; the run at the settled state's step stays stable
-    assert 0.8 * sim.dt < lim.dt_limit_s["linear_implicit"] < 1.2 * sim.dt
+    assert 0.8 * sim.dt < lim.dt_limit_s[sim.integrator.name] < 1.2 * sim.dt

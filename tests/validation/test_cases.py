@@ -90,3 +90,9 @@ def test_v2_holds_with_linear_implicit_joints():
     """The real-time integrator (joints implicit) keeps the span mode: at the physical chain's step limit."""
     res = run_case(v2.CASE, {"integrator": 2, "dt_s": 2.7e-5})
     assert res.passed, [(c.quantity, c.measured, c.expected, c.error) for c in res.checks]
+
+
+def test_v2_holds_with_the_default_integrator():
+    """linear_implicit_2d (the physical sets' default) keeps the span mode at the physical chain's step limit."""
+    res = run_case(v2.CASE, {"integrator": 6, "dt_s": 2.3e-5})
+    assert res.passed, [(c.quantity, c.measured, c.expected, c.error) for c in res.checks]

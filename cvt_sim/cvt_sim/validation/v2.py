@@ -149,7 +149,7 @@ def first_mode(model: ChainModel, st: ChainState) -> tuple[float, np.ndarray, np
     return math.sqrt(w2[j]), phi * mass, qidx, float(wy)
 
 
-INTEGRATOR_CODES = {0: "rk4", 1: "semi_implicit", 2: "linear_implicit"}
+INTEGRATOR_CODES = {0: "rk4", 1: "semi_implicit", 2: "linear_implicit", 6: "linear_implicit_2d"}
 
 
 def run(params: dict[str, float]) -> list[Check]:
@@ -211,7 +211,7 @@ CASE = Case(
         "joint_stiffness_N_per_m": 2.0761e9,  # thesis k (model-spec §3)
         "amplitude_m": 1.0e-6,              # small: the stretch T/k is only ~0.1 um per joint
         "dt_fraction": 1.0,                 # of the kernel's RK4 step limit (which includes the 0.9 safety)
-        "integrator": 0.0,                  # 0 rk4, 1 semi_implicit, 2 linear_implicit (joints implicit)
+        "integrator": 0.0,                  # 0 rk4, 1 semi_implicit, 2 linear_implicit, 6 linear_implicit_2d
         "dt_s": 0.0,                        # > 0: a fixed step instead of dt_fraction x RK4 limit
         "n_periods": 3.0,
     },
