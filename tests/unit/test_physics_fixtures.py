@@ -346,7 +346,9 @@ def test_step_limit_of_the_damped_element_is_the_closed_form():
              (math.sqrt(2 * k * h2 / inertia), c * HALF_PITCH_M / math.sqrt(2 * k * inertia))]
     om_max = max(o for o, _ in modes)
     assert lim.omega_max_rad_per_s == pytest.approx(om_max, rel=STEP_LIMIT_REL_TOL)
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / om_max, rel=STEP_LIMIT_REL_TOL)
+    want_rk4 = safety * min(INTEGRATORS["rk4"].stable_h_omega(z) / o for o, z in modes)
+    assert want_rk4 > safety * RK4_IMAGINARY_AXIS_BOUND / om_max     # the exact bound, not the imaginary axis
+    assert lim.dt_limit_s["rk4"] == pytest.approx(want_rk4, rel=STEP_LIMIT_REL_TOL)
     want_si = safety * min(_si_bound(z) / o for o, z in modes)
     assert lim.dt_limit_s["semi_implicit"] == pytest.approx(want_si, rel=STEP_LIMIT_REL_TOL)
     assert lim.dt_limit_s["linear_implicit"] == math.inf       # joints only, all implicit
@@ -370,7 +372,10 @@ def test_step_limit_of_a_pin_in_the_groove_is_the_contact_mode():
     assert lim.zeta_at_max == pytest.approx(zeta, rel=1e-4)
     for name in ("semi_implicit", "linear_implicit"):        # no joint here: both see the contact mode
         assert lim.dt_limit_s[name] == pytest.approx(safety * _si_bound(zeta) / om, rel=STEP_LIMIT_REL_TOL), name
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / om, rel=STEP_LIMIT_REL_TOL)
+    # RK4: the exact boundary of its region along the mode's ray (2.83 only on the imaginary axis)
+    rk4_bound = INTEGRATORS["rk4"].stable_h_omega(lim.zeta_at_max)
+    assert rk4_bound > RK4_IMAGINARY_AXIS_BOUND                  # lightly damped: the region bulges left
+    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * rk4_bound / om, rel=STEP_LIMIT_REL_TOL)
     assert set(lim.dt_limit_s) == set(INTEGRATORS)
 
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cvt_sim.initial import wrap_chain, wrapped_state
+from cvt_sim.integrators import INTEGRATORS
 from cvt_sim.kernel import layout as L
 from cvt_sim.model import ChainModel, ChainState, Inputs
 from cvt_sim.params import ConfigError, load_config
@@ -124,7 +125,10 @@ def test_step_limit_matches_spec(settled_physical):
     lim = step_limit(ChainModel.from_config(cfg), st, Inputs.from_config(cfg))
     om, safety = lim.omega_max_rad_per_s, cfg.integrator.step_safety
     assert om == pytest.approx(SPEC_OMEGA_MAX_RAD_PER_S, rel=SPEC_OMEGA_MAX_REL_TOL)
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * 2.8284271247461903 / om, rel=1e-12)
+    # RK4's exact boundary along the stiffest mode's ray (lightly damped: a little above 2.83)
+    assert lim.dt_limit_s["rk4"] == pytest.approx(
+        safety * INTEGRATORS["rk4"].stable_h_omega(lim.zeta_at_max) / om, rel=1e-12)
+    assert lim.dt_limit_s["rk4"] > safety * 2.8284271247461903 / om
     z = lim.zeta_at_max
     assert lim.dt_limit_s["semi_implicit"] <= safety * 2 * (math.sqrt(1 + z * z) - z) / om * (1 + 1e-12)
     with pytest.raises(StepTooLargeError, match="exceeds the semi_implicit stability limit"):

@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
-from cvt_sim.integrators import RK4_IMAGINARY_AXIS_BOUND
+from cvt_sim.integrators import INTEGRATORS, RK4_IMAGINARY_AXIS_BOUND
 from cvt_sim.kernel import layout as L
 from cvt_sim.model import ChainModel, Inputs
 from cvt_sim.simulate import Simulator
@@ -203,7 +203,9 @@ def test_stiffest_mode_is_the_joint_stiffness_and_the_step_limit_follows(settled
     assert lim.omega_max_rad_per_s == pytest.approx(om_joints, rel=OMEGA_MAX_REL_TOL), (
         f"kernel omega_max {lim.omega_max_rad_per_s:.5g} rad/s, joint stiffness alone {om_joints:.5g} rad/s")
     safety = cfg.integrator.step_safety
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / lim.omega_max_rad_per_s,
-                                                  rel=STEP_LIMIT_REL_TOL)
+    # RK4: the exact boundary of its region along the stiffest mode's ray, a little above 2.83 (lightly damped)
+    rk4_bound = INTEGRATORS["rk4"].stable_h_omega(lim.zeta_at_max)
+    assert rk4_bound > RK4_IMAGINARY_AXIS_BOUND
+    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * rk4_bound / lim.omega_max_rad_per_s, rel=STEP_LIMIT_REL_TOL)
     # the semi-implicit bound is at most the undamped one at omega_max
     assert lim.dt_limit_s["semi_implicit"] <= safety * 2.0 / lim.omega_max_rad_per_s * (1 + STEP_LIMIT_REL_TOL)
