@@ -147,11 +147,16 @@ class LinearImplicitStick(LinearImplicitEuler):
 class LinearImplicitSynced(LinearImplicitEuler):
     """``linear_implicit`` with the rate-dependent forces evaluated at rates synchronised with the
     coordinates (``v_n + (v_n - v_{n-1})/2``): removes the half-step lag of kick-drift stepping
-    from friction, damping and the stick/slip decisions.  Same cost per step, same step limit.
+    from friction, damping and the stick/slip decisions.  Same cost per step; step limit from the
+    synchronised-rate bound (``synced_stable_h_omega``), lower than semi-implicit Euler's when damped.
     """
 
     name: str = "linear_implicit_synced"
     code: int = METHOD_LINEAR_IMPLICIT_SYNCED
+
+    def stable_h_omega(self, zeta: float) -> float:
+        # the synchronised (extrapolated) rates lower the damped modes' bound below semi-implicit Euler's
+        return synced_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
 
 
 @dataclass(frozen=True)

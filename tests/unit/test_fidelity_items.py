@@ -16,7 +16,7 @@ RK4_BOUND_ABS_TOL = 1e-3     # the quoted boundary values are given to three dig
 # 1e-3 of the input work that semi-implicit Euler's modified-energy oscillation reaches
 RK4_NUMERICAL_REL_TOL = 1e-4
 BALANCE_STEPS = 2000
-CHUNK_TEST_DT_S = 2.5e-5     # below both limits (2.76e-5 / 3.95e-5 s); no step-limit computation needed
+CHUNK_TEST_DT_S = 2.0e-5     # below both limits (2.36e-5 / 3.95e-5 s); no step-limit computation needed
 
 
 def _rk4_amp(z: complex) -> float:
