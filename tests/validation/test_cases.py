@@ -92,7 +92,7 @@ def test_v2_holds_with_linear_implicit_joints():
     assert res.passed, [(c.quantity, c.measured, c.expected, c.error) for c in res.checks]
 
 
-def test_v2_holds_with_the_default_integrator():
-    """linear_implicit_2d (the physical sets' default) keeps the span mode at the physical chain's step limit."""
+def test_v2_holds_with_linear_implicit_2d():
+    """linear_implicit_2d keeps the span mode at the physical chain's step limit too."""
     res = run_case(v2.CASE, {"integrator": 6, "dt_s": 2.3e-5})
     assert res.passed, [(c.quantity, c.measured, c.expected, c.error) for c in res.checks]
