@@ -327,13 +327,14 @@ def test_wedge_with_friction_opens_the_sheave_at_the_friction_angle_rate(law):
 # (translation) or whose nonlinearity is O(h^2) (rotation, contact is linear in delta):
 # omega and zeta come out to ~1e-7; 1e-6 is "to round-off" for the bound.
 STEP_LIMIT_REL_TOL = 1e-6
+RK4_ZETA_ROUNDING_REL_TOL = 1e-4   # the kernel rounds zeta to 4 digits for its RK4 bound cache
 
 
 def _si_bound(zeta: float) -> float:
     return 2.0 * (math.sqrt(1.0 + zeta * zeta) - zeta)
 
 
-def test_step_limit_of_the_damped_element_is_the_closed_form():
+def test_step_limit_of_the_damped_element_is_the_closed_form(rk4_bound):
     """omega_max = sqrt(2k/M) (or the rotation's), zeta from c; dt = safety x bound / omega for each integrator."""
     model, st, _ = _oscillator(100, "rk4", x0=(0.0, 0.0, 0.0))
     lim = step_limit(model, st, Inputs())
@@ -346,13 +347,16 @@ def test_step_limit_of_the_damped_element_is_the_closed_form():
              (math.sqrt(2 * k * h2 / inertia), c * HALF_PITCH_M / math.sqrt(2 * k * inertia))]
     om_max = max(o for o, _ in modes)
     assert lim.omega_max_rad_per_s == pytest.approx(om_max, rel=STEP_LIMIT_REL_TOL)
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / om_max, rel=STEP_LIMIT_REL_TOL)
+    # RK4: its exact boundary at each mode's damping ratio (tests/conftest.py, an independent root finder)
+    want_rk4 = safety * min(rk4_bound(z) / o for o, z in modes)
+    assert want_rk4 > safety * RK4_IMAGINARY_AXIS_BOUND / om_max     # the exact bound, not the imaginary axis
+    assert lim.dt_limit_s["rk4"] == pytest.approx(want_rk4, rel=RK4_ZETA_ROUNDING_REL_TOL)
     want_si = safety * min(_si_bound(z) / o for o, z in modes)
     assert lim.dt_limit_s["semi_implicit"] == pytest.approx(want_si, rel=STEP_LIMIT_REL_TOL)
     assert lim.dt_limit_s["linear_implicit"] == math.inf       # joints only, all implicit
 
 
-def test_step_limit_of_a_pin_in_the_groove_is_the_contact_mode():
+def test_step_limit_of_a_pin_in_the_groove_is_the_contact_mode(rk4_bound):
     """Radial contact mode of a pin in a V-groove: k_r = 2 k_lin sin^2 b, c_r = 2 c_n sin^2 b."""
     prm = dict(v5.CASE.defaults, contact_damping_Ns_per_m=50.0, mu_s=0.0, mu_d=0.0)
     model, rho_eq, cx = v5.groove_model(prm)
@@ -370,7 +374,10 @@ def test_step_limit_of_a_pin_in_the_groove_is_the_contact_mode():
     assert lim.zeta_at_max == pytest.approx(zeta, rel=1e-4)
     for name in ("semi_implicit", "linear_implicit"):        # no joint here: both see the contact mode
         assert lim.dt_limit_s[name] == pytest.approx(safety * _si_bound(zeta) / om, rel=STEP_LIMIT_REL_TOL), name
-    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * RK4_IMAGINARY_AXIS_BOUND / om, rel=STEP_LIMIT_REL_TOL)
+    # RK4: the exact boundary of its region along the mode's ray (2.83 only on the imaginary axis)
+    b = rk4_bound(zeta)
+    assert b > RK4_IMAGINARY_AXIS_BOUND                          # lightly damped: the region bulges left
+    assert lim.dt_limit_s["rk4"] == pytest.approx(safety * b / om, rel=RK4_ZETA_ROUNDING_REL_TOL)
     assert set(lim.dt_limit_s) == set(INTEGRATORS)
 
 
