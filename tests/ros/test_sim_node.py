@@ -268,13 +268,14 @@ def _shift(plant, kappa: float) -> float:
 
 
 def test_raising_one_clamp_pressure_against_the_other_moves_the_ratio_the_right_way(plant):
-    lim0 = float(plant.diag_after(lambda d: True, "diagnostics")["dt_limit_s"])
+    n0 = int(plant.diag_after(lambda d: True, "diagnostics")["step_limit_rechecks"])
     up = _shift(plant, 1 / 3)       # secondary clamps harder: the chain climbs the secondary, R_s / R_p rises
     down = _shift(plant, 3.0)       # primary clamps harder: the ratio falls
     assert up > SHIFT_MIN_RATIO_CHANGE, up
     assert down < -SHIFT_MIN_RATIO_CHANGE, down
     # the pressure changes (> 50 %) made the node recheck the step limit at the new inputs: still inside it
-    d = plant.diag_after(lambda d: float(d["dt_limit_s"]) != lim0, "step-limit recheck")
+    # (the limit may not move at all: the binding mode need not depend on the clamp pressure)
+    d = plant.diag_after(lambda d: int(d["step_limit_rechecks"]) > n0, "step-limit recheck")
     assert float(d["dt_s"]) < float(d["dt_limit_s"]) and d["step_limit_violations"] == "0"
 
 

@@ -115,6 +115,7 @@ class _Counters:
         self.overruns = 0
         self.ready_timeouts = 0
         self.step_limit_violations = 0
+        self.step_limit_rechecks = 0
         self.reanchors = 0
         self.max_lateness_s = 0.0
         self.received = 0
@@ -360,6 +361,7 @@ class SimNode:
             self.log.warning(f"step-limit recheck failed: {exc}")
             return
         self.step_limit_s = float(lim.dt_limit_s[self.sim.integrator.name])
+        self.cnt.step_limit_rechecks += 1
         if self.sim.dt > self.step_limit_s:
             self.cnt.step_limit_violations += 1
             self.log.warning(f"step limit violated after a command change: dt = {self.sim.dt:.4g} s is above the "
@@ -484,6 +486,7 @@ class SimNode:
             "waiting_for_ready": str(bool(waiting)).lower(), "paused": str(self.paused).lower(),
             "fault": str(self.fault is not None).lower(), "fault_cause": self.fault or "",
             "wrong_type_publishers": str(len(wrong)), "step_limit_violations": str(c.step_limit_violations),
+            "step_limit_rechecks": str(c.step_limit_rechecks),
         }
         st = DiagnosticStatus(level=level, name=T.DIAGNOSTIC_NAME, message=msg, hardware_id=T.DIAGNOSTIC_HARDWARE_ID,
                               values=[KeyValue(key=k, value=v) for k, v in vals.items()])
