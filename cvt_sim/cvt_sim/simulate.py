@@ -117,6 +117,7 @@ class Simulator:
         self._wb = np.zeros((4, n, 3, 3))
         self._wr = np.zeros((n, 3, 4))
         self._wk = np.zeros((5, 3, 3))
+        self._offsets = model.offsets       # state-vector blocks (they depend on N only), read at every record
         self._refresh()
         self._mark_energy()
 
@@ -177,7 +178,7 @@ class Simulator:
 
     def _balance_work(self) -> float:
         """Net work into the model from the accumulators: input + pressure - output - every loss."""
-        o = self.model.offsets
+        o = self._offsets
         e = dict(zip(L.ACC_NAMES, self.state.y[o["acc"]:o["acc"] + L.NACC]))
         return float(e["E_in"] + e["E_pressure"] - e["E_out"] - e["E_friction"] - e["E_damp_joint"]
                      - e["E_damp_contact"] - e["E_bearing"] - e["E_sheave"])
@@ -197,16 +198,44 @@ class Simulator:
         return self._gl
 
     def outputs(self) -> Outputs:
-        n = self.model.n
+        el = self._el
+        pul = el[:, L.E_PULLEY].astype(np.int64)
+        return Outputs(
+            poses=self.state.poses, velocities=self.state.velocities,
+            tension_N=el[:, L.E_TENSION].copy(), joint_force_N=el[:, [L.E_JFX, L.E_JFY]].copy(),
+            normal_force_N=el[:, L.E_FN].copy(), friction_circ_N=el[:, L.E_FCIRC].copy(),
+            force_radial_N=el[:, L.E_FRAD].copy(), slip_m_per_s=el[:, L.E_SLIP].copy(),
+            stick=el[:, L.E_STICK].astype(np.int64), pulley=pul, **self._scalar_fields(pul),
+        )
+
+    def scalar_outputs(self) -> dict[str, object]:
+        """The non-element fields of :meth:`outputs` (named as its attributes, bit-equal), without the
+        element arrays, plus the pin counts ``pins_stick``, ``pins_slip``, ``pins_in_contact``.
+
+        For recorders that take the scalar outputs at every record (kHz) and the element
+        arrays far less often: this skips building the ten (N,) / (N, 3) arrays each time.
+        """
+        el = self._el
+        pul = el[:, L.E_PULLEY].astype(np.int64)
+        stick = el[:, L.E_STICK].astype(np.int64)
+        fields = self._scalar_fields(pul)
+        fields.update(pins_stick=int(np.count_nonzero(stick == 2)), pins_slip=int(np.count_nonzero(stick == 1)),
+                      pins_in_contact=int(np.count_nonzero(pul)))
+        return fields
+
+    def _scalar_fields(self, pul: np.ndarray) -> dict[str, object]:
+        """Every non-element field of :class:`Outputs`; ``pul`` is the element pulley code (int64)."""
         st, el, gl = self.state, self._el, self._gl
-        o = self.model.offsets
+        o = self._offsets
         om = st.y[o["pulley_rate"]:o["pulley_rate"] + 2]
         v_chain = float(gl[L.G_V_CHAIN])
         with np.errstate(divide="ignore", invalid="ignore"):
             run_r = np.where(np.abs(om) > 0, v_chain / np.abs(om), np.nan)
-        pul = el[:, L.E_PULLEY].astype(np.int64)
         rho = el[:, L.E_RHO]
-        cr = np.array([rho[pul == k].mean() if np.any(pul == k) else np.nan for k in (1, 2)])
+        cr = np.full(2, np.nan)
+        for i, on in enumerate((pul == 1, pul == 2)):
+            if on.any():
+                cr[i] = rho[on].mean()
         acc = st.y[o["acc"]:o["acc"] + L.NACC]
         energy = dict(zip(L.ACC_NAMES, map(float, acc)))
         energy["E_kin"] = float(gl[L.G_E_KIN])
@@ -219,12 +248,8 @@ class Simulator:
         power = {k: float(v) for k, v in power.items()}
         e_in = energy["E_in"]
         eff = energy["E_out"] / e_in if e_in > 0 else float("nan")
-        return Outputs(
-            t=st.t, poses=st.poses, velocities=st.velocities,
-            tension_N=el[:, L.E_TENSION].copy(), joint_force_N=el[:, [L.E_JFX, L.E_JFY]].copy(),
-            normal_force_N=el[:, L.E_FN].copy(), friction_circ_N=el[:, L.E_FCIRC].copy(),
-            force_radial_N=el[:, L.E_FRAD].copy(), slip_m_per_s=el[:, L.E_SLIP].copy(),
-            stick=el[:, L.E_STICK].astype(np.int64), pulley=pul,
+        return dict(
+            t=st.t,
             pulley_angle_rad=-st.y[o["pulley_angle"]:o["pulley_angle"] + 2].copy(),
             pulley_speed_rad_per_s=-om.copy(),
             chain_torque_Nm=-gl[[L.G_TQ_CHAIN_P, L.G_TQ_CHAIN_S]].copy(),

@@ -128,3 +128,34 @@ def test_chain_figure_from_read_back_data(tmp_path, thesis_state):
     png = tmp_path / "chain.png"
     chain_figure(rrd, t=0.002, out=png)
     assert png.stat().st_size > 10_000
+
+
+def test_scalar_only_records_equal_the_npz(tmp_path, thesis_state):
+    """An .rrd-only run takes the cheap scalar path on records without an element frame: same values."""
+    out, rrd = tmp_path / "r.npz", tmp_path / "r.rrd"
+    common = ["run", "--config", "thesis_pinned", "--load-state", str(thesis_state), "--duration", "0.003",
+              "--record-dt", "2e-5", "--quiet", "--json"]
+    assert main([*common, "--out", str(out)]) == 0
+    assert main([*common, "--rrd", str(rrd), "--element-dt", "1e-4"]) == 0
+    npz, rec = load_run(out), load_run(rrd)
+    k = rec.meta["element_every"]
+    assert k == 5
+    assert np.array_equal(rec.t, npz.t)
+    scalars = [name for name in npz.series if name in rec.series]
+    assert {"chain_torque_Nm", "contact_radius_m", "ratio_geometric", "efficiency", "power_in_W",
+            "energy_E_numerical_J"} <= set(scalars)
+    for name in scalars:
+        assert np.array_equal(rec.series[name], npz.series[name], equal_nan=True), name
+    assert np.array_equal(rec.series["pin_counts"][:, 0], (npz.series["stick"] == 2).sum(axis=1))
+    assert np.array_equal(rec.series["pin_counts"][:, 2], (npz.series["pulley"] > 0).sum(axis=1))
+    for name in ("poses", "tension_N", "stick"):
+        assert np.array_equal(rec.element_series[name], npz.series[name][::k]), name
+
+
+def test_link_strips_have_the_arrow_type_the_viewer_draws():
+    """The viewer skips line strips whose Arrow type differs from the SDK's (nullability included)."""
+    import rerun as rr
+    from cvt_sim.telemetry import tree
+    col = tree.strips_column(np.zeros((4, 2, 2)), np.array([2, 2]))
+    sdk = rr.components.LineStrip2DBatch([np.zeros((2, 2))]).as_arrow_array().type
+    assert col.as_arrow_array().type.value_type == sdk        # rows of strips; each strip as the SDK logs it

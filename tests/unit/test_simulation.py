@@ -240,3 +240,32 @@ def test_step_limit_can_be_rechecked_under_new_loads(settled_physical):
     lim = sim.current_step_limit()
     # stiffer contacts lower the limit a little; the run at the settled state's step stays stable
     assert 0.8 * sim.dt < lim.dt_limit_s["linear_implicit"] < 1.2 * sim.dt
+
+
+def _same(a, b) -> bool:
+    """Bit for bit: same type, same values (NaN where NaN), same dtype and shape for arrays."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
+                and a.shape == b.shape and a.tobytes() == b.tobytes())
+    if isinstance(a, dict):
+        return isinstance(b, dict) and list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
+    return type(a) is type(b) and (a == b or (a != a and b != b))
+
+
+def test_scalar_outputs_equal_outputs_bit_for_bit(settled_physical):
+    """The recorders' cheap accessor gives every non-element field of ``outputs()`` unchanged."""
+    from dataclasses import fields
+    cfg, st = settled_physical
+    sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit", 2.5e-6)
+    element = {"poses", "velocities", "tension_N", "joint_force_N", "normal_force_N", "friction_circ_N",
+               "force_radial_N", "slip_m_per_s", "stick", "pulley"}
+    for _ in range(3):
+        sim.advance(150)
+        out, sc = sim.outputs(), sim.scalar_outputs()
+        names = [f.name for f in fields(out) if f.name not in element]
+        assert set(sc) == set(names) | {"pins_stick", "pins_slip", "pins_in_contact"}
+        for name in names:
+            assert _same(sc[name], getattr(out, name)), name
+        assert sc["pins_stick"] == np.count_nonzero(out.stick == 2) > 0
+        assert sc["pins_slip"] == np.count_nonzero(out.stick == 1)
+        assert sc["pins_in_contact"] == np.count_nonzero(out.pulley) > 0

@@ -64,16 +64,27 @@ class StopFlag:
 
 
 def frame_of(sim: Simulator, elements: bool = True) -> dict[str, object]:
-    """One record, named as ``Result.series`` (plus clamp pressures and pin counts for the recording)."""
-    out = sim.outputs()
-    rec: dict[str, object] = {k: getattr(out, k) for k in (SERIES_UNITS if elements else GLOBAL_SERIES)}
-    for k, v in out.power_W.items():
+    """One record, named as ``Result.series`` (plus clamp pressures and pin counts for the recording).
+
+    ``elements=False`` leaves the element arrays out and takes the rest from the cheaper
+    :meth:`~cvt_sim.simulate.Simulator.scalar_outputs` (the same values, bit for bit).
+    """
+    if elements:
+        out = sim.outputs()
+        rec: dict[str, object] = {k: getattr(out, k) for k in SERIES_UNITS}
+        power, energy = out.power_W, out.energy_J
+        pins = (np.count_nonzero(out.stick == 2), np.count_nonzero(out.stick == 1), np.count_nonzero(out.pulley))
+    else:
+        sc = sim.scalar_outputs()
+        rec = {k: sc[k] for k in GLOBAL_SERIES}
+        power, energy = sc["power_W"], sc["energy_J"]
+        pins = (sc["pins_stick"], sc["pins_slip"], sc["pins_in_contact"])
+    for k, v in power.items():
         rec[f"power_{k}_W"] = v
-    for k, v in out.energy_J.items():
+    for k, v in energy.items():
         rec[f"energy_{k}_J"] = v
     rec["clamp_pressure_Pa"] = np.array([sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa])
-    rec["pin_counts"] = np.array([np.count_nonzero(out.stick == 2), np.count_nonzero(out.stick == 1),
-                                  np.count_nonzero(out.pulley)], dtype=np.float64)
+    rec["pin_counts"] = np.array(pins, dtype=np.float64)
     rec["_step"] = sim.state.steps
     rec["_t"] = sim.state.t
     return rec
@@ -94,6 +105,10 @@ class Sink:
 
     n_records = 0
 
+    def wants_elements(self, index: int) -> bool:
+        """Whether record ``index`` must carry the element arrays (they cost most of a record)."""
+        return True
+
     def add(self, frame: dict[str, object], index: int) -> None:
         raise NotImplementedError
 
@@ -110,6 +125,9 @@ class NpzSink(Sink):
         self.elements = elements
         self.rec: dict[str, list] = {}
         self.times: list[float] = []
+
+    def wants_elements(self, index) -> bool:
+        return self.elements
 
     def add(self, frame, index) -> None:
         for k, v in frame.items():
@@ -178,7 +196,7 @@ def _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, eleme
     clock = time.perf_counter
     t_rec = 0.0                    # wall time spent recording (outputs, buffering, logging), not stepping
     t0 = clock()
-    fr = frame_of(sim, elements)
+    fr = frame_of(sim, elements and any(s.wants_elements(0) for s in sinks))
     for s in sinks:
         s.add(fr, 0)
     t_rec += clock() - t0
@@ -193,7 +211,7 @@ def _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, eleme
         if stop:
             break
         t0 = clock()
-        fr = frame_of(sim, elements)
+        fr = frame_of(sim, elements and any(s.wants_elements(k) for s in sinks))
         for s in sinks:
             s.add(fr, k)
         t_rec += clock() - t0

@@ -125,11 +125,17 @@ class _ArrowBatch:
         return self._descriptor
 
 
+STRIP_ARROW_TYPE = pa.list_(pa.field("item", pa.list_(pa.field("item", pa.float32(), nullable=False), 2),
+                                      nullable=False))
+
+
 def strips_column(points: np.ndarray, lengths: np.ndarray) -> rr.ComponentColumn:
     """(M, P, 2) points as a column of M line strips of P points each, partitioned into rows of ``lengths``."""
     m, n_pts = points.shape[:2]
     vals = pa.FixedSizeListArray.from_arrays(pa.array(points.reshape(-1).astype(np.float32)), 2)
     arr = pa.ListArray.from_arrays(pa.array(np.arange(0, m * n_pts + 1, n_pts, dtype=np.int32)), vals)
+    # the viewer draws strips only of the SDK's exact Arrow type (non-null fields); it skips others with a warning
+    arr = arr.cast(STRIP_ARROW_TYPE)
     desc = rr.LineStrips2D.descriptor_strips()
     return rr.ComponentColumn(desc, _ArrowBatch(desc, arr), lengths=lengths)
 

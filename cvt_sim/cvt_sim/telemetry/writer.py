@@ -27,6 +27,9 @@ class RrdSink(Sink):
         self.meta = meta
         self.n_scalar = self.n_frames = 0
 
+    def wants_elements(self, index) -> bool:
+        return self.elements and index % self.element_every == 0
+
     def _start(self, frame) -> None:
         cfg = self.sim.model.config
         cr = np.asarray(frame["contact_radius_m"], dtype=np.float64)
@@ -71,7 +74,7 @@ class RrdSink(Sink):
         self.s_step[i] = frame["_step"]
         self.s_n += 1
         self.n_records += 1
-        if self.elements and index % self.element_every == 0:
+        if self.wants_elements(index):
             j = self.e_n
             for k, buf in self.ebuf.items():
                 buf[j] = frame[k]
