@@ -322,6 +322,11 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
     for path, n in ((rrd, 60), (second, 40)):
         assert _verify(ros_env, path)[0] == 0, path
         rec = load_run(path)
-        assert len(rec.t) == n and rec.t[0] == 0.0
+        # the first recording closes when the first stamp from after the reset arrives; messages of the old
+        # run still in flight on other topics then are counted (late_after_reset) and not written: it holds
+        # an unbroken prefix of the old run
+        assert 0 < len(rec.t) <= n and rec.t[0] == 0.0
+        assert np.allclose(np.diff(rec.t), 1e-3)
+    assert len(load_run(second).t) == 40
     assert load_run(rrd).meta["closed_by"] == "reset"
     assert load_run(second).meta["counts"]["missed"] == 0

@@ -58,7 +58,17 @@ def spec():
 
 @pytest.fixture(scope="module")
 def serial(spec, tmp_path_factory):
-    return run_sweep(spec, tmp_path_factory.mktemp("serial"), serial=True, progress=False).table
+    """The same points run serially in a fresh process of their own (``cvt-sim sweep --serial``), as a user
+    runs them alone; the pytest process has run every other test before and is no clean reference."""
+    import subprocess
+    import sys
+    out = tmp_path_factory.mktemp("serial")
+    spec_file = out / "t_sweep.yaml"
+    spec_file.write_text(yaml.safe_dump(SPEC))
+    r = subprocess.run([sys.executable, "-m", "cvt_sim.cli", "sweep", str(spec_file), "--out", str(out / "res"),
+                        "--serial", "--quiet"], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return pd.read_parquet(out / "res" / RESULTS_PARQUET)
 
 
 @pytest.fixture(scope="module")

@@ -155,6 +155,13 @@ class RerunLogger:
                                              T.CMD_SECONDARY_PRESSURE, T.CMD_RATIO, T.CMD_TORQUE_DEMAND)},
         }
         self.resets = 0
+        self.late_after_reset = 0
+        self._pre_reset_last: dict[str, int | None] | None = None   # each stream's last stamp before the reset
+        self._segment_max_ns = 0                                      # newest stamp of the current segment
+        # messages of one period reach us topic by topic: a stream's message stamped from before the reset
+        # can arrive after another stream's first stamp after it; such a message is more than this ahead
+        # of every stamp the new segment has seen (legitimate ones advance by a publish period at a time)
+        self._late_slack_ns = 2 * max(s.period_ns or 0 for s in self.streams.values())
         self.rec = None
         self._open()
         qos = QoSProfile(depth=LOGGER_QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
@@ -188,6 +195,7 @@ class RerunLogger:
         self._close_recording(reset=True)
         self.resets += 1
         self.segment += 1
+        self._pre_reset_last = {n: s.last for n, s in self.streams.items()}
         for s in self.streams.values():
             s.last = s.first = s.latest = None
         self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
@@ -215,10 +223,24 @@ class RerunLogger:
                 payload = msg
             with self.lock:
                 st = self.streams[name]
+                if self._late_from_before_reset(name, t_ns):
+                    st.received += 1                      # received, but it belongs to the closed recording
+                    self.late_after_reset += 1
+                    return
                 if not st.add(t_ns, wall, payload):
                     self._rotate()
+                    self._segment_max_ns = t_ns
                     st.add(t_ns, wall, payload)
+                self._segment_max_ns = max(self._segment_max_ns, t_ns)
         return cb
+
+    def _late_from_before_reset(self, name: str, t_ns: int) -> bool:
+        """A message stamped before the last reset that arrives after it (see ``_late_slack_ns``)."""
+        if self._pre_reset_last is None:
+            return False
+        old = self._pre_reset_last.get(name)
+        # the tail of the old sequence continues from where that stream was, far ahead of the new segment
+        return old is not None and t_ns >= old and t_ns > self._segment_max_ns + self._late_slack_ns
 
     # ---- block writes ----------------------------------------------------------------------
     def _static(self, first_elements=None) -> None:
@@ -352,6 +374,7 @@ class RerunLogger:
 
     def counts(self) -> dict:
         return {"received": self.received, "missed": self.missed, "resets": self.resets,
+                "late_after_reset": self.late_after_reset,
                 "per_topic": {n: {"received": s.received, "missed": s.missed, "duplicates": s.duplicates,
                                   "gaps": s.gaps} for n, s in self.streams.items()},
                 "sim_time_s": max((s.last or 0) for s in self.streams.values()) * 1e-9,
