@@ -38,19 +38,11 @@ RRD_DEFAULT_ELEMENT_DT_S = 5e-3   # and 200 Hz element frames (the node's chain/
 
 
 def _writable(path: str, suffix: str, what: str) -> Path:
+    from .paths import ensure_writable
     p = Path(path)
     if p.suffix != suffix:
         raise ValueError(f"{what} {p}: expected a {suffix} file")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        existed = p.exists()
-        with open(p, "ab"):
-            pass
-        if not existed:
-            p.unlink()
-    except OSError as exc:
-        raise ValueError(f"{what} {p}: cannot write there ({exc.strerror or exc})") from None
-    return p
+    return ensure_writable(p, what)
 
 
 def _err(msg: str) -> int:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import rerun as rr
 
+from ..paths import ensure_writable
 from . import tree
 
 
@@ -19,16 +20,7 @@ def check_writable(path: str | os.PathLike, what: str = "--rrd") -> Path:
     p = Path(path)
     if p.suffix != ".rrd":
         raise RecordingError(f"{what} {p}: a Rerun recording must end in .rrd")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        existed = p.exists()
-        with open(p, "ab"):
-            pass
-        if not existed:
-            p.unlink()
-    except OSError as exc:
-        raise RecordingError(f"{what} {p}: cannot write there ({exc.strerror or exc})") from None
-    return p
+    return ensure_writable(p, what, RecordingError)
 
 
 class Recording:
