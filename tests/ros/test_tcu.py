@@ -16,8 +16,9 @@ pytestmark = pytest.mark.ros
 RATIO_TOL = 0.02                 # issue: steady-state tracking within 2 %
 GROSS_SLIP_TOL = 0.05            # speed ratio within 5 % of the geometric ratio: the chain is not slipping grossly
                                  # (a slipping pulley in this model runs away by 100 % and more)
-# hold windows of configs/scenarios/ratio_step.yaml: steps at 0.5 s (-> 1.3) and 4.5 s (-> 0.8), 2 s holds
-WINDOWS = ((2.5, 4.5, 1.3), (8.0, 10.0, 0.8))
+# hold windows of configs/scenarios/ratio_step.yaml: steps at 0.5 s (-> 1.3) and 7 s (-> 0.8), 2 s holds
+# (the plant is within 2 % at about 3.6 s and 13 s: the converged plant shifts at most ~0.1 /s)
+WINDOWS = ((4.5, 6.5, 1.3), (16.5, 18.5, 0.8))
 MIN_SAMPLES = 100                # of 400 status records per window (a slow reader may miss some)
 # A 5 ms control period (200 Hz TCU, a common rate for ratio control) keeps the lockstep round trips,
 # which a loaded machine makes slow, to 2000 for the run; the physics step is unchanged (dt divides it).
@@ -52,7 +53,7 @@ def run(tmp_path_factory):
                                                                     C.tcu_status_from_msg(m).values), q)
     end_ns = int(WINDOWS[-1][1] * 1e9)
     try:
-        client.spin_until(lambda: status and max(status) >= end_ns, timeout=900.0, what="10 s of simulated time",
+        client.spin_until(lambda: status and max(status) >= end_ns, timeout=900.0, what="18.5 s of simulated time",
                           proc=sim)
         assert tcu.alive(), tcu.log_text()[-3000:]
         yield status, tcu_status

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cvt_sim.cli import main
+from cvt_sim.params import load_config
 
 
 def test_help_lists_every_subcommand(capsys):
@@ -67,7 +68,9 @@ def test_bench_json_structure(capsys):
     assert main(["bench", "--seconds", "0.2", "--no-scaling", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     names = [r["integrator"] for r in doc["integrators"]]
-    assert names[:3] == ["linear_implicit", "semi_implicit", "rk4"]     # the default first, then the others
+    from cvt_sim.bench import SPEED_ORDER
+    default = load_config("physical_involute").integrator.method
+    assert names == [default] + [m for m in SPEED_ORDER if m != default]   # the default first, then the others
     assert "linear_implicit_stick" in names
     for r in doc["integrators"]:
         assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0

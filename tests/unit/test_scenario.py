@@ -43,9 +43,11 @@ def test_interpolation_and_hold_after_the_end(tmp_path):
 
 def test_ratio_step_matches_the_tcu_test_windows():
     s = load_scenario("ratio_step")
-    assert s.at(0.49)["ratio"] == 1.0 and s.at(0.5)["ratio"] == 1.3 and s.at(4.5)["ratio"] == 0.8
-    assert {s.at(t)["input_torque"] for t in (0.0, 3.0, 9.0)} == {20.0}
-    assert s.duration_s == 10.0
+    # tests/ros/test_tcu.py holds 1.3 over 4.5-6.5 s and 0.8 over 16.5-18.5 s
+    assert s.at(0.49)["ratio"] == 1.0 and s.at(0.5)["ratio"] == 1.3 and s.at(6.99)["ratio"] == 1.3
+    assert s.at(7.0)["ratio"] == 0.8 and s.at(18.5)["ratio"] == 0.8
+    assert {s.at(t)["input_torque"] for t in (0.0, 3.0, 9.0, 18.0)} == {20.0}
+    assert s.duration_s == 19.0
 
 
 def test_units_convert(tmp_path):

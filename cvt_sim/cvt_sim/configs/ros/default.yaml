@@ -34,12 +34,13 @@
     ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
     safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
     min_clamp_force: 2000.0          # N
-    kp: 30.0                         # thrust ratio per unit ratio error
-    ki: 5.0                          # 1/s (inside a 0.03 ratio-error zone)
+    kp: 300.0                        # thrust ratio per unit ratio error (a 3 % band: self-locking wedge)
+    ki: 50.0                         # 1/s (inside a 0.03 ratio-error zone)
     # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward), measured with this
-    # controller on physical_involute at 20 N m and 40-120 rad/s (README, ROS 2 section)
+    # controller on physical_involute (linear_implicit_2d) at 20 N m and 50-120 rad/s, each ratio
+    # approached by a shift (README, ROS 2 section); the self-locking wedge holds a band around them
     thrust_ratio.ratios: [0.8, 1.0, 1.3]
-    thrust_ratio.values: [0.97, 0.92, 0.85]
-    thrust_ratio.limits: [0.3, 5.0]
+    thrust_ratio.values: [1.17, 1.0, 1.0]
+    thrust_ratio.limits: [0.1, 10.0]
     pressure.limits: [1.0e5, 6.0e6]  # Pa
     pressure.rate_limit: 5.0e7       # Pa/s
