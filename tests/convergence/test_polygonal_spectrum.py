@@ -1,4 +1,5 @@
-"""The real-time integrator (linearly implicit joints) keeps the polygonal spectrum of the explicit one.
+"""The linearly implicit integrators keep the polygonal spectrum: ``linear_implicit`` that of the explicit
+one at its ~10x larger step, and the default ``linear_implicit_2d`` converges to RK4's (at half its step).
 
 Same settled physical chain, no transmitted torque, primary held at speed: the y-force
 spectrum of span elements at three points of the top span (mid-span and +-0.04 m, as V8)
@@ -27,6 +28,13 @@ PEAK_FREQ_REL_TOL = 0.005    # both runs resolve the same lines to the 1.7 Hz bi
 # tension ~2.2 kN, closer to a span mode at order 2): order 2 -17 %.  The bands are the
 # estimate's scatter plus the damping's share at each order.
 ORDER_AMP_REL_TOL = {1: 0.15, 2: 0.25}
+# The physical sets' default, linear_implicit_2d, against converged RK4 (at its limit: half of it moves
+# the geometric means by 1 %): at its full step its zero-load order amplitudes here are 29 % / 35 % low,
+# at 0.8 x 27 / 37 %, 0.7 x 8 / 20 %, 0.6 x 7 / 16 %, 0.5 x 1 / 4 %, 0.25 x +2 / +1 % (measured, README
+# "Accuracy at speed"): it converges, and at half its step it is within the estimate's scatter
+# (above: about 1.5 % / 8 % over 0.6 s and three points) plus a margin of 5 points.
+DEFAULT_HALF_STEP_FRACTION = 0.5
+DEFAULT_VS_RK4_REL_TOL = {1: 0.07, 2: 0.13}
 RECORD_DT_S = 1e-4
 WINDOW_S = 0.6
 OBSERVATION_POINTS_M = (-0.04, 0.0, 0.04)
@@ -56,13 +64,17 @@ def runs():
     cfg = load_config("physical_involute", {"drive.load_torque_Nm": "0"})
     st = settle(cfg)
     out = {}
-    for method in ("semi_implicit", "linear_implicit"):
+    default = cfg.integrator.method
+    for method, fraction in (("semi_implicit", 1.0), ("linear_implicit", 1.0), ("rk4", 1.0),
+                             (default, DEFAULT_HALF_STEP_FRACTION)):
         sim = Simulator.from_config(cfg, settled=st, method=method)
+        if fraction != 1.0:
+            sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, fraction * sim.dt, sim.limit)
         sim.advance_time(0.05)
         res = simulate(sim, WINDOW_S, record_every=max(1, round(RECORD_DT_S / sim.dt)))
         fp = counted_polygonal_Hz(res)
         specs = [span_force_spectrum(res, cfg.chain.pitch_m, x_obs_m=xo) for xo in OBSERVATION_POINTS_M]
-        out[method] = (fp, specs)
+        out[method if fraction == 1.0 else "default_half_step"] = (fp, specs)
     return out
 
 
@@ -79,3 +91,14 @@ def test_orders_match(runs, order):
     a_ex = float(np.exp(np.mean(np.log([a for a, _ in ex]))))
     a_li = float(np.exp(np.mean(np.log([a for a, _ in li]))))
     assert a_li == pytest.approx(a_ex, rel=ORDER_AMP_REL_TOL[order]), f"order {order}: {a_li:.4g} vs {a_ex:.4g} N"
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_default_integrator_at_half_its_step_matches_rk4_orders(runs, order):
+    """The default integrator converges to RK4's polygonal order amplitudes (zero load, three span points)."""
+    fp_rk, sp_rk = runs["rk4"]
+    fp_d, sp_d = runs["default_half_step"]
+    assert fp_d == pytest.approx(fp_rk, rel=PEAK_FREQ_REL_TOL)
+    a_rk = float(np.exp(np.mean(np.log([line(s, order * fp_rk)[0] for s in sp_rk]))))
+    a_d = float(np.exp(np.mean(np.log([line(s, order * fp_d)[0] for s in sp_d]))))
+    assert a_d == pytest.approx(a_rk, rel=DEFAULT_VS_RK4_REL_TOL[order]), f"order {order}: {a_d:.4g} vs {a_rk:.4g} N"
