@@ -69,7 +69,9 @@ def blueprint() -> rrb.Blueprint:
     )
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(chain, tension, row_shares=[3, 1]), series, column_shares=[3, 2]),
-        rrb.TimePanel(state="collapsed"),
+        # the simulated-time timeline (recordings from ROS also carry wall time), following the newest data:
+        # a live stream shows the current state, a file opens at its end with every series drawn
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
         collapse_panels=False,
     )
 
