@@ -9,11 +9,13 @@ points:
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.0, protocol.method: semi_implicit}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.0, protocol.method: linear_implicit}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.0, protocol.method: linear_implicit_stick}
+  - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.0, protocol.method: linear_implicit_2d}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: rk4, protocol.dt: 2.03e-6}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: rk4}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: semi_implicit}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: linear_implicit}
   - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: linear_implicit_stick}
+  - {input_torque_Nm: 60.0, primary_speed_rad_per_s: 40.0, ratio: 1.4, protocol.method: linear_implicit_2d}
 set: {}
 grid: {}
 clamp: {strategy: rule, safety_factor: 1.3}

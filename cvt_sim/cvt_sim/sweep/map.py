@@ -61,6 +61,9 @@ INTEGRATOR_ACCURACY = {
                                "1.2-1.6x, ratio creep off (-2.8x..0.9x), span tension +6-8 %, friction loss +15 %"),
     "semi_implicit": (False, "semi_implicit at its limit MISSES the creep tolerance vs converged RK4 (0.2-0.6x); "
                              "slip fraction -6..-9 %, tension +2 %, efficiency within 0.01 points"),
+    "linear_implicit_2d": (False, "linear_implicit_2d (the physical sets' default) is within every tolerance at "
+                                  "1:1 but MISSES the creep tolerance at ratio 1.4 (0.56x converged RK4's over the "
+                                  "0.1 s window); slip fraction, tensions, friction loss, efficiency within them"),
     "linear_implicit_stick": (False, "linear_implicit_stick MISSES the accuracy tolerances vs converged RK4: "
                                      "friction loss 27-48x, efficiency -4..-16 points (as merged from fidelity)"),
 }
