@@ -24,13 +24,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..params import INTEGRATORS
 from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
                       positive, quiet_rosidl_import, report_startup_error)
 
 PROG = "sim_node"
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
-METHODS = ("", "rk4", "semi_implicit", "linear_implicit")
+METHODS = ("", *INTEGRATORS)          # every integrator of the core; '' = the configuration's
 
 REJECT_BURST_GAP_S = 1.0       # a rejection after this long without one starts a new burst (one warning each)
 OVERRUN_JITTER = 0.2           # a realtime period counts as overrun when it ends later than its deadline by more
