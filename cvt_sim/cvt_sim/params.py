@@ -428,16 +428,21 @@ def validate(cfg: Config, where: str | None = None) -> None:
     _check(0 < g.step_safety <= 1, f"{w}: integrator.step_safety", "must lie in (0, 1]")
 
 
-def resolve_config_path(name_or_path: str | Path) -> Path:
-    """A shipped set by name (``thesis_involute``) or a path to a YAML file."""
+def resolve_shipped_yaml(name_or_path: str | Path, directory: Path, what: str) -> Path:
+    """A shipped YAML file of ``directory`` by name, or a path to a YAML file; else one clear error."""
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") and p.exists():
         return p
-    cand = CONFIG_DIR / f"{name_or_path}.yaml"
+    cand = directory / f"{name_or_path}.yaml"
     if cand.exists():
         return cand
-    shipped = ", ".join(sorted(x.stem for x in CONFIG_DIR.glob("*.yaml")))
-    raise ConfigError(f"{name_or_path}: no such configuration file or shipped set (shipped: {shipped})")
+    shipped = ", ".join(sorted(x.stem for x in directory.glob("*.yaml")))
+    raise ConfigError(f"{name_or_path}: no such {what} file or shipped {what} (shipped: {shipped})")
+
+
+def resolve_config_path(name_or_path: str | Path) -> Path:
+    """A shipped set by name (``thesis_involute``) or a path to a YAML file."""
+    return resolve_shipped_yaml(name_or_path, CONFIG_DIR, "configuration")
 
 
 def load_config(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> Config:

@@ -34,7 +34,7 @@ from typing import Any, Mapping
 
 import yaml
 
-from .params import ConfigError, _UNITS
+from .params import ConfigError, _UNITS, resolve_shipped_yaml
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "configs" / "scenarios"
 
@@ -95,14 +95,7 @@ def _row_before(ts: tuple[float, ...], t: float) -> int:
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") and p.exists():
-        return p
-    cand = SCENARIO_DIR / f"{name_or_path}.yaml"
-    if cand.exists():
-        return cand
-    raise ConfigError(f"{name_or_path}: no such scenario file or shipped scenario (shipped: "
-                      f"{', '.join(shipped_scenarios())})")
+    return resolve_shipped_yaml(name_or_path, SCENARIO_DIR, "scenario")
 
 
 def shipped_scenarios() -> list[str]:
