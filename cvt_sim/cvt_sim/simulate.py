@@ -262,14 +262,16 @@ class Simulator:
             chain_speed_m_per_s=v_chain, power_W=power, energy_J=energy, efficiency=eff,
         )
 
-    def current_step_limit(self) -> StepLimit:
-        """Stability limits at the current state and inputs (the set-up limit is the settled state's).
+    def current_step_limit(self, methods: tuple[str, ...] | None = None) -> StepLimit:
+        """Stability limit of this simulator's integrator (or of ``methods``) at the current state and
+        inputs (the set-up limit is the settled state's).
 
         Loads far from the settled ones stiffen the Hertz contacts a little (4x the clamp
         pressure lowered the linear-implicit limit by 5 %, still inside the safety margin);
-        call this after large input changes to check ``dt`` against it.
+        call this after large input changes to check ``dt`` against it.  One eigenvalue problem of
+        the linearised system (about 0.4 s for 75 elements on the development machine).
         """
-        return step_limit(self.model, self.state, self.inputs)
+        return step_limit(self.model, self.state, self.inputs, methods=methods or (self.integrator.name,))
 
     def reset(self, state: ChainState) -> None:
         """Continue from a copy of ``state`` (e.g. the settled initial state); inputs are kept."""

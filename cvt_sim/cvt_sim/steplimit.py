@@ -76,11 +76,23 @@ def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray
     return jac
 
 
-def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: float | None = None) -> StepLimit:
-    """Stability limits of every integrator at ``state``."""
+def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: float | None = None,
+               methods: tuple[str, ...] | None = None) -> StepLimit:
+    """Stability limits of every integrator at ``state`` (or only of ``methods``).
+
+    Each family of integrators (explicit, implicit joints, implicit joints and stick springs) needs its
+    own Jacobian and eigenvalues (about 0.4 s each for 75 elements); ``methods`` computes only the
+    families they need. ``omega_max`` is the fastest mode of the explicit system when that is computed,
+    else of the first family computed.
+    """
     safety = model.config.integrator.step_safety if safety is None else safety
-    spectra = {(False, False): _spectrum(jacobian(model, state, inputs))}
-    for integ in INTEGRATORS.values():
+    names = list(INTEGRATORS) if methods is None else list(methods)
+    for m in names:
+        if m not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {m!r}; known: {', '.join(INTEGRATORS)}")
+    spectra = {}
+    for name in names:
+        integ = INTEGRATORS[name]
         key = (integ.implicit_joints, integ.implicit_stick)
         if key in spectra:
             continue
@@ -90,13 +102,14 @@ def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: flo
             over.update(K=0.0, C=0.0)
         if integ.implicit_stick:
             over.update(KT=0.0, CT=0.0)
-        spectra[key] = _spectrum(jacobian(model.fixture(**over), state, inputs))
+        spectra[key] = _spectrum(jacobian(model.fixture(**over) if over else model, state, inputs))
     limits = {}
-    for name, integ in INTEGRATORS.items():
+    for name in names:
+        integ = INTEGRATORS[name]
         om, zeta = spectra[(integ.implicit_joints, integ.implicit_stick)]
         h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
         limits[name] = float(safety * h.min()) if h.size else float("inf")
-    om, zeta = spectra[(False, False)]
+    om, zeta = spectra.get((False, False), next(iter(spectra.values())))
     k = int(np.argmax(om)) if om.size else 0
     return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)
 

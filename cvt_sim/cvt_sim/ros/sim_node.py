@@ -42,6 +42,8 @@ WAIT_SLICE_S = 0.05            # lockstep / pause waits in slices this long (sto
 SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the loop handles it between periods)
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
 PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-limit recheck
+STEP_HEADROOM = 0.05           # auto dt: at most 0.95 x the settled state's limit, room for the stiffer contacts of
+                               # higher clamp pressures (the mock TCU's 10x lowers the limit by 3 %, measured)
 
 
 def _specs() -> list[ParamSpec]:
@@ -154,7 +156,7 @@ class SimNode:
             cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
             sim = Simulator.from_config(cfg, ratio=p["ratio"] or None, method=p["method"] or None)
             period = p["control_period"]
-            dt = p["dt"] if p["dt"] > 0 else sim.dt
+            dt = p["dt"] if p["dt"] > 0 else sim.dt * (1.0 - STEP_HEADROOM)
             n = max(1, math.ceil(period / dt * (1 - 1e-12)))
             dt_use = period / n
             # same model, state and inputs; a step that divides the period exactly, checked against the limit
