@@ -72,9 +72,11 @@ def test_bench_accuracy_json_reports_every_figure(capsys):
     assert doc["settle"]["stationary"] and doc["machine"]["cpu"]
 
 
-@pytest.mark.parametrize("method", ["linear_implicit_synced", "linear_implicit_stick"])
+@pytest.mark.parametrize("method", ["linear_implicit_synced", "linear_implicit_stick", "linear_implicit_2",
+                                    "linear_implicit_2d"])
 def test_new_integrators_are_bit_identical_however_chunked(settled_physical, method):
-    """linear_implicit_synced keeps the previous rates in the workspace: chunking and reset must not matter."""
+    """The synced and second-order steps keep the previous rates in the workspace: chunking and reset must not
+    matter."""
     cfg, st = settled_physical
     model = ChainModel.from_config(cfg)
     a = Simulator(model, st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)

@@ -121,21 +121,6 @@ def test_linear_implicit_2_stays_bounded_just_below_its_limit_and_grows_above(me
 
 
 @pytest.mark.parametrize("method", ["linear_implicit_2", "linear_implicit_2d"])
-def test_linear_implicit_2_is_bit_identical_however_chunked(settled_physical, method):
-    cfg, st = settled_physical
-    model = ChainModel.from_config(cfg)
-    a = Simulator(model, st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
-    a.advance(300)
-    b = Simulator(model, st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
-    for c in (1, 99, 200):
-        b.advance(c)
-    assert a.state.y.tobytes() == b.state.y.tobytes()
-    b.reset(st)
-    b.advance(300)
-    assert a.state.y.tobytes() == b.state.y.tobytes()
-
-
-@pytest.mark.parametrize("method", ["linear_implicit_2", "linear_implicit_2d"])
 def test_linear_implicit_2_power_balance_closes_with_the_numerical_entry(settled_physical, method):
     cfg, st = settled_physical
     sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), method, CHUNK_TEST_DT_S)
