@@ -14,9 +14,18 @@
        description="scenario tcu_node plays (shipped name or YAML file; empty: follow cmd/ratio and cmd/torque_demand)"/>
   <arg name="logger" default="false" description="also start rerun_logger (Rerun recordings)"/>
 
-  <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen">
+  <!-- With the logger, the plant's output writers keep 2000 samples (2 s at 1 kHz) instead of the contract's
+       10, so a reliable reader that lags (a loaded machine) catches up and loses nothing. -->
+  <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
+        unless="$(var logger)">
     <param from="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
+  </node>
+  <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
+        if="$(var logger)">
+    <param from="$(var params)"/>
+    <param name="mode" value="$(var mode)"/>
+    <param name="qos_depth" value="2000"/>
   </node>
 
   <node pkg="cvt_sim" exec="tcu_node" name="tcu_node" namespace="$(var namespace)" output="screen">

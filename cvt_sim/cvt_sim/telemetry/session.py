@@ -30,10 +30,10 @@ STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
 
 
-PLANT_HISTORY_DEPTH = 2000    # sim_node's qos_depth: samples each output writer keeps for a reliable reader
-# that lags (2 s at 1 kHz).  The contract's depth of 10 loses samples for a reader 10 ms behind (seen on a
-# loaded machine: 425 of ~5000 in one session); the same reliability with a deep history lets the logger
-# catch up, so "messages lost: 0".
+# sim_node's qos_depth comes from the launch file: with the logger its output writers keep 2000 samples (2 s
+# at 1 kHz).  The contract's depth of 10 loses samples for a reader 10 ms behind (seen on a loaded machine:
+# 425 of ~5000 in one session); the same reliability with a deep history lets the logger catch up, so
+# "messages lost: 0".
 
 
 class SessionError(ValueError):
@@ -134,7 +134,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
     by_name = {Path(c[0]).name: c for c in cmds}
     logger_cmd = by_name["rerun_logger"] + ["-p", f"save:={rrd}", "-p", f"progress_file:={prog_file}",
                                              "-p", f"summary_file:={sum_file}"]
-    plant_cmd = by_name["sim_node"] + ["-p", f"qos_depth:={PLANT_HISTORY_DEPTH}"]
+    plant_cmd = by_name["sim_node"]
     tcu_cmd = by_name["tcu_node"] + ["-p", "exit_after_scenario:=true"]
     procs: dict[str, subprocess.Popen] = {}
     logs = {name: open(tmp / f"{name}.log", "w") for name in ("rerun_logger", "sim_node", "tcu_node")}
