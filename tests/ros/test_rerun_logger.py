@@ -173,17 +173,22 @@ def _stop(proc, sig) -> int:
         proc.log_file.close()
 
 
+def _play(player, prog: Path, periods, gap_s: float) -> dict:
+    """Play the given periods once every subscription matched; the logger's counts once it has them all."""
+    player.wait_matched(START_WAIT_S)
+    time.sleep(0.5)                     # every subscription matched both ways
+    for k in periods:
+        player.period(k)
+        time.sleep(gap_s)
+    return _wait_received(prog, player.total(), DRAIN_WAIT_S)
+
+
 def test_every_received_message_reads_back_equal(tmp_path, ros_env):
     rrd = tmp_path / "ros.rrd"
     proc, prog = _start_logger(ros_env, tmp_path, rrd)
     player = Player(ros_env)
     try:
-        player.wait_matched(START_WAIT_S)
-        time.sleep(0.5)                     # every subscription matched both ways
-        for k in range(PERIODS):
-            player.period(k)
-            time.sleep(0.0005)
-        counts = _wait_received(prog, player.total(), DRAIN_WAIT_S)
+        counts = _play(player, prog, range(PERIODS), 0.0005)
         assert counts.get("received") == player.total(), counts
     finally:
         rc = _stop(proc, signal.SIGINT)
@@ -279,12 +284,7 @@ def test_connect_streams_to_a_viewer_server(tmp_path, ros_env):
     proc.log_file = log
     player = Player(ros_env)
     try:
-        player.wait_matched(START_WAIT_S)
-        time.sleep(0.5)
-        for k in range(50):
-            player.period(k)
-            time.sleep(0.001)
-        counts = _wait_received(prog, player.total(), DRAIN_WAIT_S)
+        counts = _play(player, prog, range(50), 0.001)
         assert counts.get("received") == player.total(), counts
     finally:
         rc = _stop(proc, signal.SIGINT)
@@ -307,12 +307,7 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
     proc, prog = _start_logger(ros_env, tmp_path, rrd)
     player = Player(ros_env)
     try:
-        player.wait_matched(START_WAIT_S)
-        time.sleep(0.5)
-        for k in list(range(60)) + list(range(40)):          # back to t = 0 after 60 periods
-            player.period(k)
-            time.sleep(0.001)
-        counts = _wait_received(prog, player.total(), DRAIN_WAIT_S)
+        counts = _play(player, prog, list(range(60)) + list(range(40)), 0.001)   # back to t = 0 after 60
         assert counts.get("resets") == 1, counts
     finally:
         rc = _stop(proc, signal.SIGINT)
