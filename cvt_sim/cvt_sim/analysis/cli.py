@@ -3,10 +3,13 @@
 ::
 
     cvt-sim analyze FILE.npz|FILE.rrd --out DIR [--t-start S] [--t-end S] [--points -0.04,0,0.04] [--json]
+                    [--log-rrd [FILE.rrd]]
     cvt-sim compare A.npz B.npz --out DIR [--json]
     cvt-sim polygonal-sweep --speeds 1.4:3.4:0.25 [--ratio R] [--workers N] --out DIR
 
-``analyze`` writes Figs. 30-34 (PNG, a CSV beside each) and ``summary.json``;
+``analyze`` writes Figs. 30-34 (PNG, a CSV beside each) and ``summary.json``, and with
+``--log-rrd`` the results as their own entities into a recording with the analysed
+recording's id (:mod:`cvt_sim.analysis.rrd_log`; default ``DIR/analysis.rrd``);
 ``compare`` the same figures with both runs and ``compare.json`` with the
 ratios A/B; ``polygonal-sweep`` runs the involute and pinned physical sets over
 the chain speeds (V8 set-up: no load, equal clamp pressures, physical inertia)
@@ -31,6 +34,7 @@ from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ, analyze
 SUMMARY_JSON = "summary.json"
 COMPARE_JSON = "compare.json"
 SWEEP_JSON = "sweep.json"
+ANALYSIS_RRD = "analysis.rrd"
 
 
 def _json_safe(x):
@@ -124,18 +128,29 @@ def _print_summary(s: dict[str, Any]) -> None:
 
 def cmd_analyze(a: argparse.Namespace) -> int:
     from .figures import all_figures
-    an = _analyze_file(a.file, a)
     out = Path(a.out)
+    log_rrd = None
+    if a.log_rrd is not None:
+        from ..telemetry.recording import check_writable
+        log_rrd = check_writable(a.log_rrd or out / ANALYSIS_RRD, "--log-rrd")     # before the analysis
+    an = _analyze_file(a.file, a)
     figs = all_figures([an], out)
     s = an.summary()
     s["source"] = str(a.file)
     s["figures"] = [p.name for p in figs]
+    if log_rrd is not None:
+        from .rrd_log import log_analysis
+        log_analysis(an, log_rrd, a.file, s)
+        s["analysis_rrd"] = str(log_rrd)
     dump_json(s, out / SUMMARY_JSON)
     if a.json:
         print(json.dumps(_json_safe(s), indent=2))
     else:
         _print_summary(s)
         print(f"  wrote {len(figs)} figures (PNG + CSV) and {SUMMARY_JSON} to {out}")
+        if log_rrd is not None:
+            print(f"  logged the analysis under /analysis to {log_rrd} (same recording id as {a.file}; "
+                  f"open both: rerun {a.file} {log_rrd})")
     return 0
 
 
@@ -222,6 +237,9 @@ def add_parser(sub) -> None:
     p.add_argument("file", help="run recorded by 'cvt-sim run' (.npz) or a Rerun recording (.rrd)")
     p.add_argument("--out", required=True, help="output directory")
     _analysis_args(p)
+    p.add_argument("--log-rrd", nargs="?", const="", default=None, metavar="FILE.rrd",
+                   help="also log the results as entities under /analysis into a recording with the analysed "
+                        f"recording's id (default DIR/{ANALYSIS_RRD})")
     p.set_defaults(func=cmd_analyze)
 
     c = sub.add_parser("compare", help="two runs side by side (e.g. involute vs pinned) with ratios A/B")

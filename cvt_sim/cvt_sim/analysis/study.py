@@ -58,13 +58,11 @@ def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.
     return cfg, omega, base
 
 
-def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method: str = "semi_implicit",
-              dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
-              record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
-              overrides: dict[str, Any] | None = None, save_npz: str | None = None,
-              with_static: bool = True, points_m=SPAN_POINTS_M, band_rel: float = ORDER_BAND_REL,
-              torque_cutoff_Hz: float = TORQUE_CUTOFF_HZ) -> dict[str, Any]:
-    """Simulate one variant at one operating point and return its analysis summary (JSON-ready).
+def record_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method: str = "semi_implicit",
+                 dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
+                 record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
+                 overrides: dict[str, Any] | None = None, save_npz: str | None = None) -> tuple[Run, dict[str, Any]]:
+    """Simulate one variant at one operating point: the recorded window as a :class:`Run`, and its set-up.
 
     ``dt_s`` fixes the step; otherwise ``dt_fraction`` of the method's limit at the settled state.
     """
@@ -80,16 +78,34 @@ def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method:
     res.meta.update(config=cfg.name, overrides=applied, label=f"{variant} {speed_m_per_s:g} m/s")
     if save_npz:
         res.save_npz(save_npz)
-    run = Run.from_result(res, cfg)
+    setup = {"variant": variant, "config": cfg.name, "speed_m_per_s": speed_m_per_s, "ratio": ratio,
+             "primary_speed_rad_per_s": omega, "method": method, "dt_s": sim.dt, "dt_limit_s": lim,
+             "warmup_s": warmup_s, "window_s": window_s, "record_dt_s": every * sim.dt, "clamp": clamp,
+             "pressures_Pa": [sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa],
+             "element_inertia_kgm2": cfg.chain.inertia_kgm2, "load_torque_Nm": 0.0,
+             "wall_s": time.perf_counter() - t0}
+    return Run.from_result(res, cfg), setup
+
+
+def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method: str = "semi_implicit",
+              dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
+              record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
+              overrides: dict[str, Any] | None = None, save_npz: str | None = None,
+              with_static: bool = True, points_m=SPAN_POINTS_M, band_rel: float = ORDER_BAND_REL,
+              torque_cutoff_Hz: float = TORQUE_CUTOFF_HZ) -> dict[str, Any]:
+    """Simulate one variant at one operating point and return its analysis summary (JSON-ready).
+
+    ``dt_s`` fixes the step; otherwise ``dt_fraction`` of the method's limit at the settled state.
+    """
+    t0 = time.perf_counter()
+    run, setup = record_point(variant, speed_m_per_s, ratio, method=method, dt_s=dt_s, dt_fraction=dt_fraction,
+                              warmup_s=warmup_s, window_s=window_s, record_dt_s=record_dt_s, clamp=clamp,
+                              overrides=overrides, save_npz=save_npz)
     an = analyze(run, points_m=points_m, band_rel=band_rel, torque_cutoff_Hz=torque_cutoff_Hz,
                  with_static=with_static)
     out = an.summary()
-    out["setup"] = {"variant": variant, "config": cfg.name, "speed_m_per_s": speed_m_per_s, "ratio": ratio,
-                    "primary_speed_rad_per_s": omega, "method": method, "dt_s": sim.dt, "dt_limit_s": lim,
-                    "warmup_s": warmup_s, "window_s": window_s, "record_dt_s": every * sim.dt, "clamp": clamp,
-                    "pressures_Pa": [sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa],
-                    "element_inertia_kgm2": cfg.chain.inertia_kgm2, "load_torque_Nm": 0.0,
-                    "wall_s": time.perf_counter() - t0}
+    setup["wall_s"] = time.perf_counter() - t0          # simulation and analysis
+    out["setup"] = setup
     out["analysis"] = an       # dropped by callers that pickle or print (see strip)
     return out
 
