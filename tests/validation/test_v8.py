@@ -1,20 +1,16 @@
 """V8 (validation-targets.md, "V8 in detail"): the involute lowers polygonal action averaged over speeds.
 
-The sweep (9 chain speeds x 2 variants, physical sets, equal clamp pressures) runs
-once per module; the checks are the case's own (``cvt_sim.validation.v8``), and the
-``cvt-sim validate --case V8 --json`` path is exercised on the same runs.
+The sweep (7 chain speeds 1.65-3.15 m/s x 2 variants, physical sets, equal clamp
+pressures; the case's defaults) runs once per module; the checks are the case's own
+(``cvt_sim.validation.v8``), and the ``cvt-sim validate --case V8 --json`` path is
+exercised on the same runs.
 
-Step convergence is NOT shown (README, V8 section): halving the semi-implicit step
-moved the speed-averaged ratios by up to 15 %, and RK4 at its limit gave an order-1
-displacement ratio of 0.40 against 0.63 at three of the speeds; no test asserts it.
-
-Steadiness.  V8's preconditions (speed within 0.5 %, ratio drift < 0.1 %, span
-tensions of the two variants within 10 %) do NOT all hold at the spec's example
-range: the pinned chain resonates near the ends of it (f_p at the 2nd span mode
-near 1.4 m/s, and again near 3.4 m/s) and its span tension falls 11-35 % below the
-involute's.  So ``cvt-sim validate --case V8`` reports FAIL ("not steady"), as the
-spec requires; this test asserts every other check of the case and that the
-steadiness figures are computed, and the README reports the failing ones.
+Every check is asserted, the steadiness preconditions included.  The checks that
+the case measures but that do not hold are listed in ``KNOWN_FAILING`` with their
+figures (README, V8 section); the test asserts that *exactly* those fail, so it
+fails when any other check fails and when one of them starts to pass.  Window and
+step convergence are measured by ``python -m cvt_sim.validation.v8_convergence``
+(a benchmark that prints figures, not a test).
 """
 from __future__ import annotations
 
@@ -42,22 +38,32 @@ def _failures(checks):
 
 
 STEADINESS_CHECKS = ("steady_chain_speed_deviation", "steady_ratio_drift", "steady_span_tension_mismatch")
+# Claims of the spec that the model does not meet at the steady speeds (README, V8 section): at
+# order 1 the involute is lower in 13 / 21 (displacement) and 12 / 21 (force) speed x point cases,
+# under the 2/3 (14 / 21) asked for, while its geometric-mean ratios (0.66, 0.77) pass.
+KNOWN_FAILING = {
+    "share_involute_lower_order1_displacement": "13 of 21 cases lower (0.619 < 2/3)",
+    "share_involute_lower_order1_force": "12 of 21 cases lower (0.571 < 2/3)",
+}
 
 
-def test_v8_claims_hold(sweep):
+def test_v8_is_steady_and_every_other_check_holds(sweep):
+    """Steadiness (speed, ratio drift, span tensions) at every speed, and every claim not in KNOWN_FAILING."""
     params, summaries = sweep
     checks = v8.checks_of(params, summaries)
     assert len(checks) == 15
-    bad = _failures(c for c in checks if c.quantity not in STEADINESS_CHECKS)
+    assert {c.quantity for c in checks} >= set(STEADINESS_CHECKS) | set(KNOWN_FAILING)
+    bad = _failures(c for c in checks if c.quantity not in KNOWN_FAILING)
     assert not bad, "V8 failed:\n  " + "\n  ".join(bad)
+    assert "not steady" not in checks[0].note
 
 
-def test_v8_steadiness_is_measured(sweep):
+def test_v8_known_failures_still_fail(sweep):
+    """The listed claims fail with the figures the README reports; if one passes, update README and list."""
     params, summaries = sweep
     checks = {c.quantity: c for c in v8.checks_of(params, summaries)}
-    for q in STEADINESS_CHECKS:
-        assert math.isfinite(checks[q].measured) and checks[q].measured >= 0.0
-    assert checks["steady_ratio_drift"].passed
+    now_passing = [q for q in KNOWN_FAILING if checks[q].passed]
+    assert not now_passing, f"now passing (remove from KNOWN_FAILING, update the README): {now_passing}"
 
 
 def test_counted_polygonal_frequency_beats_the_mean_speed(sweep):

@@ -252,8 +252,9 @@ def add_parser(sub) -> None:
     s = sub.add_parser("polygonal-sweep", help="involute vs pinned over chain speeds: resonance map, landing dh")
     s.add_argument("--speeds", default="1.4:3.4:0.25", help="START:STOP:STEP or a list [m/s] (default %(default)s)")
     s.add_argument("--ratio", type=float, default=1.0, help="geometric ratio (default %(default)s)")
-    s.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default="semi_implicit",
-                   help="integrator (default %(default)s: converged in the step, see README)")
+    s.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default="rk4",
+                   help="integrator (default %(default)s, as V8: at half its limit, halving the step moves the "
+                        "ratios <= 2.7 %%; semi-implicit Euler is not converged there, see README)")
     s.add_argument("--dt-fraction", type=float, default=0.5,
                    help="step as a fraction of the method's limit (default %(default)s, as V8)")
     s.add_argument("--warmup", type=float, default=0.3, help="warm-up before the window [s]")

@@ -184,6 +184,15 @@ def all_figures(ans, out: Path) -> list[Path]:
 
 
 # ---------------------------------------------------------------------------- speed sweep
+def steady_pair(si: dict, sp: dict) -> tuple[bool, float]:
+    """Whether one speed's involute and pinned runs are steady by V8's criteria; and |T_inv / T_pin - 1|."""
+    from .study import STEADY_RATIO_REL, STEADY_SPEED_REL, STEADY_TENSION_REL
+    mismatch = abs(si["span_modes"]["tension_N"] / sp["span_modes"]["tension_N"] - 1.0)
+    ok = all(s["steadiness"]["speed_rel_dev"] <= STEADY_SPEED_REL and s["steadiness"]["ratio_rel_drift"]
+             <= STEADY_RATIO_REL for s in (si, sp)) and mismatch <= STEADY_TENSION_REL
+    return ok, mismatch
+
+
 def resonance_map(cmp: dict, summaries: list[dict], out: Path) -> list[Path]:
     """Involute/pinned ratios against chain speed with f_p/f_n crossings, and landing dh against speed."""
     plt = _plt()
@@ -219,7 +228,16 @@ def resonance_map(cmp: dict, summaries: list[dict], out: Path) -> list[Path]:
                     ax.axvline(vc, color=col, ls=ls, lw=1.0)
                     ax.text(vc, ytop, f"{'2 ' if order == 2 else ''}f_p = f{n + 1}", rotation=90, fontsize=7,
                             va="top", ha="right", color=col)
-    ax.legend(fontsize=7, loc="lower right")
+    # V8's steadiness at each speed (both variants): speeds that fail it are shaded
+    steady = [steady_pair(by[(x, "involute")], by[(x, "pinned")]) for x in v]
+    half = 0.5 * (float(np.min(np.diff(v))) if v.size > 1 else 0.1)
+    for j, (ok, mismatch) in enumerate(steady):
+        if not ok:
+            ax.axvspan(v[j] - half, v[j] + half, color="0.85", zorder=0)
+            ax.text(v[j], 1.0, f"not steady\n(tensions\n{mismatch:.0%} apart)", fontsize=6,
+                    ha="center", va="bottom", color="0.3")
+    ax.set_ylim(min(ax.get_ylim()[0], 0.02), ytop)
+    ax.legend(fontsize=6, loc="lower center", ncol=2)
     dh_i = [by[(x, "involute")]["landing"]["dh_mean_m"] * 1e3 for x in v]
     dh_p = [by[(x, "pinned")]["landing"]["dh_mean_m"] * 1e3 for x in v]
     st_i = [by[(x, "involute")]["landing_static"]["dh_m"] * 1e3 for x in v]
@@ -240,11 +258,12 @@ def resonance_map(cmp: dict, summaries: list[dict], out: Path) -> list[Path]:
                     + [float(np.exp(np.mean(np.log(cmp["ratios"][k][j])))) for k in
                        ("order1_displacement_m", "order2_displacement_m", "order1_force_N", "order2_force_N")]
                     + [float(cmp["torque_rms_ratio"][j]), float(cmp["torque_pp_lowpass_ratio"][j]),
-                       float(dh_i[j] / 1e3), float(dh_p[j] / 1e3), float(st_i[j] / 1e3), float(st_p[j] / 1e3)])
+                       float(dh_i[j] / 1e3), float(dh_p[j] / 1e3), float(st_i[j] / 1e3), float(st_p[j] / 1e3),
+                       float(steady[j][1]), int(steady[j][0])])
     _write_csv(out / "resonance_map.csv",
                ["speed_m_per_s", "f_p_Hz", "f_p_over_f1", "ratio_order1_disp", "ratio_order2_disp", "ratio_order1_force",
                 "ratio_order2_force", "ratio_torque_rms", "ratio_torque_pp_lowpass", "dh_involute_m", "dh_pinned_m",
-                "dh_static_involute_m", "dh_static_pinned_m"], rows)
+                "dh_static_involute_m", "dh_static_pinned_m", "span_tension_mismatch", "steady"], rows)
     p1 = _save(fig, out, "resonance_map")
     # landing dh alone, with its own CSV (the same rows)
     fig, ax = plt.subplots(figsize=(7, 3.5))

@@ -29,6 +29,7 @@ from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ, analyze
 VARIANTS = ("involute", "pinned")
 STEADY_SPEED_REL = 5e-3        # validation-targets V8: chain speed steady within 0.5 % over the window
 STEADY_RATIO_REL = 1e-3        # ... and the ratio drifts < 0.1 % (the sweep row's "not steady" status)
+STEADY_TENSION_REL = 0.10      # ... and the two variants' span tensions agree within 10 % (resonance map)
 DEFAULT_RECORD_DT_S = 1e-4     # 10 kHz: order 2 of f_p up to ~800 Hz and the 2 kHz torque low-pass
 
 

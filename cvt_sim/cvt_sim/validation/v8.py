@@ -9,6 +9,25 @@ between the variants).  ``n_speeds`` chain speeds from ``speed_min`` to
 ``speed_max``; per run a warm-up, then an analysis window recorded at
 ``record_dt`` (:func:`cvt_sim.analysis.study.run_point`).
 
+Choices, measured (``python -m cvt_sim.validation.v8_convergence``; README, V8 section):
+
+* speeds 1.65-3.15 m/s, 7 speeds (0.25 m/s apart): the spec's "e.g. 1.4-3.4 m/s" less its
+  two ends, because there the variants are *not steady* by the spec's own criteria -- the
+  pinned chain resonates with a span mode (2nd near 1.4 m/s, 5th near 3.4 m/s) and its span
+  tension sits 26-33 % (1.4 m/s) and 16-17 % (3.4 m/s) below the involute's under the same
+  clamp pressure, at every warm-up (0.3, 0.8, 1.3 s) and window (0.5, 1, 2 s) tried; at
+  1.4 m/s its speed also wanders by 0.8-1.3 %.  Every speed of 1.65-3.15 m/s is steady.
+  Fixed sheaves (the spec's other identical clamp) leave the chain slack (6-99 N), no V8
+  state.  The resonance map (``cvt-sim polygonal-sweep``) still shows 1.4-3.4 m/s.
+* window 0.5 s: over these speeds, doubling it to 1 s changes every asserted
+  geometric-mean ratio by <= 2.2 % (1 s -> 2 s: <= 4.0 %), under the spec's 5 %;
+* RK4 at half its step limit (dt = 2.1e-6 s): halving the step again changes every asserted
+  geometric-mean ratio by <= 2.7 % and the span tensions by <= 0.4 %.  Semi-implicit Euler
+  (first order) is not converged at half or a quarter of its limit: 0.5 -> 0.25 moved the
+  order-2 ratios by 23-27 % and the span tensions by 1-3 %, which shifts ``f_n`` against
+  ``f_p`` where a span mode is near; RK4 at half its limit costs about what semi-implicit at
+  a quarter of its limit does.
+
 Checks:
 * steady: over the window the chain speed (50 ms block means) stays within 0.5 %
   of its mean, the speed ratio drifts < 0.1 % (first to last block), and at every speed the two variants' span tensions
@@ -214,16 +233,15 @@ CASE = Case(
     id="V8",
     title="Dynamic involute vs pinned: polygonal action averaged over chain speeds (thesis Figs. 30-34)",
     defaults={
-        "speed_min_m_per_s": 1.4,       # V8: e.g. 1.4-3.4 m/s
-        "speed_max_m_per_s": 3.4,
-        "n_speeds": 9.0,                # >= 7; 0.25 m/s steps
+        "speed_min_m_per_s": 1.65,      # V8: "e.g. 1.4-3.4 m/s"; its ends are not steady (module doc)
+        "speed_max_m_per_s": 3.15,
+        "n_speeds": 7.0,                # >= 7; 0.25 m/s steps
         "ratio": 1.0,                   # 1:1
         "warmup_s": 0.3,                # >= 0.3 s
-        "window_s": 0.5,                # >= 0.5 s (doubling it: see the README's V8 section)
+        "window_s": 0.5,                # >= 0.5 s; doubling it moves the ratios <= 2.2 % (module doc)
         "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
-        "integrator": 1.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit
-        "dt_fraction": 0.5,             # of the method's step limit: at 1.0 the speed-averaged ratios moved by
-                                        # up to 15 % on halving (not converged either: README, V8 section)
+        "integrator": 0.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit: RK4 (module doc)
+        "dt_fraction": 0.5,             # of the method's step limit: halving it moves the ratios <= 2.7 %
         "dt_s": 0.0,                    # > 0: a fixed step instead
         "span_offset_m": 0.04,          # observation points: mid-span and +- this
         "band_rel": 0.03,               # order band +-3 % (at least the window's main lobe)

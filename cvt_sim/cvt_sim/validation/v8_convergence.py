@@ -63,7 +63,7 @@ def convergence_point(point: dict[str, Any]) -> dict[str, Any]:
     a0 = min(a for a, _ in wins)
     run, setup = record_point(point["variant"], point["speed_m_per_s"], point["ratio"], method=point["method"],
                               dt_fraction=point["dt_fraction"], warmup_s=a0, window_s=point["record_s"],
-                              record_dt_s=point["record_dt_s"])
+                              record_dt_s=point["record_dt_s"], clamp=point.get("clamp", "pressure"))
     t_rec = float(run.t[0])                     # time of the first record = a0 after settling
     out = []
     for a, b in wins:
@@ -77,7 +77,7 @@ def convergence_point(point: dict[str, Any]) -> dict[str, Any]:
 
 
 def make_points(speeds, windows, record_s, method="semi_implicit", dt_fraction=0.5, ratio=1.0,
-                defaults=None) -> list[dict[str, Any]]:
+                defaults=None, clamp="pressure") -> list[dict[str, Any]]:
     d = dict(v8.CASE.defaults if defaults is None else defaults)
     pts = []
     for v in speeds:
@@ -87,13 +87,17 @@ def make_points(speeds, windows, record_s, method="semi_implicit", dt_fraction=0
                         "windows": [list(w) for w in windows], "record_dt_s": d["record_dt_s"],
                         "points_m": [-d["span_offset_m"], 0.0, d["span_offset_m"]], "band_rel": d["band_rel"],
                         "torque_cutoff_Hz": d["torque_cutoff_Hz"]})
+            if clamp != "pressure":                  # (pressure-clamped point ids stay those already stored)
+                pts[-1]["clamp"] = clamp
     return pts
 
 
-def load(out_dir) -> list[dict[str, Any]]:
-    """Every stored summary: one per (run, window), with the run's set-up and window."""
+def load(out_dirs) -> list[dict[str, Any]]:
+    """Every stored summary in the (comma-separated) result directories: one per (run, window)."""
     from ..sweep.engine import stored_rows
-    rows = stored_rows(out_dir)
+    rows = {}
+    for d in str(out_dirs).split(","):
+        rows.update(stored_rows(d))
     summ = []
     for r in rows.values():
         if r.get("status") != "ok":
@@ -103,12 +107,12 @@ def load(out_dir) -> list[dict[str, Any]]:
     return summ
 
 
-def select(summ, speeds, window, method="semi_implicit", dt_fraction=0.5):
+def select(summ, speeds, window, method="semi_implicit", dt_fraction=0.5, clamp="pressure"):
     a, b = window
     pick = {}
     for s in summ:
         st = s["setup"]
-        if (st["method"] == method and abs(st["dt_s"] / st["dt_limit_s"] - dt_fraction) < 1e-9
+        if (st["method"] == method and st.get("clamp", "pressure") == clamp and abs(st["dt_s"] / st["dt_limit_s"] - dt_fraction) < 1e-9
                 and abs(st["warmup_s"] - a) < 1e-9 and abs(st["window_s"] - (b - a)) < 1e-9
                 and any(abs(st["speed_m_per_s"] - v) < 1e-9 for v in speeds)):
             pick[(st["speed_m_per_s"], st["variant"])] = s
@@ -198,7 +202,7 @@ def cmd_run(a) -> int:
     record_s = a.record_s if a.record_s else b1 - a0
     if a0 + record_s < b1 - 1e-9:
         raise SystemExit(f"--record-s {record_s:g} does not reach the window end {b1:g} s")
-    pts = make_points(_range(a.speeds), wins, record_s, a.method, a.dt_fraction)
+    pts = make_points(_range(a.speeds), wins, record_s, a.method, a.dt_fraction, clamp=a.clamp)
     print(f"load average at start: {os.getloadavg()}", flush=True)
     run = run_points(pts, convergence_point, a.out, workers=a.workers, serial=a.workers == 1,
                      warm=warm_kernel, progress=True, desc="v8 convergence")
@@ -239,7 +243,7 @@ def cmd_report(a) -> int:
     gm = {}
     for w in wins:
         try:
-            sel = select(summ, speeds, w, a.method, a.dt_fraction)
+            sel = select(summ, speeds, w, a.method, a.dt_fraction, a.clamp)
         except SystemExit as exc:
             print(f"  window {w[0]:g}:{w[1]:g}: {exc}")
             continue
@@ -253,8 +257,8 @@ def cmd_report(a) -> int:
         if wa in gm and wb in gm:
             print_change(f"{wa[0]:g}:{wa[1]:g}", gm[wa], f"{wb[0]:g}:{wb[1]:g}", gm[wb])
             if a.pointwise:
-                print_pointwise(select(summ, speeds, wa, a.method, a.dt_fraction),
-                                select(summ, speeds, wb, a.method, a.dt_fraction))
+                print_pointwise(select(summ, speeds, wa, a.method, a.dt_fraction, a.clamp),
+                                select(summ, speeds, wb, a.method, a.dt_fraction, a.clamp))
     return 0
 
 
@@ -268,9 +272,10 @@ def main(argv=None) -> int:
     r.add_argument("--record-s", type=float, default=0.0, help="recording length (default: to the last window end)")
     r.add_argument("--method", default="semi_implicit")
     r.add_argument("--dt-fraction", type=float, default=0.5)
+    r.add_argument("--clamp", choices=("pressure", "fixed"), default="pressure")
     r.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     q = sub.add_parser("report", help="print the figures of the stored runs")
-    q.add_argument("--out", required=True)
+    q.add_argument("--out", required=True, help="result directory (or a comma-separated list)")
     q.add_argument("--speeds", default="1.4:3.4:0.25")
     q.add_argument("--windows", default="")
     q.add_argument("--pair", action="append", help="a:b,c:d - print the change from window a:b to c:d")
@@ -278,6 +283,7 @@ def main(argv=None) -> int:
     q.add_argument("--method", default="semi_implicit")
     q.add_argument("--method-b", default="", help="with --step: the second run set's method")
     q.add_argument("--dt-fraction", type=float, default=0.5)
+    q.add_argument("--clamp", choices=("pressure", "fixed"), default="pressure")
     q.add_argument("--step", default="", help="fa,fb: compare dt fractions fa and fb on --window")
     q.add_argument("--window", default="0.3:1.3")
     a = p.parse_args(argv)
