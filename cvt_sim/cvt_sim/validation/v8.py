@@ -20,7 +20,9 @@ Choices, measured (``python -m cvt_sim.validation.v8_convergence``; README, V8 s
   Fixed sheaves (the spec's other identical clamp) leave the chain slack (6-99 N), no V8
   state.  The resonance map (``cvt-sim polygonal-sweep``) still shows 1.4-3.4 m/s.
 * window 0.5 s: over these speeds, doubling it to 1 s changes every asserted
-  geometric-mean ratio by <= 2.2 % (1 s -> 2 s: <= 4.0 %), under the spec's 5 %;
+  geometric-mean ratio by <= 3.7 % (RK4; semi-implicit: <= 2.2 %, and 1 s -> 2 s
+  <= 4.0 %), under the spec's 5 %.  Over 1.4-3.4 m/s it moved them by up to 13 %:
+  the unsteady ends;
 * RK4 at half its step limit (dt = 2.1e-6 s): halving the step again changes every asserted
   geometric-mean ratio by <= 2.7 % and the span tensions by <= 0.4 %.  Semi-implicit Euler
   (first order) is not converged at half or a quarter of its limit: 0.5 -> 0.25 moved the
@@ -238,7 +240,7 @@ CASE = Case(
         "n_speeds": 7.0,                # >= 7; 0.25 m/s steps
         "ratio": 1.0,                   # 1:1
         "warmup_s": 0.3,                # >= 0.3 s
-        "window_s": 0.5,                # >= 0.5 s; doubling it moves the ratios <= 2.2 % (module doc)
+        "window_s": 0.5,                # >= 0.5 s; doubling it moves the ratios <= 3.7 % (module doc)
         "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
         "integrator": 0.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit: RK4 (module doc)
         "dt_fraction": 0.5,             # of the method's step limit: halving it moves the ratios <= 2.7 %

@@ -15,9 +15,10 @@ window and its double, or between two steps on the same window.
     python -m cvt_sim.validation.v8_convergence report --out DIR --step 0.5,0.25 --window 0.3:1.3
 
 Runs go through the sweep engine (resumable: stored runs in ``DIR`` are not run again).
-Window bounds are seconds after the end of the settle (``a:b`` = from ``a`` to ``b``;
-``warm-up`` = ``a``), so ``--record-s`` must reach the largest ``b`` minus the smallest ``a``
-plus the smallest ``a``, i.e. the recording starts at the smallest ``a``.
+Window bounds are seconds after the end of the settle (``a:b`` = from ``a`` to ``b``; the
+warm-up is ``a``); the recording starts at the smallest ``a`` and by default ends at the
+largest ``b``.  ``report --step fa,fb`` compares two step fractions (``--method-b`` another
+integrator) on one window; ``--out`` takes a comma-separated list of result directories.
 """
 from __future__ import annotations
 
