@@ -15,7 +15,6 @@ step convergence are measured by ``python -m cvt_sim.validation.v8_convergence``
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
@@ -41,9 +40,9 @@ STEADINESS_CHECKS = ("steady_chain_speed_deviation", "steady_ratio_drift", "stea
 # Claims of the spec that the model does not meet at the steady speeds (README, V8 section): at
 # order 1 the involute is lower in 13 / 21 (displacement) and 12 / 21 (force) speed x point cases,
 # under the 2/3 (14 / 21) asked for, while its geometric-mean ratios (0.66, 0.77) pass.
-KNOWN_FAILING = {
-    "share_involute_lower_order1_displacement": "13 of 21 cases lower (0.619 < 2/3)",
-    "share_involute_lower_order1_force": "12 of 21 cases lower (0.571 < 2/3)",
+KNOWN_FAILING = {                       # check -> the share measured (cases lower / 21)
+    "share_involute_lower_order1_displacement": 13 / 21,
+    "share_involute_lower_order1_force": 12 / 21,
 }
 
 
@@ -64,6 +63,8 @@ def test_v8_known_failures_still_fail(sweep):
     checks = {c.quantity: c for c in v8.checks_of(params, summaries)}
     now_passing = [q for q in KNOWN_FAILING if checks[q].passed]
     assert not now_passing, f"now passing (remove from KNOWN_FAILING, update the README): {now_passing}"
+    for q, share in KNOWN_FAILING.items():      # deterministic runs: the README's figures exactly
+        assert checks[q].measured == pytest.approx(share, abs=1e-12), q
 
 
 def test_counted_polygonal_frequency_beats_the_mean_speed(sweep):
