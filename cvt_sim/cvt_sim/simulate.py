@@ -21,14 +21,18 @@ import numpy as np
 
 from .initial import wrapped_state
 from .integrators import Integrator, get_integrator
+from .kernel import gather as R
 from .kernel import layout as L
 from .kernel.assembly import deriv
+from .kernel.gather import NREC, RECORD_FIELDS, RECORD_INDEX, gather_scalars
 from .kernel.step import V_CHAIN_DIVERGED
 from .kernel.step import advance as _advance
 from .model import ChainModel, ChainState, Inputs
 from .params import Config
 from .steplimit import StepLimit, step_limit
 
+SCALAR_RECORD_FIELDS = RECORD_FIELDS    # names of :meth:`Simulator.scalar_record`'s entries, in order
+SCALAR_RECORD_INDEX = RECORD_INDEX
 SETTLE_DT_FRACTION = 0.8     # settling runs below the limit of the unsettled state: it is still moving
 SETTLE_WINDOWS = 4           # stationarity: the mean of the last two windows equals that of the two before
 SETTLE_SAMPLES_PER_WINDOW = 20   # samples averaged per window (polygonal action averages out)
@@ -118,6 +122,8 @@ class Simulator:
         self._wr = np.zeros((n, 3, 4))
         self._wk = np.zeros((5, 3, 3))
         self._offsets = model.offsets       # state-vector blocks (they depend on N only), read at every record
+        self._rec = np.zeros(NREC)          # the scalar record of the current state (scalar_record)
+        self._rec_buf = np.zeros(n)         # its scratch (the values averaged over the pins in contact)
         self._refresh()
         self._mark_energy()
 
@@ -205,7 +211,7 @@ class Simulator:
             tension_N=el[:, L.E_TENSION].copy(), joint_force_N=el[:, [L.E_JFX, L.E_JFY]].copy(),
             normal_force_N=el[:, L.E_FN].copy(), friction_circ_N=el[:, L.E_FCIRC].copy(),
             force_radial_N=el[:, L.E_FRAD].copy(), slip_m_per_s=el[:, L.E_SLIP].copy(),
-            stick=el[:, L.E_STICK].astype(np.int64), pulley=pul, **self._scalar_fields(pul),
+            stick=el[:, L.E_STICK].astype(np.int64), pulley=pul, **self._scalar_fields(),
         )
 
     def scalar_outputs(self) -> dict[str, object]:
@@ -214,18 +220,60 @@ class Simulator:
 
         For recorders that take the scalar outputs at every record (kHz) and the element
         arrays far less often: this skips building the ten (N,) / (N, 3) arrays each time.
+        Faster still, with no dict: :meth:`fill_record`.
         """
-        el = self._el
-        pul = el[:, L.E_PULLEY].astype(np.int64)
-        stick = el[:, L.E_STICK].astype(np.int64)
-        fields = self._scalar_fields(pul)
-        fields.update(pins_stick=int(np.count_nonzero(stick == 2)), pins_slip=int(np.count_nonzero(stick == 1)),
-                      pins_in_contact=int(np.count_nonzero(pul)))
+        fields = self._scalar_fields()
+        r = self._rec
+        fields.update(pins_stick=int(r[R.R_PINS_STICK]), pins_slip=int(r[R.R_PINS_SLIP]),
+                      pins_in_contact=int(r[R.R_PINS_IN_CONTACT]))
         return fields
 
-    def _scalar_fields(self, pul: np.ndarray) -> dict[str, object]:
-        """Every non-element field of :class:`Outputs`; ``pul`` is the element pulley code (int64)."""
+    def fill_record(self, out: np.ndarray) -> bool:
+        """Write every scalar output at the current state into ``out`` (float64, ``len(SCALAR_RECORD_FIELDS)``;
+        e.g. a row of a recorder's block buffer) in one compiled call, no allocation.
+
+        The entries are :meth:`scalar_outputs`'s values bit for bit, flattened (pairs primary,
+        secondary adjacent; names in ``SCALAR_RECORD_FIELDS``, positions in ``SCALAR_RECORD_INDEX``),
+        plus the mean pin slip speed ``chain_slip_m_per_s`` (0 with no pin in contact) and the clamp
+        pressures in use.  Returns False when a pose, velocity, pulley speed or chain torque is not
+        finite.
+        """
+        st = self.state
+        return bool(gather_scalars(st.y, self._el, self._gl, self.inputs.u, self.model.n, st.t, self._e_ref, out,
+                                   self._rec_buf))
+
+    def scalar_record(self) -> np.ndarray:
+        """A new array with :meth:`fill_record`'s entries (names in ``SCALAR_RECORD_FIELDS``)."""
+        out = np.empty(NREC)
+        self.fill_record(out)
+        return out
+
+    def _scalar_fields(self) -> dict[str, object]:
+        """Every non-element field of :class:`Outputs`, from the compiled record."""
+        r = self._rec
+        self.fill_record(r)
+
+        def pair(i: int) -> np.ndarray:
+            return r[i:i + 2].copy()
+
+        return dict(
+            t=self.state.t,
+            pulley_angle_rad=pair(R.R_PULLEY_ANGLE), pulley_speed_rad_per_s=pair(R.R_PULLEY_SPEED),
+            chain_torque_Nm=pair(R.R_CHAIN_TORQUE), applied_torque_Nm=pair(R.R_APPLIED_TORQUE),
+            sheave_travel_m=pair(R.R_SHEAVE_TRAVEL), clamp_force_N=pair(R.R_CLAMP_FORCE),
+            running_radius_m=pair(R.R_RUNNING_RADIUS), contact_radius_m=pair(R.R_CONTACT_RADIUS),
+            ratio_geometric=float(r[R.R_RATIO_GEOMETRIC]), ratio_speed=float(r[R.R_RATIO_SPEED]),
+            chain_speed_m_per_s=float(r[R.R_CHAIN_SPEED]),
+            power_W={k: float(v) for k, v in zip(R.POWER_NAMES, r[R.R_POWER:R.R_POWER + len(R.POWER_NAMES)])},
+            energy_J={k: float(v) for k, v in zip(R.ENERGY_NAMES, r[R.R_ENERGY:R.R_ENERGY + len(R.ENERGY_NAMES)])},
+            efficiency=float(r[R.R_EFFICIENCY]),
+        )
+
+    def _scalar_fields_reference(self) -> dict[str, object]:
+        """The numpy formulation of :meth:`_scalar_fields` (the definition the compiled gather reproduces
+        bit for bit; ``tests/unit/test_scalar_record.py`` compares the two)."""
         st, el, gl = self.state, self._el, self._gl
+        pul = el[:, L.E_PULLEY].astype(np.int64)
         o = self._offsets
         om = st.y[o["pulley_rate"]:o["pulley_rate"] + 2]
         v_chain = float(gl[L.G_V_CHAIN])

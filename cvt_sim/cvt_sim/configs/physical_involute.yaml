@@ -65,6 +65,6 @@ initial:
   settle_tolerance: {value: 0.01, unit: "-", assumption: "span tensions and held sheave force: mean of the last two windows within 1 % of the two before"}
   settle_max_time: {value: 1.0, unit: s, assumption: "about ten arc transits; settling reports if it is not stationary by then"}
 integrator:
-  method: linear_implicit
+  method: linear_implicit_2d
   dt: {value: auto, unit: s, source: "stability limit of the explicit forces at the settled state (model-spec §7; joints implicit)"}
   step_safety: {value: 0.9, unit: "-", source: "model-spec §7"}
