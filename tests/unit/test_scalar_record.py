@@ -9,7 +9,7 @@ from cvt_sim.model import ChainModel, Inputs
 from cvt_sim.simulate import SCALAR_RECORD_FIELDS, SCALAR_RECORD_INDEX, Simulator
 
 RANDOM_STATES = 300          # random (y, el, gl) tables: every branch (no pins on a pulley, standing pulleys, E_in = 0)
-SUM_LENGTHS = range(0, 400)  # numpy switches summation scheme at 8 and 128 values and recurses above
+SUM_LENGTHS = (*range(0, 400), 1000, 4099, 20000)  # numpy switches summation scheme at 8 and 128 values, halves above
 
 
 def _same(a, b) -> bool:

@@ -78,36 +78,75 @@ PW_BLOCKSIZE = 128     # numpy's pairwise-summation block (numpy/_core/src/umath
 
 
 @njit(cache=True)
-def _pairwise(a, lo, n):
-    """numpy's ``pairwise_sum`` of ``a[lo:lo + n]`` (contiguous float64), operation for operation."""
+def _block(a, lo, n):
+    """numpy's ``pairwise_sum`` of ``a[lo:lo + n]`` for n <= PW_BLOCKSIZE, operation for operation."""
     if n < 8:
         res = 0.0
         for i in range(n):
             res += a[lo + i]
         return res
-    if n <= PW_BLOCKSIZE:
-        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
-        i = 8
-        end = n - n % 8
-        while i < end:
-            r0 += a[lo + i]
-            r1 += a[lo + i + 1]
-            r2 += a[lo + i + 2]
-            r3 += a[lo + i + 3]
-            r4 += a[lo + i + 4]
-            r5 += a[lo + i + 5]
-            r6 += a[lo + i + 6]
-            r7 += a[lo + i + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[lo + i]
-            i += 1
-        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _split(n):
     n2 = n // 2
-    n2 -= n2 % 8
-    return _pairwise(a, lo, n2) + _pairwise(a, lo + n2, n - n2)
+    return n2 - n2 % 8
+
+
+@njit(cache=True)
+def _pairwise(a, lo, n):
+    """numpy's ``pairwise_sum``: blocks up to PW_BLOCKSIZE, above that (left half) + (right half), the
+    halves split at a multiple of 8.  The recursion runs on an explicit stack (numba's cache cannot
+    reload a self-recursive function)."""
+    if n <= PW_BLOCKSIZE:
+        return _block(a, lo, n)
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_phase = np.zeros(64, dtype=np.int64)     # 0 not split yet, 1 waiting for the left half, 2 for the right
+    s_left = np.empty(64)
+    s_lo[0], s_n[0], s_phase[0] = lo, n, 0
+    top = 1
+    while True:
+        i = top - 1
+        if s_n[i] > PW_BLOCKSIZE:              # split: descend into the left half
+            s_phase[i] = 1
+            s_lo[top], s_n[top], s_phase[top] = s_lo[i], _split(s_n[i]), 0
+            top += 1
+            continue
+        v = _block(a, s_lo[i], s_n[i])
+        top -= 1
+        while True:                            # hand v up to the parents
+            if top == 0:
+                return v
+            j = top - 1
+            if s_phase[j] == 1:                # left half done: keep it, descend into the right half
+                s_left[j] = v
+                s_phase[j] = 2
+                n2 = _split(s_n[j])
+                s_lo[top], s_n[top], s_phase[top] = s_lo[j] + n2, s_n[j] - n2, 0
+                top += 1
+                break
+            v = s_left[j] + v                  # right half done: left + right, as numpy
+            top -= 1
 
 
 @njit(cache=True)
