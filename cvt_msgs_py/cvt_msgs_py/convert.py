@@ -412,8 +412,15 @@ class RecordSerializer:
         self._s = Serialized(msg, [mk.tobytes()])
 
     def to_bytes(self, t: float, values: Mapping[str, float]) -> bytes:
-        v = np.array([values[n] for n in self.names], dtype="<f8")
-        v[~np.isfinite(v)] = 0.0
+        return self.array_to_bytes(t, np.array([values[n] for n in self.names], dtype="<f8"))
+
+    def array_to_bytes(self, t: float, values: np.ndarray) -> bytes:
+        """The same from the values in field order (float64, ``len(names)``; non-finite ones go out as 0)."""
+        v = np.asarray(values, dtype="<f8")
+        if v.shape != (len(self.names),):
+            raise ValueError(f"{v.shape} values for {len(self.names)} fields")
+        if not np.isfinite(v).all():
+            v = np.where(np.isfinite(v), v, 0.0)
         return self._s.fill(t, v.tobytes())
 
 

@@ -24,7 +24,8 @@ from .integrators import Integrator, get_integrator
 from .kernel import gather as R
 from .kernel import layout as L
 from .kernel.assembly import deriv
-from .kernel.gather import NREC, RECORD_FIELDS, RECORD_INDEX, gather_scalars
+from .kernel.gather import (ELEMENT_RECORD_FIELDS, NELREC, NREC, RECORD_FIELDS, RECORD_INDEX, gather_elements,
+                            gather_scalars)
 from .kernel.step import V_CHAIN_DIVERGED
 from .kernel.step import advance as _advance
 from .model import ChainModel, ChainState, Inputs
@@ -33,6 +34,7 @@ from .steplimit import StepLimit, step_limit
 
 SCALAR_RECORD_FIELDS = RECORD_FIELDS    # names of :meth:`Simulator.scalar_record`'s entries, in order
 SCALAR_RECORD_INDEX = RECORD_INDEX
+ELEMENT_RECORD_COLUMNS = ELEMENT_RECORD_FIELDS   # columns of :meth:`Simulator.fill_elements`' (N, k) table
 SETTLE_DT_FRACTION = 0.8     # settling runs below the limit of the unsettled state: it is still moving
 SETTLE_WINDOWS = 4           # stationarity: the mean of the last two windows equals that of the two before
 SETTLE_SAMPLES_PER_WINDOW = 20   # samples averaged per window (polygonal action averages out)
@@ -246,6 +248,20 @@ class Simulator:
         """A new array with :meth:`fill_record`'s entries (names in ``SCALAR_RECORD_FIELDS``)."""
         out = np.empty(NREC)
         self.fill_record(out)
+        return out
+
+    def fill_elements(self, out: np.ndarray) -> bool:
+        """Write the element arrays of :meth:`outputs` side by side into ``out`` (float64,
+        (N, ``len(ELEMENT_RECORD_COLUMNS)``): x, y, theta, vx, vy, omega, tension, joint force x / y, normal
+        force, circumferential friction, radial force, slip, stick code, pulley code), the same values
+        bit for bit, in one compiled call.  Returns False when a pose or velocity is not finite.
+        """
+        return bool(gather_elements(self.state.y, self._el, self.model.n, out))
+
+    def element_record(self) -> np.ndarray:
+        """A new (N, k) array with :meth:`fill_elements`' columns."""
+        out = np.empty((self.model.n, NELREC))
+        self.fill_elements(out)
         return out
 
     def _scalar_fields(self) -> dict[str, object]:

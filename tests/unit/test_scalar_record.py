@@ -114,3 +114,20 @@ def test_record_flags_a_non_finite_state(settled_physical):
     sim.state.y[3 * sim.model.n + 5] = 0.0
     sim._gl[L.G_TQ_CHAIN_S] = np.inf
     assert not sim.fill_record(buf)
+
+
+def test_element_record_equals_outputs(settled_physical):
+    from cvt_sim.simulate import ELEMENT_RECORD_COLUMNS
+    cfg, st = settled_physical
+    sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit", 2.5e-6)
+    sim.inputs.primary_torque_Nm, sim.inputs.load_torque_Nm = 20.0, 20.0
+    sim.advance(200)
+    out, tab = sim.outputs(), sim.element_record()
+    want = np.column_stack([out.poses, out.velocities, out.tension_N, out.joint_force_N, out.normal_force_N,
+                            out.friction_circ_N, out.force_radial_N, out.slip_m_per_s,
+                            out.stick.astype(np.float64), out.pulley.astype(np.float64)])
+    assert tab.shape == (sim.model.n, len(ELEMENT_RECORD_COLUMNS)) == want.shape
+    assert tab.tobytes() == want.tobytes()
+    assert sim.fill_elements(tab)
+    sim.state.y[4] = np.inf
+    assert not sim.fill_elements(tab)

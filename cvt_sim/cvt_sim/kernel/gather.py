@@ -234,3 +234,31 @@ def gather_scalars(y, el, gl, u, n, t, e_ref, rec, buf):
     rec[R_PRESSURE] = u[L.U_P_PRIMARY]
     rec[R_PRESSURE + 1] = u[L.U_P_SECONDARY]
     return finite
+
+
+# per-element record (N rows): the element arrays of ``Outputs`` side by side, codes as float64
+ELEMENT_RECORD_FIELDS: tuple[str, ...] = (
+    "x", "y", "theta", "vx", "vy", "omega", "tension_N", "joint_force_x_N", "joint_force_y_N",
+    "normal_force_N", "friction_circ_N", "force_radial_N", "slip_m_per_s", "stick", "pulley",
+)
+NELREC = len(ELEMENT_RECORD_FIELDS)
+_EL_COLUMNS = np.array([L.E_TENSION, L.E_JFX, L.E_JFY, L.E_FN, L.E_FCIRC, L.E_FRAD, L.E_SLIP], dtype=np.int64)
+
+
+@njit(cache=True)
+def gather_elements(y, el, n, out):
+    """Fill ``out`` (float64 (N, NELREC), columns ``ELEMENT_RECORD_FIELDS``): poses, velocities, the
+    element outputs of the last force evaluation, and the stick / pulley codes (truncated to integers
+    as ``Outputs.stick`` / ``pulley``).  Returns True when every pose and velocity is finite."""
+    finite = True
+    for i in range(n):
+        for k in range(6):
+            v = y[k * n + i]
+            out[i, k] = v
+            if not math.isfinite(v):
+                finite = False
+        for k in range(_EL_COLUMNS.size):
+            out[i, 6 + k] = el[i, _EL_COLUMNS[k]]
+        out[i, 6 + _EL_COLUMNS.size] = float(int(el[i, L.E_STICK]))
+        out[i, 7 + _EL_COLUMNS.size] = float(int(el[i, L.E_PULLEY]))
+    return finite

@@ -30,7 +30,10 @@ from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_
 PROG = "sim_node"
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
-METHODS = ("", "rk4", "semi_implicit", "linear_implicit")
+
+def _methods() -> tuple[str, ...]:
+    from ..integrators import INTEGRATORS
+    return ("", *INTEGRATORS)
 
 REJECT_BURST_GAP_S = 1.0       # a rejection after this long without one starts a new burst (one warning each)
 OVERRUN_JITTER = 0.2           # a realtime period counts as overrun when it ends later than its deadline by more
@@ -50,7 +53,7 @@ def _specs() -> list[ParamSpec]:
                   read_only=True, type_name="string_array"),
         ParamSpec("ratio", 0.0, "geometric ratio to wrap and settle at (0 = the configuration's)", non_negative,
                   read_only=True),
-        ParamSpec("method", "", "integrator ('' = the configuration's)", one_of(*METHODS), read_only=True),
+        ParamSpec("method", "", "integrator ('' = the configuration's)", one_of(*_methods()), read_only=True),
         ParamSpec("dt", 0.0, "step [s]; 0 = the largest step within the stability limit that divides "
                   "control_period", non_negative, read_only=True),
         ParamSpec("control_period", 0.001, "control period [s of simulated time]: commands are applied and "
@@ -86,6 +89,143 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
     ]
+
+
+# the chain/elements cloud fields from the core's element record (ELEMENT_RECORD_COLUMNS -> cloud field)
+ELEMENT_CLOUD_COLUMNS = {"x": "x", "y": "y", "theta": "theta", "vx": "vx", "vy": "vy", "omega": "omega",
+                         "tension_N": "tension", "normal_force_N": "fn", "friction_circ_N": "f_circ",
+                         "force_radial_N": "f_radial", "slip_m_per_s": "slip", "stick": "stick", "pulley": "pulley"}
+
+
+def _record_index(name: str) -> int:
+    from ..simulate import SCALAR_RECORD_INDEX
+    return SCALAR_RECORD_INDEX[name]
+
+
+R_ANGLE, R_SPEED, R_TORQUE, R_RATIO = (_record_index(n) for n in (
+    "pulley_angle_primary_rad", "pulley_speed_primary_rad_per_s", "chain_torque_primary_Nm", "ratio_geometric"))
+
+
+def status_values(o, inputs) -> dict[str, float]:
+    """The ``status`` record from :class:`~cvt_sim.simulate.Outputs` (the definition; the node publishes
+    :class:`StatusFromRecord`'s values, which equal these bit for bit, tested)."""
+    pw = o.power_W
+    p_in, p_out = pw["in"], pw["out"]
+    return {
+        "ratio_speed": o.ratio_speed, "ratio_geometric": o.ratio_geometric,
+        "running_radius_primary_m": o.running_radius_m[0], "running_radius_secondary_m": o.running_radius_m[1],
+        "contact_radius_primary_m": o.contact_radius_m[0], "contact_radius_secondary_m": o.contact_radius_m[1],
+        "clamp_force_primary_N": o.clamp_force_N[0], "clamp_force_secondary_N": o.clamp_force_N[1],
+        "sheave_travel_primary_m": o.sheave_travel_m[0], "sheave_travel_secondary_m": o.sheave_travel_m[1],
+        "chain_speed_m_per_s": o.chain_speed_m_per_s,
+        "chain_slip_m_per_s": float(np.mean(o.slip_m_per_s[o.pulley > 0])) if np.any(o.pulley > 0) else 0.0,
+        "pulley_speed_primary_rad_per_s": o.pulley_speed_rad_per_s[0],
+        "pulley_speed_secondary_rad_per_s": o.pulley_speed_rad_per_s[1],
+        "chain_torque_primary_Nm": o.chain_torque_Nm[0], "chain_torque_secondary_Nm": o.chain_torque_Nm[1],
+        "applied_torque_primary_Nm": o.applied_torque_Nm[0], "applied_torque_secondary_Nm": o.applied_torque_Nm[1],
+        "primary_pressure_Pa": inputs.primary_pressure_Pa, "secondary_pressure_Pa": inputs.secondary_pressure_Pa,
+        "power_in_W": p_in, "power_out_W": p_out, "power_loss_W": p_in - p_out,
+        "power_friction_W": pw["friction"],
+        "power_damping_W": pw["damp_joint"] + pw["damp_contact"] + pw["bearing"] + pw["sheave"],
+        "power_pressure_W": pw["pressure"],
+        "efficiency_instant": p_out / p_in if p_in > 0 else 0.0, "efficiency": o.efficiency,
+        "pins_in_contact": float(np.count_nonzero(o.pulley > 0)),
+        "pins_stick": float(np.count_nonzero(o.stick == 2)), "pins_slip": float(np.count_nonzero(o.stick == 1)),
+    }
+
+
+# status fields that are entries of the core's scalar record (the rest are derived in StatusFromRecord.values)
+STATUS_RECORD_FIELDS = {
+    "primary_pressure_Pa": "pressure_primary_Pa", "secondary_pressure_Pa": "pressure_secondary_Pa",
+    "power_in_W": "P_in_W", "power_out_W": "P_out_W", "power_friction_W": "P_friction_W",
+    "power_pressure_W": "P_pressure_W",
+}
+STATUS_DERIVED = ("power_loss_W", "power_damping_W", "efficiency_instant")
+
+
+class StatusFromRecord:
+    """``status`` values in field order from the core's scalar record: one gather and three sums."""
+
+    def __init__(self, names):
+        from ..simulate import SCALAR_RECORD_INDEX as RI
+        self.names = tuple(names)
+        self.src = np.array([0 if n in STATUS_DERIVED else RI[STATUS_RECORD_FIELDS.get(n, n)] for n in self.names])
+        self.i_loss, self.i_damp, self.i_eff = (self.names.index(n) for n in STATUS_DERIVED)
+        self.p_in, self.p_out = RI["P_in_W"], RI["P_out_W"]
+        self.damp = tuple(RI[f"P_{k}_W"] for k in ("damp_joint", "damp_contact", "bearing", "sheave"))
+
+    def values(self, rec: np.ndarray) -> np.ndarray:
+        v = rec[self.src]
+        p_in, p_out = rec[self.p_in], rec[self.p_out]
+        a, b, c, d = self.damp
+        v[self.i_loss] = p_in - p_out
+        v[self.i_damp] = rec[a] + rec[b] + rec[c] + rec[d]
+        v[self.i_eff] = p_out / p_in if p_in > 0 else 0.0
+        return v
+
+
+class OutputMessages:
+    """Serialized output messages of the simulator's current state, built from the core's compiled records.
+
+    ``refresh`` takes the scalar record (one compiled call, :meth:`~cvt_sim.simulate.Simulator.fill_record`),
+    ``refresh_elements`` the element table (:meth:`~cvt_sim.simulate.Simulator.fill_elements`); each
+    message is a pre-serialized template (``cvt_msgs_py.*Serializer``) with its stamp and payload bytes
+    patched.  The bytes equal those of the plain converters fed from ``Simulator.outputs()`` (tested).
+    """
+
+    def __init__(self, sim, frame_id: str):
+        from cvt_msgs_py import convert as C
+        from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS
+        self.C, self.sim = C, sim
+        n = sim.model.n
+        self.ser_joints = C.JointStatesSerializer(frame_id)
+        self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, frame_id)
+        self.ser_elements = C.ElementsSerializer(n, frame_id)
+        self.ser_poses = C.PosesSerializer(n, frame_id)
+        self.ser_ratio = C.Float64Serializer()
+        self.ser_clock = C.ClockSerializer()
+        self.rec = np.zeros(len(SCALAR_RECORD_FIELDS))
+        self.status_from = StatusFromRecord(C.STATUS_FIELDS)
+        self.table = np.zeros((n, len(ELEMENT_RECORD_COLUMNS)))
+        self.cloud = C.ChainElements.empty(n)
+        self._pts = self.cloud.points.view("<f8").reshape(n, len(C.ELEMENT_FIELDS))     # z stays 0
+        self._dst = np.array([C.ELEMENT_FIELDS.index(f) for f in ELEMENT_CLOUD_COLUMNS.values()])
+        self._src = np.array([ELEMENT_RECORD_COLUMNS.index(c) for c in ELEMENT_CLOUD_COLUMNS])
+        self.t = sim.state.t
+
+    def refresh(self) -> bool:
+        """Take the scalar record of the current state; False when it is not finite (publish nothing)."""
+        self.t = self.sim.state.t
+        return self.sim.fill_record(self.rec)
+
+    @property
+    def ratio(self) -> float:
+        return float(self.rec[R_RATIO])
+
+    def joint_states(self) -> bytes:
+        r = self.rec
+        return self.ser_joints.to_bytes(self.C.PulleyStates(
+            self.t, r[R_ANGLE:R_ANGLE + 2], r[R_SPEED:R_SPEED + 2], r[R_TORQUE:R_TORQUE + 2]))
+
+    def ratio_bytes(self) -> bytes:
+        return self.ser_ratio.to_bytes(self.ratio)
+
+    def status(self) -> bytes:
+        return self.ser_status.array_to_bytes(self.t, self.status_from.values(self.rec))
+
+    def refresh_elements(self) -> None:
+        self.sim.fill_elements(self.table)
+        self._pts[:, self._dst] = self.table[:, self._src]
+        self.cloud.t = self.t
+
+    def poses(self) -> bytes:
+        return self.ser_poses.to_bytes(self.table[:, 0:3], self.t)
+
+    def elements(self) -> bytes:
+        return self.ser_elements.to_bytes(self.cloud)
+
+    def clock(self, t: float) -> bytes:
+        return self.ser_clock.to_bytes(t)
 
 
 RATE_PARAMS = ("rate_joint_states", "rate_ratio", "rate_status", "rate_chain")
@@ -225,15 +365,7 @@ class SimNode:
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         nd.add_on_set_parameters_callback(self._on_set_parameters)
-        self._elements = C.ChainElements.empty(self.sim.model.n)
-        # messages of fixed layout serialized once; each publish patches stamp and payload (cvt_msgs_py)
-        fid, n = self.p["frame_id"], self.sim.model.n
-        self.ser_joints = C.JointStatesSerializer(fid)
-        self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, fid)
-        self.ser_elements = C.ElementsSerializer(n, fid)
-        self.ser_poses = C.PosesSerializer(n, fid)
-        self.ser_ratio = C.Float64Serializer()
-        self.ser_clock = C.ClockSerializer()
+        self.msgs = OutputMessages(self.sim, self.p["frame_id"])
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -382,64 +514,32 @@ class SimNode:
         if self._rates_changed:
             self.div = self._divisors()
             self._rates_changed = False
-        k, div, C = self.k, self.div, self.C
+        k, div = self.k, self.div
         # a topic nobody subscribes to costs nothing: its message is neither built nor published
         listened = {"rate_joint_states": self.pub_joints, "rate_ratio": self.pub_ratio, "rate_status": self.pub_status,
                     "rate_chain": (self.pub_poses, self.pub_elements)}
         due = {r: d > 0 and k % d == 0 and _has_subscribers(listened[r]) for r, d in div.items()}
+        m = self.msgs
         if any(due.values()):
-            o = self.sim.outputs()
-            if not (np.all(np.isfinite(o.poses)) and np.all(np.isfinite(o.velocities))
-                    and np.all(np.isfinite(o.pulley_speed_rad_per_s)) and np.all(np.isfinite(o.chain_torque_Nm))):
-                self._set_fault(f"non-finite state at t = {o.t:.6g} s")
+            if not m.refresh():
+                self._set_fault(f"non-finite state at t = {m.t:.6g} s")
                 return
-            t = o.t
             if due["rate_joint_states"]:
-                self.pub_joints.publish(self.ser_joints.to_bytes(
-                    C.PulleyStates(t, o.pulley_angle_rad, o.pulley_speed_rad_per_s, o.chain_torque_Nm)))
-            if due["rate_ratio"] and math.isfinite(o.ratio_geometric):
-                self.pub_ratio.publish(self.ser_ratio.to_bytes(o.ratio_geometric))
+                self.pub_joints.publish(m.joint_states())
+            if due["rate_ratio"] and math.isfinite(m.ratio):
+                self.pub_ratio.publish(m.ratio_bytes())
             if due["rate_status"]:
-                self.pub_status.publish(self.ser_status.to_bytes(t, self._status_values(o)))
-            if due["rate_chain"] and self.pub_poses.get_subscription_count() > 0:
-                self.pub_poses.publish(self.ser_poses.to_bytes(o.poses, t))
-            if due["rate_chain"] and self.pub_elements.get_subscription_count() > 0:
-                pts = self._elements.points
-                pts["x"], pts["y"], pts["theta"] = o.poses[:, 0], o.poses[:, 1], o.poses[:, 2]
-                pts["vx"], pts["vy"], pts["omega"] = o.velocities[:, 0], o.velocities[:, 1], o.velocities[:, 2]
-                pts["tension"], pts["fn"], pts["f_circ"] = o.tension_N, o.normal_force_N, o.friction_circ_N
-                pts["f_radial"], pts["slip"] = o.force_radial_N, o.slip_m_per_s
-                pts["stick"], pts["pulley"] = o.stick, o.pulley
-                self._elements.t = t
-                self.pub_elements.publish(self.ser_elements.to_bytes(self._elements))
+                self.pub_status.publish(m.status())
+            poses = due["rate_chain"] and self.pub_poses.get_subscription_count() > 0
+            elements = due["rate_chain"] and self.pub_elements.get_subscription_count() > 0
+            if poses or elements:
+                m.refresh_elements()
+                if poses:
+                    self.pub_poses.publish(m.poses())
+                if elements:
+                    self.pub_elements.publish(m.elements())
         if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
-            self.pub_clock.publish(self.ser_clock.to_bytes(self.sim.state.t))
-
-    def _status_values(self, o) -> dict[str, float]:
-        pw = o.power_W
-        p_in, p_out = pw["in"], pw["out"]
-        inp = self.sim.inputs
-        return {
-            "ratio_speed": o.ratio_speed, "ratio_geometric": o.ratio_geometric,
-            "running_radius_primary_m": o.running_radius_m[0], "running_radius_secondary_m": o.running_radius_m[1],
-            "contact_radius_primary_m": o.contact_radius_m[0], "contact_radius_secondary_m": o.contact_radius_m[1],
-            "clamp_force_primary_N": o.clamp_force_N[0], "clamp_force_secondary_N": o.clamp_force_N[1],
-            "sheave_travel_primary_m": o.sheave_travel_m[0], "sheave_travel_secondary_m": o.sheave_travel_m[1],
-            "chain_speed_m_per_s": o.chain_speed_m_per_s,
-            "chain_slip_m_per_s": float(np.mean(o.slip_m_per_s[o.pulley > 0])) if np.any(o.pulley > 0) else 0.0,
-            "pulley_speed_primary_rad_per_s": o.pulley_speed_rad_per_s[0],
-            "pulley_speed_secondary_rad_per_s": o.pulley_speed_rad_per_s[1],
-            "chain_torque_primary_Nm": o.chain_torque_Nm[0], "chain_torque_secondary_Nm": o.chain_torque_Nm[1],
-            "applied_torque_primary_Nm": o.applied_torque_Nm[0], "applied_torque_secondary_Nm": o.applied_torque_Nm[1],
-            "primary_pressure_Pa": inp.primary_pressure_Pa, "secondary_pressure_Pa": inp.secondary_pressure_Pa,
-            "power_in_W": p_in, "power_out_W": p_out, "power_loss_W": p_in - p_out,
-            "power_friction_W": pw["friction"],
-            "power_damping_W": pw["damp_joint"] + pw["damp_contact"] + pw["bearing"] + pw["sheave"],
-            "power_pressure_W": pw["pressure"],
-            "efficiency_instant": p_out / p_in if p_in > 0 else 0.0, "efficiency": o.efficiency,
-            "pins_in_contact": float(np.count_nonzero(o.pulley > 0)),
-            "pins_stick": float(np.count_nonzero(o.stick == 2)), "pins_slip": float(np.count_nonzero(o.stick == 1)),
-        }
+            self.pub_clock.publish(m.clock(self.sim.state.t))
 
     # ---- diagnostics ---------------------------------------------------------------------
     def _maybe_diagnostics(self, force: bool = False) -> None:
