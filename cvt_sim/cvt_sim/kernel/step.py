@@ -483,12 +483,13 @@ def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     R[nb, 2, 0] = xb2
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, nogil=True)
 def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr, wk):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
 
     Returns the number of steps taken: fewer than ``n_steps`` if the state stopped
-    being finite (the caller reports it as a divergence).
+    being finite (the caller reports it as a divergence).  Runs without the GIL (it touches
+    only its arrays), so another Python thread (the ROS node's publisher) runs meanwhile.
     """
     n = free.shape[0]
     done = 0

@@ -17,6 +17,7 @@ import os
 import platform
 import random
 import signal
+import struct
 import subprocess
 import tempfile
 import time
@@ -26,29 +27,36 @@ WARMUP_WALL_S = 3.0          # after the first /clock: caches warm, discovery do
 STARTUP_TIMEOUT_S = 300.0    # settling + compile cache load on a loaded machine
 
 
-def core_rtf(config: str, control_period: float, seconds: float) -> dict:
+def core_rtf(config: str, control_period: float, seconds: float, method: str | None = None) -> dict:
     from ..params import load_config
     from ..simulate import Simulator
     cfg = load_config(config)
-    sim = Simulator.from_config(cfg)
+    sim = Simulator.from_config(cfg, method=method or None)
     n = max(1, math.ceil(control_period / sim.dt * (1 - 1e-12)))
     sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, control_period / n, sim.limit)
     sim.inputs.primary_mode = "torque"
     sim.inputs.primary_torque_Nm = 0.0
     sim.inputs.load_torque_Nm = 0.0
     sim.advance(n * 20)
-    t0, w0 = sim.state.t, time.perf_counter()
+    t0, w0, c0 = sim.state.t, time.perf_counter(), time.thread_time()
     while time.perf_counter() - w0 < seconds:
         sim.advance(n)
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.thread_time() - c0
     return {"integrator": sim.integrator.name, "dt_s": sim.dt, "steps_per_period": n,
-            "real_time_factor": (sim.state.t - t0) / wall, "us_per_step": 1e6 * wall / ((sim.state.t - t0) / sim.dt)}
+            "real_time_factor": (sim.state.t - t0) / wall, "us_per_step": 1e6 * wall / ((sim.state.t - t0) / sim.dt),
+            "cpu_real_time_factor": (sim.state.t - t0) / cpu}
 
 
 class _Sink:
-    """Subscribes to every output of the contract; counts messages and reads diagnostics."""
+    """Subscribes to every output of the contract; counts messages and reads diagnostics.
 
-    def __init__(self, node, ns: str, topics: list[str] | None = None):
+    ``raw`` (the default) takes the serialized messages as they arrive (rclpy ``raw=True``) and only counts
+    them (the stamp of ``/clock`` read from its CDR bytes): the benchmark measures the node, and a
+    deserializing Python reader on the same two cores would measure itself.  ``raw=False`` builds every
+    message as a Python object, as a typical rclpy client does.
+    """
+
+    def __init__(self, node, ns: str, topics: list[str] | None = None, raw: bool = True):
         from diagnostic_msgs.msg import DiagnosticArray
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
@@ -57,16 +65,21 @@ class _Sink:
         self.count = {name: 0 for name in every if topics is None or name in topics or name == T.CLOCK}
         self.clock_t = None
         self.diag = None
+        self.raw = raw
         for name in self.count:
             typ = T.TOPICS[name].type
-            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), T.qos_for(name))
+            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), T.qos_for(name), raw=raw)
         node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
 
     def _cb(self, name):
         def f(msg):
             self.count[name] += 1
             if name == "/clock":
-                self.clock_t = self.C.seconds(msg.clock)
+                if self.raw:       # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32, uint32)
+                    sec, nsec = struct.unpack_from("<iI", msg, 4)
+                    self.clock_t = sec + 1e-9 * nsec
+                else:
+                    self.clock_t = self.C.seconds(msg.clock)
         return f
 
     def _on_diag(self, msg):
@@ -76,23 +89,24 @@ class _Sink:
 
 
 def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
-             topics: list[str] | None = None) -> dict:
+             topics: list[str] | None = None, params: list[str] | None = None, raw: bool = True) -> dict:
     """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
     import rclpy
     from .bringup import find_executable
     exe = find_executable("cvt_sim", "sim_node")
     ns = "/cvt_bench"
     proc = subprocess.Popen([exe, "--ros-args", "-r", f"__ns:={ns}", "-p", f"mode:={mode}", "-p",
-                             f"config:={config}", "-p", "diagnostics_period:=0.5"], env=env,
+                             f"config:={config}", "-p", "diagnostics_period:=0.5",
+                             *(a for prm in params or () for a in ("-p", prm))], env=env,
                             start_new_session=True, stdout=open(Path(log_dir) / f"sim_node_{mode}.log", "w"),
                             stderr=subprocess.STDOUT)
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    rclpy.init(args=[], context=ctx)
     node = rclpy.create_node("cvt_bench_sink", context=ctx)
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    sink = _Sink(node, ns, topics)
+    sink = _Sink(node, ns, topics, raw)
     try:
         t_end = time.monotonic() + STARTUP_TIMEOUT_S
         while sink.clock_t is None:
@@ -135,6 +149,18 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
         # measured inside the node over the same window: immune to the machine's load changing between runs
         out["stepping_fraction"] = (float(d1["stepping_wall_s"]) - float(d0["stepping_wall_s"])) / dw if dw > 0 \
             else float("nan")
+        d_sim = float(d1["sim_time_s"]) - float(d0["sim_time_s"])
+        dc_main = float(d1["cpu_s"]) - float(d0["cpu_s"])
+        if dc_main > 0:
+            out["cpu_real_time_factor"] = d_sim / dc_main      # simulated s per CPU s of the stepping thread
+        if "process_cpu_s" in d1 and "process_cpu_s" in d0:
+            # every thread of the node (stepping, publisher, executor, DDS) per wall second of the window
+            out["process_cpu_per_wall"] = (float(d1["process_cpu_s"]) - float(d0["process_cpu_s"])) / dw if dw > 0 \
+                else float("nan")
+            out["publish_thread"] = d1.get("publish_thread")
+            dp = float(d1["process_cpu_s"]) - float(d0["process_cpu_s"])
+            out["process_cpu_real_time_factor"] = d_sim / dp if dp > 0 else float("nan")
+            out["publish_wait_s"] = float(d1.get("publish_wait_s", 0.0)) - float(d0.get("publish_wait_s", 0.0))
         dc = float(d1["cpu_s"]) - float(d0["cpu_s"])
         out["stepping_cpu_fraction"] = (float(d1["stepping_cpu_s"]) - float(d0["stepping_cpu_s"])) / dc if dc > 0 \
             else float("nan")
@@ -152,13 +178,23 @@ def cmd_bench(a) -> int:
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
     res = {"machine": {"python": platform.python_version(), "cpu": _cpu(), "cores_visible": os.cpu_count(),
                        "load_average_start": os.getloadavg()}, "config": a.config}
-    res["core"] = core_rtf(a.config, 1e-3, a.seconds)
+    res["core"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
     topics = a.topics.split(",") if a.topics else None
     res["subscribed"] = topics or "all"
-    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics)
-    res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / res["core"]["real_time_factor"]
+    params = [f"method:={a.method}"] * bool(a.method) + list(a.param or [])
+    res["node_params"] = params
+    raw = not a.deserialize
+    res["subscriber"] = "raw (counts serialized messages)" if raw else "deserializing rclpy subscriber"
+    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw)
+    # the core again after the node window: on a shared machine the load moves; the cost uses the mean
+    res["core_after"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
+    core_mean = 0.5 * (res["core"]["real_time_factor"] + res["core_after"]["real_time_factor"])
+    res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / core_mean
+    if "cpu_real_time_factor" in res["node_fast"]:
+        cpu_mean = 0.5 * (res["core"]["cpu_real_time_factor"] + res["core_after"]["cpu_real_time_factor"])
+        res["telemetry_cost_cpu"] = 1.0 - res["node_fast"]["cpu_real_time_factor"] / cpu_mean
     if a.realtime_seconds > 0:
-        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics)
+        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics, params, raw)
     res["machine"]["load_average_end"] = os.getloadavg()
     if a.json:
         print(json.dumps(res, indent=2))
@@ -168,15 +204,26 @@ def cmd_bench(a) -> int:
           f"per 1 ms control period), one core of {res['machine']['cpu']}")
     print(f"  load average at start {res['machine']['load_average_start'][0]:.2f}, "
           f"at end {res['machine']['load_average_end'][0]:.2f} ({os.cpu_count()} cores)")
-    print(f"  core (no ROS)          real-time factor {c['real_time_factor']:.3f} ({c['us_per_step']:.2f} us/step)")
-    print(f"  subscribed: {res['subscribed']} (+ /clock)")
+    ca = res["core_after"]
+    print(f"  core (no ROS)          real-time factor {c['real_time_factor']:.3f} ({c['us_per_step']:.2f} us/step) "
+          f"before, {ca['real_time_factor']:.3f} after the node window")
+    print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}; node parameters: "
+          f"{' '.join(params) or 'defaults'}")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
-          f"{100 * res['telemetry_cost']:.1f} % of the core's speed (goal < 20 %)")
+          f"{100 * res['telemetry_cost']:.1f} % of the core's speed (mean of before and after; goal < 20 %)")
     if "stepping_fraction" in f:
         print(f"  inside the node (same window): {100 * f['stepping_fraction']:.1f} % of the wall time in the core's "
               f"advance, {100 * (1 - f['stepping_fraction']):.1f} % in telemetry and the loop; of its main thread's CPU "
               f"time {100 * f['stepping_cpu_fraction']:.1f} % in advance, "
               f"{100 * (1 - f['stepping_cpu_fraction']):.1f} % in telemetry")
+    if "cpu_real_time_factor" in f:
+        cc = 0.5 * (c["cpu_real_time_factor"] + ca["cpu_real_time_factor"])
+        print(f"  CPU time (load-independent): core {cc:.3f} simulated s per CPU s; the node's stepping thread "
+              f"{f['cpu_real_time_factor']:.3f} (telemetry {100 * (1 - f['cpu_real_time_factor'] / cc):.1f} % of it), "
+              f"all its threads {f.get('process_cpu_real_time_factor', float('nan')):.3f}")
+    if "process_cpu_per_wall" in f:
+        print(f"  the node process used {f['process_cpu_per_wall']:.2f} cores (all its threads; publisher thread: "
+              f"{f['publish_thread']}, stepping waited {f['publish_wait_s']:.2f} s for a full publish queue)")
     print("  received / due in the window: " + ", ".join(f"{k} {v:.3f}" for k, v in f["received_fraction"].items()))
     if "node_realtime" in res:
         r = res["node_realtime"]
@@ -203,5 +250,10 @@ def add_parser(rs) -> None:
     b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
     b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
                    "e.g. status for a plant that serves only a controller")
+    b.add_argument("--method", help="integrator of the core and the node (default: the configuration's)")
+    b.add_argument("--param", action="append", metavar="NAME:=VALUE",
+                   help="further sim_node parameter (repeatable), e.g. publish_thread:=false")
+    b.add_argument("--deserialize", action="store_true",
+                   help="the subscriber builds every message as a Python object (default: counts raw messages)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)

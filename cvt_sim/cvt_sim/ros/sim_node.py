@@ -17,6 +17,7 @@ Run::
 from __future__ import annotations
 
 import math
+import queue
 import sys
 import threading
 import time
@@ -44,6 +45,10 @@ WAIT_SLICE_S = 0.05            # lockstep / pause waits in slices this long (sto
 SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the loop handles it between periods)
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
 PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-limit recheck
+PUBLISH_QUEUE_PERIODS = 50     # publisher thread: at most this many periods' messages wait; a full queue makes
+                               # the stepping loop wait (back-pressure: nothing is dropped, a late period is late)
+SUBSCRIBERS_RECHECK_S = 0.02   # subscription counts (a middleware call each) are refreshed this often (wall)
+PUBLISH_DRAIN_S = 5.0          # at exit, the publisher thread gets this long to write what is still queued
 
 
 def _specs() -> list[ParamSpec]:
@@ -86,6 +91,9 @@ def _specs() -> list[ParamSpec]:
                   "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
                   and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
+        ParamSpec("publish_thread", True, "hand the serialized outputs of each period to a publisher thread (the "
+                  "DDS writes then overlap the next period's stepping, which runs without the GIL); false: "
+                  "publish on the stepping thread", read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
     ]
@@ -228,6 +236,61 @@ class OutputMessages:
         return self.ser_clock.to_bytes(t)
 
 
+class Publisher:
+    """Writes the messages of each period, in order: on its own thread (``threaded``) or at once.
+
+    The stepping loop hands over one batch per period, a list of ``(publisher, message)``; the thread
+    writes them while the loop steps the next period (the core's ``advance`` releases the GIL; rclpy's
+    write holds it only for its own short call).  The queue holds at most ``PUBLISH_QUEUE_PERIODS``
+    batches: a full queue makes ``put`` wait, so nothing is dropped and a plant that publishes slower
+    than it steps is slowed (and, in realtime, counted late) rather than lying about it.
+    """
+
+    def __init__(self, threaded: bool):
+        self.threaded = threaded
+        self.written = 0
+        self.wait_s = 0.0                 # stepping-thread time spent waiting for a full queue
+        self.error: str | None = None
+        if threaded:
+            self._q: queue.Queue = queue.Queue(maxsize=PUBLISH_QUEUE_PERIODS)
+            self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
+            self._thread.start()
+
+    def put(self, batch: list) -> None:
+        if not batch:
+            return
+        if not self.threaded:
+            self._write(batch)
+            return
+        try:
+            self._q.put_nowait(batch)
+        except queue.Full:
+            w = time.monotonic()
+            self._q.put(batch)
+            self.wait_s += time.monotonic() - w
+
+    def _write(self, batch: list) -> None:
+        for pub, msg in batch:
+            pub.publish(msg)
+        self.written += len(batch)
+
+    def _run(self) -> None:
+        while True:
+            batch = self._q.get()
+            if batch is None:
+                return
+            try:
+                self._write(batch)
+            except Exception as exc:      # a context shut down under us at exit; anything else is reported
+                self.error = f"{type(exc).__name__}: {exc}"
+
+    def close(self) -> None:
+        """Write what is queued (at most ``PUBLISH_DRAIN_S``), then end the thread."""
+        if self.threaded and self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join(timeout=PUBLISH_DRAIN_S)
+
+
 RATE_PARAMS = ("rate_joint_states", "rate_ratio", "rate_status", "rate_chain")
 LIMIT_PARAMS = {"primary_torque": "limits.primary_torque", "load_torque": "limits.load_torque",
                 "primary_pressure": "limits.primary_pressure", "secondary_pressure": "limits.secondary_pressure"}
@@ -366,6 +429,9 @@ class SimNode:
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         nd.add_on_set_parameters_callback(self._on_set_parameters)
         self.msgs = OutputMessages(self.sim, self.p["frame_id"])
+        self.publisher = Publisher(bool(self.p["publish_thread"]))
+        self._subs: dict[str, bool] | None = None
+        self._subs_wall = 0.0
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -509,37 +575,51 @@ class SimNode:
             out[r] = 0 if rate <= 0 else max(1, int(round(1.0 / (rate * self.period))))
         return out
 
+    def _subscribers(self) -> dict[str, bool]:
+        now = time.monotonic()
+        if self._subs is None or now - self._subs_wall > SUBSCRIBERS_RECHECK_S:
+            self._subs_wall = now
+            poses, elements = (self.pub_poses.get_subscription_count() > 0,
+                               self.pub_elements.get_subscription_count() > 0)
+            self._subs = {"rate_joint_states": _has_subscribers(self.pub_joints),
+                          "rate_ratio": _has_subscribers(self.pub_ratio),
+                          "rate_status": _has_subscribers(self.pub_status), "rate_chain": poses or elements,
+                          "poses": poses, "elements": elements, "clock": _has_subscribers(self.pub_clock)}
+        return self._subs
+
     def _publish(self) -> None:
         """Every output due at tick k, stamped with the simulated time of the state."""
         if self._rates_changed:
             self.div = self._divisors()
             self._rates_changed = False
         k, div = self.k, self.div
-        # a topic nobody subscribes to costs nothing: its message is neither built nor published
-        listened = {"rate_joint_states": self.pub_joints, "rate_ratio": self.pub_ratio, "rate_status": self.pub_status,
-                    "rate_chain": (self.pub_poses, self.pub_elements)}
-        due = {r: d > 0 and k % d == 0 and _has_subscribers(listened[r]) for r, d in div.items()}
+        # a topic nobody subscribes to costs nothing: its message is neither built nor published (the
+        # subscription counts are asked of the middleware at most every SUBSCRIBERS_RECHECK_S)
+        subs = self._subscribers()
+        due = {r: d > 0 and k % d == 0 and subs[r] for r, d in div.items()}
         m = self.msgs
+        batch = []
         if any(due.values()):
             if not m.refresh():
                 self._set_fault(f"non-finite state at t = {m.t:.6g} s")
                 return
             if due["rate_joint_states"]:
-                self.pub_joints.publish(m.joint_states())
+                batch.append((self.pub_joints, m.joint_states()))
             if due["rate_ratio"] and math.isfinite(m.ratio):
-                self.pub_ratio.publish(m.ratio_bytes())
+                batch.append((self.pub_ratio, m.ratio_bytes()))
             if due["rate_status"]:
-                self.pub_status.publish(m.status())
-            poses = due["rate_chain"] and self.pub_poses.get_subscription_count() > 0
-            elements = due["rate_chain"] and self.pub_elements.get_subscription_count() > 0
+                batch.append((self.pub_status, m.status()))
+            poses = due["rate_chain"] and subs["poses"]
+            elements = due["rate_chain"] and subs["elements"]
             if poses or elements:
                 m.refresh_elements()
                 if poses:
-                    self.pub_poses.publish(m.poses())
+                    batch.append((self.pub_poses, m.poses()))
                 if elements:
-                    self.pub_elements.publish(m.elements())
-        if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
-            self.pub_clock.publish(m.clock(self.sim.state.t))
+                    batch.append((self.pub_elements, m.elements()))
+        if self.p["publish_clock"] and subs["clock"]:
+            batch.append((self.pub_clock, m.clock(self.sim.state.t)))
+        self.publisher.put(batch)
 
     # ---- diagnostics ---------------------------------------------------------------------
     def _maybe_diagnostics(self, force: bool = False) -> None:
@@ -566,6 +646,8 @@ class SimNode:
             warn.append("publisher(s) of the wrong type on " + ", ".join(wrong))
         if self.step_limit_s == self.step_limit_s and self.sim.dt > self.step_limit_s:
             warn.append(f"dt {self.sim.dt:.4g} s above the current step limit {self.step_limit_s:.4g} s")
+        if self.publisher.error:
+            warn.append(f"publisher thread: {self.publisher.error}")
         if self.paused:
             msg = "paused (~/pause)"
         if warn:
@@ -587,6 +669,9 @@ class SimNode:
             "fault": str(self.fault is not None).lower(), "fault_cause": self.fault or "",
             "wrong_type_publishers": str(len(wrong)), "step_limit_violations": str(c.step_limit_violations),
             "step_limit_rechecks": str(c.step_limit_rechecks),
+            "process_cpu_s": f"{time.process_time() - self._start_pcpu:.6f}",
+            "publish_thread": str(self.publisher.threaded).lower(), "publish_wait_s": f"{self.publisher.wait_s:.6f}",
+            "publish_error": self.publisher.error or "",
         }
         st = DiagnosticStatus(level=level, name=T.DIAGNOSTIC_NAME, message=msg, hardware_id=T.DIAGNOSTIC_HARDWARE_ID,
                               values=[KeyValue(key=k, value=v) for k, v in vals.items()])
@@ -595,7 +680,7 @@ class SimNode:
         stamp = self.C.stamp(t) if self.p["publish_clock"] else Time(sec=ns // 10**9, nanosec=ns % 10**9)
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = stamp
-        self.pub_diag.publish(arr)
+        self.publisher.put([(self.pub_diag, arr)])
 
     def _wrong_type_publishers(self) -> list[str]:
         want = {self.T.CMD_PRIMARY_TORQUE: "std_msgs/msg/Float64", self.T.CMD_LOAD_TORQUE: "std_msgs/msg/Float64",
@@ -691,6 +776,7 @@ class SimNode:
         self.stepping_wall_s = 0.0         # wall time spent in the core's advance (the rest: ROS, waits)
         self.stepping_cpu_s = 0.0          # CPU time of this thread in advance (a loaded machine preempts)
         self._start_cpu = time.thread_time()
+        self._start_pcpu = time.process_time()     # every thread: stepping, publisher, executor, DDS
         self._waiting_since = None
         self._published_k = None
         self.div = self._divisors()
@@ -773,6 +859,7 @@ def main(argv: list[str] | None = None) -> int:
     node = None
     executor = None
     spin = None
+    plant = None
     try:
         node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
         try:
@@ -796,6 +883,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         stop.event.set()
+        if plant is not None:
+            plant.publisher.close()          # the last periods' messages go out before the node goes
         if spin is not None:
             spin.join(timeout=5.0)
         if executor is not None:

@@ -104,12 +104,16 @@ class Sink:
     """Receives every record of :func:`record`; ``close`` ends the output with the final metadata."""
 
     n_records = 0
+    takes_simulator = False      # True: ``add_state(index)`` reads the simulator itself (no frame dict)
 
     def wants_elements(self, index: int) -> bool:
         """Whether record ``index`` must carry the element arrays (they cost most of a record)."""
         return True
 
     def add(self, frame: dict[str, object], index: int) -> None:
+        raise NotImplementedError
+
+    def add_state(self, index: int) -> None:
         raise NotImplementedError
 
     def close(self, meta: dict) -> None:
@@ -192,13 +196,23 @@ def record(sim: Simulator, duration: float, sinks: list[Sink], *, record_every: 
         gc.unfreeze()
 
 
+def _take(sim, sinks, elements, k) -> None:
+    """Record ``k`` of the current state into every sink: dict frames only for the sinks that need them."""
+    slow = [s for s in sinks if not s.takes_simulator]
+    if slow:
+        fr = frame_of(sim, elements and any(s.wants_elements(k) for s in slow))
+        for s in slow:
+            s.add(fr, k)
+    for s in sinks:
+        if s.takes_simulator:
+            s.add_state(k)
+
+
 def _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, elements) -> dict:
     clock = time.perf_counter
     t_rec = 0.0                    # wall time spent recording (outputs, buffering, logging), not stepping
     t0 = clock()
-    fr = frame_of(sim, elements and any(s.wants_elements(0) for s in sinks))
-    for s in sinks:
-        s.add(fr, 0)
+    _take(sim, sinks, elements, 0)
     t_rec += clock() - t0
     done = 0
     for k in range(1, n_rec):
@@ -211,9 +225,7 @@ def _loop(sim, sinks, n_steps, n_rec, record_every, chunk, progress, stop, eleme
         if stop:
             break
         t0 = clock()
-        fr = frame_of(sim, elements and any(s.wants_elements(k) for s in sinks))
-        for s in sinks:
-            s.add(fr, k)
+        _take(sim, sinks, elements, k)
         t_rec += clock() - t0
         if progress:
             progress(done / n_steps)
