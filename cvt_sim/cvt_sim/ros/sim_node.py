@@ -16,6 +16,7 @@ Run::
 """
 from __future__ import annotations
 
+import gc
 import math
 import queue
 import sys
@@ -48,7 +49,9 @@ PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-li
 PUBLISH_QUEUE_PERIODS = 50     # publisher thread: at most this many periods' messages wait; a full queue makes
                                # the stepping loop wait (back-pressure: nothing is dropped, a late period is late)
 SUBSCRIBERS_RECHECK_S = 0.02   # subscription counts (a middleware call each) are refreshed this often (wall)
-PUBLISH_DRAIN_S = 5.0          # at exit, the publisher thread gets this long to write what is still queued
+PUBLISH_DRAIN_S = 5.0
+GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
+                               # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)          # at exit, the publisher thread gets this long to write what is still queued
 
 
 def _specs() -> list[ParamSpec]:
@@ -786,6 +789,10 @@ class SimNode:
                       f"{self.p['mode']}")
         self._publish()
         self._published_k = self.k
+        # everything alive now (model, libraries, ROS entities) leaves the cyclic collector's scans: its full
+        # collections would otherwise walk them in the middle of a period
+        gc.collect()
+        gc.freeze()
         while not self.stop:
             if self._handle_requests():
                 self._publish()
@@ -853,6 +860,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     stop = StopFlag()
     stop.install()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
