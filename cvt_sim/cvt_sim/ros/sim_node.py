@@ -433,6 +433,7 @@ class SimNode:
         nd.add_on_set_parameters_callback(self._on_set_parameters)
         self.msgs = OutputMessages(self.sim, self.p["frame_id"])
         self.publisher = Publisher(bool(self.p["publish_thread"]))
+        self._pending: list = []            # messages of this period not yet handed to the publisher
         self._subs: dict[str, bool] | None = None
         self._subs_wall = 0.0
 
@@ -622,7 +623,7 @@ class SimNode:
                     batch.append((self.pub_elements, m.elements()))
         if self.p["publish_clock"] and subs["clock"]:
             batch.append((self.pub_clock, m.clock(self.sim.state.t)))
-        self.publisher.put(batch)
+        self._pending.extend(batch)
 
     # ---- diagnostics ---------------------------------------------------------------------
     def _maybe_diagnostics(self, force: bool = False) -> None:
@@ -683,7 +684,7 @@ class SimNode:
         stamp = self.C.stamp(t) if self.p["publish_clock"] else Time(sec=ns // 10**9, nanosec=ns % 10**9)
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = stamp
-        self.publisher.put([(self.pub_diag, arr)])
+        self._pending.append((self.pub_diag, arr))
 
     def _wrong_type_publishers(self) -> list[str]:
         want = {self.T.CMD_PRIMARY_TORQUE: "std_msgs/msg/Float64", self.T.CMD_LOAD_TORQUE: "std_msgs/msg/Float64",
@@ -738,7 +739,15 @@ class SimNode:
         self._t0 = self.sim.state.t
 
     # ---- the loop ------------------------------------------------------------------------
+    def _handoff(self) -> None:
+        """Give the messages built so far to the publisher.  Called just before the loop releases the GIL (the
+        core's advance, a wait), so that the publisher thread never competes with the loop's own Python."""
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self.publisher.put(batch)
+
     def _wait(self, seconds: float) -> None:
+        self._handoff()
         self.stop.event.wait(seconds)
 
     def _wait_ready(self) -> bool:
@@ -767,6 +776,7 @@ class SimNode:
                                  f"{self.p['ready_timeout']:g} s; the plant stays paused")
                 self._maybe_diagnostics(force=True)
             self._maybe_diagnostics()
+            self._handoff()
             self._ready_event.wait(WAIT_SLICE_S)
             self._ready_event.clear()
         return False
@@ -815,6 +825,7 @@ class SimNode:
                 if not self._wait_ready():
                     continue
             self._apply_commands()
+            self._handoff()
             w, c = time.perf_counter(), time.thread_time()
             try:
                 self.sim.advance(self.steps_per_period)
@@ -892,6 +903,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop.event.set()
         if plant is not None:
+            plant._handoff()
             plant.publisher.close()          # the last periods' messages go out before the node goes
         if spin is not None:
             spin.join(timeout=5.0)
