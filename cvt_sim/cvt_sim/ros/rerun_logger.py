@@ -476,7 +476,7 @@ def main(argv: list[str] | None = None) -> int:
             return report_startup_error(PROG, str(exc))
         print(f"{PROG}: recording to {logger.save_path or connect or 'a spawned viewer'}", file=sys.stderr,
               flush=True)
-        executor = SingleThreadedExecutor()
+        executor = _executor(SingleThreadedExecutor)
         executor.add_node(node)
         while not stop:
             executor.spin_once(timeout_sec=0.05)
@@ -503,6 +503,17 @@ def main(argv: list[str] | None = None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.try_shutdown()
+
+
+def _executor(fallback):
+    """rclpy's C++ events executor where this rclpy has it (Jazzy: ``rclpy.experimental``): it hands the
+    thousands of messages a second of the default rates to the callbacks without rebuilding a wait set
+    for each one, which is what limited the logger with the Python executor; else ``fallback()``."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return fallback()
+    return EventsExecutor()
 
 
 if __name__ == "__main__":
