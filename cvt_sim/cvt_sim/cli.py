@@ -120,6 +120,7 @@ def cmd_run(a: argparse.Namespace) -> int:
                              meta=base_meta))
     cb, close = _progress("simulating", n_steps >= PROGRESS_MIN_STEPS and not a.quiet)
     t0 = time.perf_counter()
+    cpu0, main0 = time.process_time(), time.thread_time()
     info = {"interrupted": False}
     try:
         with StopFlag() as stop:
@@ -133,6 +134,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         for s in sinks:               # also after an exception: what was recorded stays readable
             s.close(end)
         wall = time.perf_counter() - t0
+        cpu_all, cpu_main = time.process_time() - cpu0, time.thread_time() - main0
         record_s = info.get("record_s", 0.0) + time.perf_counter() - t_close
     n_rec = sinks[0].n_records
     written = " and ".join(str(p) for p in (out, rrd) if p is not None)
@@ -157,6 +159,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         "energy_J": o.energy_J, "efficiency": o.efficiency, "out": str(out) if out else None,
         "rrd": str(rrd) if rrd else None, "records": n_rec, "record_s": record_s,
         "record_fraction_of_wall": record_s / wall if wall > 0 else float("nan"),
+        "cpu_s": cpu_all, "main_thread_cpu_s": cpu_main,       # the rest: the Rerun SDK's encoder / writer threads
         "peak_rss_MB": _peak_rss_mb(),
         "settle": sim.settle_report.as_dict() if sim.settle_report else None,
     }

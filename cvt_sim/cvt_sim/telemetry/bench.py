@@ -54,6 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  recording {s['record_s']:.1f} s = {100 * s['record_fraction_of_wall']:.1f} % of the wall time "
           f"(goal < {100 * RECORD_SHARE_GOAL:.0f} %: {'ok' if ok_rec else 'MISSED'})")
     print(f"  file {size / 1e6:.1f} MB")
+    if "cpu_s" in s:
+        other = s["cpu_s"] - s["main_thread_cpu_s"]
+        print(f"  CPU time of the run: {s['cpu_s']:.1f} s, of which the stepping thread {s['main_thread_cpu_s']:.1f} s "
+              f"and the other threads (Rerun SDK encoding and writing) {other:.1f} s = "
+              f"{100 * other / s['main_thread_cpu_s']:.1f} % of the stepping thread's")
     if base is not None:
         cost = 1.0 - s["real_time_factor"] / base
         print(f"  the same steps without recording (this process, just after): real-time factor {base:.3f} -> the "
