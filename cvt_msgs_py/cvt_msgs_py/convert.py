@@ -14,6 +14,7 @@ are equal, which the lockstep handshake relies on.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
@@ -390,7 +391,7 @@ class Serialized:
     def fill(self, t: float | None, *blocks: bytes) -> bytes:
         if self._stamped:
             ns = stamp_ns(t)
-            self._buf[4:12] = np.array([ns // NS_PER_S, ns % NS_PER_S], dtype="<u4").tobytes()
+            struct.pack_into("<II", self._buf, 4, (ns // NS_PER_S) & 0xFFFFFFFF, ns % NS_PER_S)
         for (i, n), raw in zip(self._blocks, blocks):
             if len(raw) != n:
                 raise ValueError(f"block of {len(raw)} bytes where the layout has {n}")
@@ -445,8 +446,11 @@ class JointStatesSerializer:
         self._s = Serialized(msg, [a.tobytes() for a in m])
 
     def to_bytes(self, ps: PulleyStates) -> bytes:
-        return self._s.fill(ps.t, *(np.ascontiguousarray(a, dtype="<f8").tobytes()
-                                    for a in (ps.position, ps.velocity, ps.effort)))
+        return self.arrays_to_bytes(ps.t, ps.position, ps.velocity, ps.effort)
+
+    def arrays_to_bytes(self, t: float, position, velocity, effort) -> bytes:
+        """The same from the three (2,) arrays (float64), without a ``PulleyStates``."""
+        return self._s.fill(t, *(np.ascontiguousarray(a, dtype="<f8").tobytes() for a in (position, velocity, effort)))
 
 
 class PosesSerializer:

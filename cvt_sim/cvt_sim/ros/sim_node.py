@@ -50,6 +50,7 @@ PUBLISH_QUEUE_PERIODS = 50     # publisher thread: at most this many periods' me
                                # the stepping loop wait (back-pressure: nothing is dropped, a late period is late)
 SUBSCRIBERS_RECHECK_S = 0.02   # subscription counts (a middleware call each) are refreshed this often (wall)
 PUBLISH_DRAIN_S = 5.0
+PUBLISH_BACKOFF_S = 2e-4       # a full publish queue is polled this often
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)          # at exit, the publisher thread gets this long to write what is still queued
 
@@ -215,8 +216,8 @@ class OutputMessages:
 
     def joint_states(self) -> bytes:
         r = self.rec
-        return self.ser_joints.to_bytes(self.C.PulleyStates(
-            self.t, r[R_ANGLE:R_ANGLE + 2], r[R_SPEED:R_SPEED + 2], r[R_TORQUE:R_TORQUE + 2]))
+        return self.ser_joints.arrays_to_bytes(self.t, r[R_ANGLE:R_ANGLE + 2], r[R_SPEED:R_SPEED + 2],
+                                               r[R_TORQUE:R_TORQUE + 2])
 
     def ratio_bytes(self) -> bytes:
         return self.ser_ratio.to_bytes(self.ratio)
@@ -244,9 +245,9 @@ class Publisher:
 
     The stepping loop hands over one batch per period, a list of ``(publisher, message)``; the thread
     writes them while the loop steps the next period (the core's ``advance`` releases the GIL; rclpy's
-    write holds it only for its own short call).  The queue holds at most ``PUBLISH_QUEUE_PERIODS``
-    batches: a full queue makes ``put`` wait, so nothing is dropped and a plant that publishes slower
-    than it steps is slowed (and, in realtime, counted late) rather than lying about it.
+    write holds it only for its own short call).  At most ``PUBLISH_QUEUE_PERIODS`` batches wait: a
+    full queue makes ``put`` wait, so nothing is dropped and a plant that publishes slower than it
+    steps is slowed (and, in realtime, counted late) rather than lying about it.
     """
 
     def __init__(self, threaded: bool):
@@ -255,7 +256,7 @@ class Publisher:
         self.wait_s = 0.0                 # stepping-thread time spent waiting for a full queue
         self.error: str | None = None
         if threaded:
-            self._q: queue.Queue = queue.Queue(maxsize=PUBLISH_QUEUE_PERIODS)
+            self._q: queue.SimpleQueue = queue.SimpleQueue()      # C-level: a put costs far less than Queue's
             self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
             self._thread.start()
 
@@ -265,12 +266,12 @@ class Publisher:
         if not self.threaded:
             self._write(batch)
             return
-        try:
-            self._q.put_nowait(batch)
-        except queue.Full:
+        if self._q.qsize() >= PUBLISH_QUEUE_PERIODS:
             w = time.monotonic()
-            self._q.put(batch)
+            while self._q.qsize() >= PUBLISH_QUEUE_PERIODS and self._thread.is_alive():
+                time.sleep(PUBLISH_BACKOFF_S)
             self.wait_s += time.monotonic() - w
+        self._q.put(batch)
 
     def _write(self, batch: list) -> None:
         for pub, msg in batch:
