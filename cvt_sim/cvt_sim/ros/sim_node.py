@@ -95,9 +95,10 @@ def _specs() -> list[ParamSpec]:
                   "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
                   and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
-        ParamSpec("publish_thread", True, "hand the serialized outputs of each period to a publisher thread (the "
-                  "DDS writes then overlap the next period's stepping, which runs without the GIL); false: "
-                  "publish on the stepping thread", read_only=True),
+        ParamSpec("publish_thread", False, "hand the serialized outputs of each period to a publisher thread (the "
+                  "DDS writes then overlap the next period's stepping, which runs without the GIL); false (the "
+                  "default: faster in fast mode on a 2-core machine, README): publish on the stepping thread",
+                  read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
     ]
