@@ -67,7 +67,9 @@ def test_bench_json_structure(capsys):
     assert main(["bench", "--seconds", "0.2", "--no-scaling", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     names = [r["integrator"] for r in doc["integrators"]]
-    assert names[:3] == ["linear_implicit", "semi_implicit", "rk4"]     # the default first, then the others
+    from cvt_sim.params import load_config
+    default = load_config("physical_involute").integrator.method
+    assert names[0] == default and {"linear_implicit", "semi_implicit", "rk4"} <= set(names)   # the default first
     assert "linear_implicit_stick" in names
     for r in doc["integrators"]:
         assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0
