@@ -16,7 +16,9 @@ Run::
 """
 from __future__ import annotations
 
+import gc
 import math
+import queue
 import sys
 import threading
 import time
@@ -24,14 +26,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..params import INTEGRATORS
 from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
                       positive, quiet_rosidl_import, report_startup_error)
 
 PROG = "sim_node"
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
-METHODS = ("", *INTEGRATORS)          # every integrator of the core; '' = the configuration's
+
+
+def steps_per_period(period: float, dt_limit: float, dt_requested: float = 0.0) -> int:
+    """Steps per control period: ``dt_requested`` if > 0, else within ``(1 - STEP_HEADROOM)`` of the limit."""
+    dt = dt_requested if dt_requested > 0 else dt_limit * (1.0 - STEP_HEADROOM)
+    return max(1, math.ceil(period / dt * (1 - 1e-12)))
+
+
+def _methods() -> tuple[str, ...]:
+    from ..integrators import INTEGRATORS
+    return ("", *INTEGRATORS)
 
 REJECT_BURST_GAP_S = 1.0       # a rejection after this long without one starts a new burst (one warning each)
 OVERRUN_JITTER = 0.2           # a realtime period counts as overrun when it ends later than its deadline by more
@@ -44,6 +55,13 @@ STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall 
 PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-limit recheck
 STEP_HEADROOM = 0.05           # auto dt: at most 0.95 x the settled state's limit, room for the stiffer contacts of
                                # higher clamp pressures (the mock TCU's 10x lowers the limit by 3 %, measured)
+PUBLISH_QUEUE_PERIODS = 50     # publisher thread: at most this many periods' messages wait; a full queue makes
+                               # the stepping loop wait (back-pressure: nothing is dropped, a late period is late)
+SUBSCRIBERS_RECHECK_S = 0.02   # subscription counts (a middleware call each) are refreshed this often (wall)
+PUBLISH_DRAIN_S = 5.0          # at exit, the publisher thread gets this long to write what is still queued
+PUBLISH_BACKOFF_S = 2e-4       # a full publish queue is polled this often
+GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
+                               # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
 
 
 def _specs() -> list[ParamSpec]:
@@ -53,7 +71,7 @@ def _specs() -> list[ParamSpec]:
                   read_only=True, type_name="string_array"),
         ParamSpec("ratio", 0.0, "geometric ratio to wrap and settle at (0 = the configuration's)", non_negative,
                   read_only=True),
-        ParamSpec("method", "", "integrator ('' = the configuration's)", one_of(*METHODS), read_only=True),
+        ParamSpec("method", "", "integrator ('' = the configuration's)", one_of(*_methods()), read_only=True),
         ParamSpec("dt", 0.0, "step [s]; 0 = the largest step within the stability limit that divides "
                   "control_period", non_negative, read_only=True),
         ParamSpec("control_period", 0.001, "control period [s of simulated time]: commands are applied and "
@@ -86,9 +104,205 @@ def _specs() -> list[ParamSpec]:
                   "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
                   and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
+        ParamSpec("publish_thread", False, "hand the serialized outputs of each period to a publisher thread (the "
+                  "DDS writes then overlap the next period's stepping, which runs without the GIL); false (the "
+                  "default: faster in fast mode on a 2-core machine, README): publish on the stepping thread",
+                  read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
     ]
+
+
+# the chain/elements cloud fields from the core's element record (ELEMENT_RECORD_COLUMNS -> cloud field)
+ELEMENT_CLOUD_COLUMNS = {"x": "x", "y": "y", "theta": "theta", "vx": "vx", "vy": "vy", "omega": "omega",
+                         "tension_N": "tension", "normal_force_N": "fn", "friction_circ_N": "f_circ",
+                         "force_radial_N": "f_radial", "slip_m_per_s": "slip", "stick": "stick", "pulley": "pulley"}
+
+
+def _record_index(name: str) -> int:
+    from ..simulate import SCALAR_RECORD_INDEX
+    return SCALAR_RECORD_INDEX[name]
+
+
+R_ANGLE, R_SPEED, R_TORQUE, R_RATIO = (_record_index(n) for n in (
+    "pulley_angle_primary_rad", "pulley_speed_primary_rad_per_s", "chain_torque_primary_Nm", "ratio_geometric"))
+
+
+def status_values(o, inputs) -> dict[str, float]:
+    """The ``status`` record from :class:`~cvt_sim.simulate.Outputs` (the definition; the node publishes
+    :class:`StatusFromRecord`'s values, which equal these bit for bit, tested)."""
+    pw = o.power_W
+    p_in, p_out = pw["in"], pw["out"]
+    return {
+        "ratio_speed": o.ratio_speed, "ratio_geometric": o.ratio_geometric,
+        "running_radius_primary_m": o.running_radius_m[0], "running_radius_secondary_m": o.running_radius_m[1],
+        "contact_radius_primary_m": o.contact_radius_m[0], "contact_radius_secondary_m": o.contact_radius_m[1],
+        "clamp_force_primary_N": o.clamp_force_N[0], "clamp_force_secondary_N": o.clamp_force_N[1],
+        "sheave_travel_primary_m": o.sheave_travel_m[0], "sheave_travel_secondary_m": o.sheave_travel_m[1],
+        "chain_speed_m_per_s": o.chain_speed_m_per_s,
+        "chain_slip_m_per_s": float(np.mean(o.slip_m_per_s[o.pulley > 0])) if np.any(o.pulley > 0) else 0.0,
+        "pulley_speed_primary_rad_per_s": o.pulley_speed_rad_per_s[0],
+        "pulley_speed_secondary_rad_per_s": o.pulley_speed_rad_per_s[1],
+        "chain_torque_primary_Nm": o.chain_torque_Nm[0], "chain_torque_secondary_Nm": o.chain_torque_Nm[1],
+        "applied_torque_primary_Nm": o.applied_torque_Nm[0], "applied_torque_secondary_Nm": o.applied_torque_Nm[1],
+        "primary_pressure_Pa": inputs.primary_pressure_Pa, "secondary_pressure_Pa": inputs.secondary_pressure_Pa,
+        "power_in_W": p_in, "power_out_W": p_out, "power_loss_W": p_in - p_out,
+        "power_friction_W": pw["friction"],
+        "power_damping_W": pw["damp_joint"] + pw["damp_contact"] + pw["bearing"] + pw["sheave"],
+        "power_pressure_W": pw["pressure"],
+        "efficiency_instant": p_out / p_in if p_in > 0 else 0.0, "efficiency": o.efficiency,
+        "pins_in_contact": float(np.count_nonzero(o.pulley > 0)),
+        "pins_stick": float(np.count_nonzero(o.stick == 2)), "pins_slip": float(np.count_nonzero(o.stick == 1)),
+    }
+
+
+# status fields that are entries of the core's scalar record (the rest are derived in StatusFromRecord.values)
+STATUS_RECORD_FIELDS = {
+    "primary_pressure_Pa": "pressure_primary_Pa", "secondary_pressure_Pa": "pressure_secondary_Pa",
+    "power_in_W": "P_in_W", "power_out_W": "P_out_W", "power_friction_W": "P_friction_W",
+    "power_pressure_W": "P_pressure_W",
+}
+STATUS_DERIVED = ("power_loss_W", "power_damping_W", "efficiency_instant")
+
+
+class StatusFromRecord:
+    """``status`` values in field order from the core's scalar record: one gather and three sums."""
+
+    def __init__(self, names):
+        from ..simulate import SCALAR_RECORD_INDEX as RI
+        self.names = tuple(names)
+        self.src = np.array([0 if n in STATUS_DERIVED else RI[STATUS_RECORD_FIELDS.get(n, n)] for n in self.names])
+        self.i_loss, self.i_damp, self.i_eff = (self.names.index(n) for n in STATUS_DERIVED)
+        self.p_in, self.p_out = RI["P_in_W"], RI["P_out_W"]
+        self.damp = tuple(RI[f"P_{k}_W"] for k in ("damp_joint", "damp_contact", "bearing", "sheave"))
+
+    def values(self, rec: np.ndarray) -> np.ndarray:
+        v = rec[self.src]
+        p_in, p_out = rec[self.p_in], rec[self.p_out]
+        a, b, c, d = self.damp
+        v[self.i_loss] = p_in - p_out
+        v[self.i_damp] = rec[a] + rec[b] + rec[c] + rec[d]
+        v[self.i_eff] = p_out / p_in if p_in > 0 else 0.0
+        return v
+
+
+class OutputMessages:
+    """Serialized output messages of the simulator's current state, built from the core's compiled records.
+
+    ``refresh`` takes the scalar record (one compiled call, :meth:`~cvt_sim.simulate.Simulator.fill_record`),
+    ``refresh_elements`` the element table (:meth:`~cvt_sim.simulate.Simulator.fill_elements`); each
+    message is a pre-serialized template (``cvt_msgs_py.*Serializer``) with its stamp and payload bytes
+    patched.  The bytes equal those of the plain converters fed from ``Simulator.outputs()`` (tested).
+    """
+
+    def __init__(self, sim, frame_id: str):
+        from cvt_msgs_py import convert as C
+        from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS
+        self.C, self.sim = C, sim
+        n = sim.model.n
+        self.ser_joints = C.JointStatesSerializer(frame_id)
+        self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, frame_id)
+        self.ser_elements = C.ElementsSerializer(n, frame_id)
+        self.ser_poses = C.PosesSerializer(n, frame_id)
+        self.ser_ratio = C.Float64Serializer()
+        self.ser_clock = C.ClockSerializer()
+        self.rec = np.zeros(len(SCALAR_RECORD_FIELDS))
+        self.status_from = StatusFromRecord(C.STATUS_FIELDS)
+        self.table = np.zeros((n, len(ELEMENT_RECORD_COLUMNS)))
+        self.cloud = C.ChainElements.empty(n)
+        self._pts = self.cloud.points.view("<f8").reshape(n, len(C.ELEMENT_FIELDS))     # z stays 0
+        self._dst = np.array([C.ELEMENT_FIELDS.index(f) for f in ELEMENT_CLOUD_COLUMNS.values()])
+        self._src = np.array([ELEMENT_RECORD_COLUMNS.index(c) for c in ELEMENT_CLOUD_COLUMNS])
+        self.t = sim.state.t
+
+    def refresh(self) -> bool:
+        """Take the scalar record of the current state; False when it is not finite (publish nothing)."""
+        self.t = self.sim.state.t
+        return self.sim.fill_record(self.rec)
+
+    @property
+    def ratio(self) -> float:
+        return float(self.rec[R_RATIO])
+
+    def joint_states(self) -> bytes:
+        r = self.rec
+        return self.ser_joints.arrays_to_bytes(self.t, r[R_ANGLE:R_ANGLE + 2], r[R_SPEED:R_SPEED + 2],
+                                               r[R_TORQUE:R_TORQUE + 2])
+
+    def ratio_bytes(self) -> bytes:
+        return self.ser_ratio.to_bytes(self.ratio)
+
+    def status(self) -> bytes:
+        return self.ser_status.array_to_bytes(self.t, self.status_from.values(self.rec))
+
+    def refresh_elements(self) -> None:
+        self.sim.fill_elements(self.table)
+        self._pts[:, self._dst] = self.table[:, self._src]
+        self.cloud.t = self.t
+
+    def poses(self) -> bytes:
+        return self.ser_poses.to_bytes(self.table[:, 0:3], self.t)
+
+    def elements(self) -> bytes:
+        return self.ser_elements.to_bytes(self.cloud)
+
+    def clock(self, t: float) -> bytes:
+        return self.ser_clock.to_bytes(t)
+
+
+class Publisher:
+    """Writes the messages of each period, in order: on its own thread (``threaded``) or at once.
+
+    The stepping loop hands over one batch per period, a list of ``(publisher, message)``; the thread
+    writes them while the loop steps the next period (the core's ``advance`` releases the GIL; rclpy's
+    write holds it only for its own short call).  At most ``PUBLISH_QUEUE_PERIODS`` batches wait: a
+    full queue makes ``put`` wait, so nothing is dropped and a plant that publishes slower than it
+    steps is slowed (and, in realtime, counted late) rather than lying about it.
+    """
+
+    def __init__(self, threaded: bool):
+        self.threaded = threaded
+        self.written = 0
+        self.wait_s = 0.0                 # stepping-thread time spent waiting for a full queue
+        self.error: str | None = None
+        if threaded:
+            self._q: queue.SimpleQueue = queue.SimpleQueue()      # C-level: a put costs far less than Queue's
+            self._thread = threading.Thread(target=self._run, name="ros-publisher", daemon=True)
+            self._thread.start()
+
+    def put(self, batch: list) -> None:
+        if not batch:
+            return
+        if not self.threaded:
+            self._write(batch)
+            return
+        if self._q.qsize() >= PUBLISH_QUEUE_PERIODS:
+            w = time.monotonic()
+            while self._q.qsize() >= PUBLISH_QUEUE_PERIODS and self._thread.is_alive():
+                time.sleep(PUBLISH_BACKOFF_S)
+            self.wait_s += time.monotonic() - w
+        self._q.put(batch)
+
+    def _write(self, batch: list) -> None:
+        for pub, msg in batch:
+            pub.publish(msg)
+        self.written += len(batch)
+
+    def _run(self) -> None:
+        while True:
+            batch = self._q.get()
+            if batch is None:
+                return
+            try:
+                self._write(batch)
+            except Exception as exc:      # a context shut down under us at exit; anything else is reported
+                self.error = f"{type(exc).__name__}: {exc}"
+
+    def close(self) -> None:
+        """Write what is queued (at most ``PUBLISH_DRAIN_S``), then end the thread."""
+        if self.threaded and self._thread.is_alive():
+            self._q.put(None)
+            self._thread.join(timeout=PUBLISH_DRAIN_S)
 
 
 RATE_PARAMS = ("rate_joint_states", "rate_ratio", "rate_status", "rate_chain")
@@ -156,8 +370,7 @@ class SimNode:
             cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
             sim = Simulator.from_config(cfg, ratio=p["ratio"] or None, method=p["method"] or None)
             period = p["control_period"]
-            dt = p["dt"] if p["dt"] > 0 else sim.dt * (1.0 - STEP_HEADROOM)
-            n = max(1, math.ceil(period / dt * (1 - 1e-12)))
+            n = steps_per_period(period, sim.dt, p["dt"])
             dt_use = period / n
             # same model, state and inputs; a step that divides the period exactly, checked against the limit
             sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, dt_use, sim.limit)
@@ -228,15 +441,11 @@ class SimNode:
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         nd.add_on_set_parameters_callback(self._on_set_parameters)
-        self._elements = C.ChainElements.empty(self.sim.model.n)
-        # messages of fixed layout serialized once; each publish patches stamp and payload (cvt_msgs_py)
-        fid, n = self.p["frame_id"], self.sim.model.n
-        self.ser_joints = C.JointStatesSerializer(fid)
-        self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, fid)
-        self.ser_elements = C.ElementsSerializer(n, fid)
-        self.ser_poses = C.PosesSerializer(n, fid)
-        self.ser_ratio = C.Float64Serializer()
-        self.ser_clock = C.ClockSerializer()
+        self.msgs = OutputMessages(self.sim, self.p["frame_id"])
+        self.publisher = Publisher(bool(self.p["publish_thread"]))
+        self._pending: list = []            # messages of this period not yet handed to the publisher
+        self._subs: dict[str, bool] | None = None
+        self._subs_wall = 0.0
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -380,69 +589,51 @@ class SimNode:
             out[r] = 0 if rate <= 0 else max(1, int(round(1.0 / (rate * self.period))))
         return out
 
+    def _subscribers(self) -> dict[str, bool]:
+        now = time.monotonic()
+        if self._subs is None or now - self._subs_wall > SUBSCRIBERS_RECHECK_S:
+            self._subs_wall = now
+            poses, elements = (self.pub_poses.get_subscription_count() > 0,
+                               self.pub_elements.get_subscription_count() > 0)
+            self._subs = {"rate_joint_states": _has_subscribers(self.pub_joints),
+                          "rate_ratio": _has_subscribers(self.pub_ratio),
+                          "rate_status": _has_subscribers(self.pub_status), "rate_chain": poses or elements,
+                          "poses": poses, "elements": elements, "clock": _has_subscribers(self.pub_clock)}
+        return self._subs
+
     def _publish(self) -> None:
         """Every output due at tick k, stamped with the simulated time of the state."""
         if self._rates_changed:
             self.div = self._divisors()
             self._rates_changed = False
-        k, div, C = self.k, self.div, self.C
-        # a topic nobody subscribes to costs nothing: its message is neither built nor published
-        listened = {"rate_joint_states": self.pub_joints, "rate_ratio": self.pub_ratio, "rate_status": self.pub_status,
-                    "rate_chain": (self.pub_poses, self.pub_elements)}
-        due = {r: d > 0 and k % d == 0 and _has_subscribers(listened[r]) for r, d in div.items()}
+        k, div = self.k, self.div
+        # a topic nobody subscribes to costs nothing: its message is neither built nor published (the
+        # subscription counts are asked of the middleware at most every SUBSCRIBERS_RECHECK_S)
+        subs = self._subscribers()
+        due = {r: d > 0 and k % d == 0 and subs[r] for r, d in div.items()}
+        m = self.msgs
+        batch = []
         if any(due.values()):
-            o = self.sim.outputs()
-            if not (np.all(np.isfinite(o.poses)) and np.all(np.isfinite(o.velocities))
-                    and np.all(np.isfinite(o.pulley_speed_rad_per_s)) and np.all(np.isfinite(o.chain_torque_Nm))):
-                self._set_fault(f"non-finite state at t = {o.t:.6g} s")
+            if not m.refresh():
+                self._set_fault(f"non-finite state at t = {m.t:.6g} s")
                 return
-            t = o.t
             if due["rate_joint_states"]:
-                self.pub_joints.publish(self.ser_joints.to_bytes(
-                    C.PulleyStates(t, o.pulley_angle_rad, o.pulley_speed_rad_per_s, o.chain_torque_Nm)))
-            if due["rate_ratio"] and math.isfinite(o.ratio_geometric):
-                self.pub_ratio.publish(self.ser_ratio.to_bytes(o.ratio_geometric))
+                batch.append((self.pub_joints, m.joint_states()))
+            if due["rate_ratio"] and math.isfinite(m.ratio):
+                batch.append((self.pub_ratio, m.ratio_bytes()))
             if due["rate_status"]:
-                self.pub_status.publish(self.ser_status.to_bytes(t, self._status_values(o)))
-            if due["rate_chain"] and self.pub_poses.get_subscription_count() > 0:
-                self.pub_poses.publish(self.ser_poses.to_bytes(o.poses, t))
-            if due["rate_chain"] and self.pub_elements.get_subscription_count() > 0:
-                pts = self._elements.points
-                pts["x"], pts["y"], pts["theta"] = o.poses[:, 0], o.poses[:, 1], o.poses[:, 2]
-                pts["vx"], pts["vy"], pts["omega"] = o.velocities[:, 0], o.velocities[:, 1], o.velocities[:, 2]
-                pts["tension"], pts["fn"], pts["f_circ"] = o.tension_N, o.normal_force_N, o.friction_circ_N
-                pts["f_radial"], pts["slip"] = o.force_radial_N, o.slip_m_per_s
-                pts["stick"], pts["pulley"] = o.stick, o.pulley
-                self._elements.t = t
-                self.pub_elements.publish(self.ser_elements.to_bytes(self._elements))
-        if self.p["publish_clock"] and self.pub_clock.get_subscription_count() > 0:
-            self.pub_clock.publish(self.ser_clock.to_bytes(self.sim.state.t))
-
-    def _status_values(self, o) -> dict[str, float]:
-        pw = o.power_W
-        p_in, p_out = pw["in"], pw["out"]
-        inp = self.sim.inputs
-        return {
-            "ratio_speed": o.ratio_speed, "ratio_geometric": o.ratio_geometric,
-            "running_radius_primary_m": o.running_radius_m[0], "running_radius_secondary_m": o.running_radius_m[1],
-            "contact_radius_primary_m": o.contact_radius_m[0], "contact_radius_secondary_m": o.contact_radius_m[1],
-            "clamp_force_primary_N": o.clamp_force_N[0], "clamp_force_secondary_N": o.clamp_force_N[1],
-            "sheave_travel_primary_m": o.sheave_travel_m[0], "sheave_travel_secondary_m": o.sheave_travel_m[1],
-            "chain_speed_m_per_s": o.chain_speed_m_per_s,
-            "chain_slip_m_per_s": float(np.mean(o.slip_m_per_s[o.pulley > 0])) if np.any(o.pulley > 0) else 0.0,
-            "pulley_speed_primary_rad_per_s": o.pulley_speed_rad_per_s[0],
-            "pulley_speed_secondary_rad_per_s": o.pulley_speed_rad_per_s[1],
-            "chain_torque_primary_Nm": o.chain_torque_Nm[0], "chain_torque_secondary_Nm": o.chain_torque_Nm[1],
-            "applied_torque_primary_Nm": o.applied_torque_Nm[0], "applied_torque_secondary_Nm": o.applied_torque_Nm[1],
-            "primary_pressure_Pa": inp.primary_pressure_Pa, "secondary_pressure_Pa": inp.secondary_pressure_Pa,
-            "power_in_W": p_in, "power_out_W": p_out, "power_loss_W": p_in - p_out,
-            "power_friction_W": pw["friction"],
-            "power_damping_W": pw["damp_joint"] + pw["damp_contact"] + pw["bearing"] + pw["sheave"],
-            "power_pressure_W": pw["pressure"],
-            "efficiency_instant": p_out / p_in if p_in > 0 else 0.0, "efficiency": o.efficiency,
-            "pins_in_contact": float(np.count_nonzero(o.pulley > 0)),
-            "pins_stick": float(np.count_nonzero(o.stick == 2)), "pins_slip": float(np.count_nonzero(o.stick == 1)),
-        }
+                batch.append((self.pub_status, m.status()))
+            poses = due["rate_chain"] and subs["poses"]
+            elements = due["rate_chain"] and subs["elements"]
+            if poses or elements:
+                m.refresh_elements()
+                if poses:
+                    batch.append((self.pub_poses, m.poses()))
+                if elements:
+                    batch.append((self.pub_elements, m.elements()))
+        if self.p["publish_clock"] and subs["clock"]:
+            batch.append((self.pub_clock, m.clock(self.sim.state.t)))
+        self._pending.extend(batch)
 
     # ---- diagnostics ---------------------------------------------------------------------
     def _maybe_diagnostics(self, force: bool = False) -> None:
@@ -469,6 +660,8 @@ class SimNode:
             warn.append("publisher(s) of the wrong type on " + ", ".join(wrong))
         if self.step_limit_s == self.step_limit_s and self.sim.dt > self.step_limit_s:
             warn.append(f"dt {self.sim.dt:.4g} s above the current step limit {self.step_limit_s:.4g} s")
+        if self.publisher.error:
+            warn.append(f"publisher thread: {self.publisher.error}")
         if self.paused:
             msg = "paused (~/pause)"
         if warn:
@@ -490,6 +683,9 @@ class SimNode:
             "fault": str(self.fault is not None).lower(), "fault_cause": self.fault or "",
             "wrong_type_publishers": str(len(wrong)), "step_limit_violations": str(c.step_limit_violations),
             "step_limit_rechecks": str(c.step_limit_rechecks),
+            "process_cpu_s": f"{time.process_time() - self._start_pcpu:.6f}",
+            "publish_thread": str(self.publisher.threaded).lower(), "publish_wait_s": f"{self.publisher.wait_s:.6f}",
+            "publish_error": self.publisher.error or "",
         }
         st = DiagnosticStatus(level=level, name=T.DIAGNOSTIC_NAME, message=msg, hardware_id=T.DIAGNOSTIC_HARDWARE_ID,
                               values=[KeyValue(key=k, value=v) for k, v in vals.items()])
@@ -498,7 +694,7 @@ class SimNode:
         stamp = self.C.stamp(t) if self.p["publish_clock"] else Time(sec=ns // 10**9, nanosec=ns % 10**9)
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = stamp
-        self.pub_diag.publish(arr)
+        self._pending.append((self.pub_diag, arr))
 
     def _wrong_type_publishers(self) -> list[str]:
         want = {self.T.CMD_PRIMARY_TORQUE: "std_msgs/msg/Float64", self.T.CMD_LOAD_TORQUE: "std_msgs/msg/Float64",
@@ -553,7 +749,15 @@ class SimNode:
         self._t0 = self.sim.state.t
 
     # ---- the loop ------------------------------------------------------------------------
+    def _handoff(self) -> None:
+        """Give the messages built so far to the publisher.  Called just before the loop releases the GIL (the
+        core's advance, a wait), so that the publisher thread never competes with the loop's own Python."""
+        if self._pending:
+            batch, self._pending = self._pending, []
+            self.publisher.put(batch)
+
     def _wait(self, seconds: float) -> None:
+        self._handoff()
         self.stop.event.wait(seconds)
 
     def _wait_ready(self) -> bool:
@@ -582,6 +786,7 @@ class SimNode:
                                  f"{self.p['ready_timeout']:g} s; the plant stays paused")
                 self._maybe_diagnostics(force=True)
             self._maybe_diagnostics()
+            self._handoff()
             self._ready_event.wait(WAIT_SLICE_S)
             self._ready_event.clear()
         return False
@@ -594,6 +799,7 @@ class SimNode:
         self.stepping_wall_s = 0.0         # wall time spent in the core's advance (the rest: ROS, waits)
         self.stepping_cpu_s = 0.0          # CPU time of this thread in advance (a loaded machine preempts)
         self._start_cpu = time.thread_time()
+        self._start_pcpu = time.process_time()     # every thread: stepping, publisher, executor, DDS
         self._waiting_since = None
         self._published_k = None
         self.div = self._divisors()
@@ -603,6 +809,10 @@ class SimNode:
                       f"{self.p['mode']}")
         self._publish()
         self._published_k = self.k
+        # everything alive now (model, libraries, ROS entities) leaves the cyclic collector's scans: its full
+        # collections would otherwise walk them in the middle of a period
+        gc.collect()
+        gc.freeze()
         while not self.stop:
             if self._handle_requests():
                 self._publish()
@@ -625,6 +835,7 @@ class SimNode:
                 if not self._wait_ready():
                     continue
             self._apply_commands()
+            self._handoff()
             w, c = time.perf_counter(), time.thread_time()
             try:
                 self.sim.advance(self.steps_per_period)
@@ -670,12 +881,14 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     stop = StopFlag()
     stop.install()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None
     spin = None
+    plant = None
     try:
         node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
         try:
@@ -699,6 +912,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     finally:
         stop.event.set()
+        if plant is not None:
+            plant._handoff()
+            plant.publisher.close()          # the last periods' messages go out before the node goes
         if spin is not None:
             spin.join(timeout=5.0)
         if executor is not None:
