@@ -122,12 +122,8 @@ def test_analyze_a_real_recording_and_log_the_results_back(tmp_path, capsys):
     assert len(temporal["/analysis/landing/dh"]["Scalars:scalars"][0][0]) == s_rrd["landing"]["n"]
     # --- the same analysis as the run's .npz ----------------------------------------------------
     b = load_run(npz)
-    bad = [k for k in ("poses", "velocities", "joint_force_N") if not np.array_equal(a.series[k], b.series[k])]
-    if bad:
-        # The telemetry writer reuses its block buffers while Rerun still holds them (zero-copy), so a
-        # later block can overwrite an earlier one in the file: the telemetry issue's bug, not the
-        # analysis's.  Whenever the file is intact, the comparison below is asserted.
-        pytest.xfail(f"the .rrd's element series {bad} differ from the same run's .npz (telemetry writer)")
+    for k in ("poses", "velocities", "joint_force_N"):      # the same records in both files
+        assert np.array_equal(a.series[k], b.series[k]), k
     assert main(["analyze", str(npz), "--out", str(tmp_path / "a_npz"), "--t-start", "0.01", "--json"]) == 0
     s_npz = json.loads(capsys.readouterr().out)
     for key in ("polygonal", "amplitudes", "span_modes", "torque_secondary", "landing"):

@@ -159,3 +159,40 @@ def test_link_strips_have_the_arrow_type_the_viewer_draws():
     col = tree.strips_column(np.zeros((4, 2, 2)), np.array([2, 2]))
     sdk = rr.components.LineStrip2DBatch([np.zeros((2, 2))]).as_arrow_array().type
     assert col.as_arrow_array().type.value_type == sdk        # rows of strips; each strip as the SDK logs it
+
+
+SMALL_BLOCK_RECORDS = 16     # many blocks in a short run: every block boundary of the writer is exercised
+SMALL_BLOCK_FRAMES = 4
+
+
+def test_no_array_is_written_after_it_was_logged(tmp_path, thesis_state, monkeypatch):
+    """The SDK may keep a logged numpy array without copying it until its batcher writes it: the writer must
+    never write into an array it has handed over (a reused block buffer once overwrote logged rows)."""
+    from cvt_sim.telemetry import writer
+    handed: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def keep(value):
+        if isinstance(value, np.ndarray):
+            handed.append((value, value.copy()))
+        elif isinstance(value, dict):
+            for v in value.values():
+                keep(v)
+
+    def spy(fn):
+        def wrapped(*args, **kwargs):
+            for v in (*args, *kwargs.values()):
+                keep(v)
+            return fn(*args, **kwargs)
+        return wrapped
+
+    monkeypatch.setattr(writer, "BLOCK_RECORDS", SMALL_BLOCK_RECORDS)
+    monkeypatch.setattr(writer, "BLOCK_FRAMES", SMALL_BLOCK_FRAMES)
+    monkeypatch.setattr(writer.tree, "log_scalar_block", spy(writer.tree.log_scalar_block))
+    monkeypatch.setattr(writer.tree, "log_element_block", spy(writer.tree.log_element_block))
+    out, rrd = _run(tmp_path, thesis_state)
+    assert len(handed) > 20
+    changed = [i for i, (a, snap) in enumerate(handed) if not np.array_equal(a, snap, equal_nan=True)]
+    assert not changed, f"{len(changed)} of {len(handed)} logged arrays were overwritten afterwards"
+    npz, rec = load_run(out), load_run(rrd)            # and the file holds every record, in order
+    for name, v in npz.series.items():
+        assert np.array_equal(rec.series[name], v, equal_nan=True), name

@@ -93,7 +93,7 @@ class RrdSink(Sink):
 
     def add_state(self, index: int) -> None:
         """Copy the simulator's current record (and element table when this record keeps one) into the
-        block buffers: one compiled gather each, no per-field Python; full blocks are logged and reused."""
+        block buffers: one compiled gather each, no per-field Python; full blocks are logged and replaced."""
         sim = self.sim
         i = self.s_n
         sim.fill_record(self.rblk[i])
@@ -125,6 +125,10 @@ class RrdSink(Sink):
                               energy=energy)
         self.n_scalar += k
         self.s_n = 0
+        # fresh buffers for the next block: the SDK may hold the logged arrays without copying them until its
+        # batcher writes them (a reused block overwrote rows already logged: seen under load)
+        self.rblk = np.empty_like(self.rblk)
+        self.s_step = np.empty_like(self.s_step)
 
     def _flush_frames(self) -> None:
         if not self.elements or self.n_records == 0 or self.e_n == 0:
@@ -136,6 +140,9 @@ class RrdSink(Sink):
                                contact_radius_m=self.e_cr[:k])
         self.n_frames += k
         self.e_n = 0
+        self.eblk = np.empty_like(self.eblk)          # as for the scalar block
+        self.e_t = np.empty_like(self.e_t)
+        self.e_cr = np.empty_like(self.e_cr)
 
     def close(self, meta) -> None:
         self._flush_scalars()
