@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
 import pytest
 
 from cvt_sim.params import load_config
@@ -46,3 +47,19 @@ def _rk4_stability_bound(zeta: float) -> float:
 def rk4_bound():
     """``h omega`` at RK4's stability boundary for a damping ratio (2 sqrt 2 at zeta = 0)."""
     return _rk4_stability_bound
+
+
+def _bit_equal(a, b) -> bool:
+    """Bit for bit: same type, same values (NaN where NaN), same dtype and shape for arrays; dicts key by key."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
+                and a.shape == b.shape and a.tobytes() == b.tobytes())
+    if isinstance(a, dict):
+        return isinstance(b, dict) and list(a) == list(b) and all(_bit_equal(a[k], b[k]) for k in a)
+    return type(a) is type(b) and (a == b or (a != a and b != b))
+
+
+@pytest.fixture(scope="session")
+def bit_equal():
+    """The comparison the bit-identity tests use (outputs, records)."""
+    return _bit_equal

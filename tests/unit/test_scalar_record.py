@@ -12,28 +12,18 @@ RANDOM_STATES = 300          # random (y, el, gl) tables: every branch (no pins 
 SUM_LENGTHS = (*range(0, 400), 1000, 4099, 20000)  # numpy switches summation scheme at 8 and 128 values, halves above
 
 
-def _same(a, b) -> bool:
-    """Bit for bit: same type, same values (NaN where NaN), same dtype and shape for arrays."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
-                and a.shape == b.shape and a.tobytes() == b.tobytes())
-    if isinstance(a, dict):
-        return isinstance(b, dict) and list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
-    return type(a) is type(b) and (a == b or (a != a and b != b))
-
-
 def _bits(x: float) -> bytes:
     return np.float64(x).tobytes()
 
 
-def _record_matches(sim: Simulator) -> None:
+def _record_matches(sim: Simulator, same) -> None:
     """Record, the dict path and the numpy definition agree, field by field, bit for bit."""
     ref = sim._scalar_fields_reference()
     rec = sim.scalar_record()
-    assert _same(sim._scalar_fields(), ref)
+    assert same(sim._scalar_fields(), ref)
     out = sim.outputs()
     for name, v in ref.items():
-        assert _same(getattr(out, name), v), name
+        assert same(getattr(out, name), v), name
     flat = {"t": ref["t"], "ratio_geometric": ref["ratio_geometric"], "ratio_speed": ref["ratio_speed"],
             "chain_speed_m_per_s": ref["chain_speed_m_per_s"], "efficiency": ref["efficiency"]}
     for stem, unit in (("pulley_angle", "rad"), ("pulley_speed", "rad_per_s"), ("chain_torque", "Nm"),
@@ -67,19 +57,19 @@ def test_np_sum_is_numpys_summation():
             assert _bits(R.np_sum(a, n) / n) == _bits(a.mean()), n
 
 
-def test_record_of_a_running_chain_is_bit_identical(settled_physical):
+def test_record_of_a_running_chain_is_bit_identical(settled_physical, bit_equal):
     cfg, st = settled_physical
     inp = Inputs.from_config(cfg)
     sim = Simulator(ChainModel.from_config(cfg), st.copy(), inp, "semi_implicit", 2.5e-6)
-    _record_matches(sim)                          # the settled state: no input work yet (efficiency NaN)
+    _record_matches(sim, bit_equal)                          # the settled state: no input work yet (efficiency NaN)
     sim.inputs.primary_torque_Nm, sim.inputs.load_torque_Nm = 20.0, 20.0
     for _ in range(4):
         sim.advance(150)
-        _record_matches(sim)
+        _record_matches(sim, bit_equal)
     assert sim.fill_record(np.empty(len(SCALAR_RECORD_FIELDS)))
 
 
-def test_record_of_random_tables_is_bit_identical(settled_physical):
+def test_record_of_random_tables_is_bit_identical(settled_physical, bit_equal):
     """Random outputs tables hit every branch: no pin on a pulley, standing pulleys, E_in <= 0, codes 0..3."""
     cfg, st = settled_physical
     sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit", 2.5e-6)
@@ -101,7 +91,7 @@ def test_record_of_random_tables_is_bit_identical(settled_physical):
             sim.state.y[o["acc"]] = -abs(sim.state.y[o["acc"]])            # no input work
         sim.state.steps = int(rng.integers(0, 10**6))
         sim.state.t = sim.state.steps * sim.dt
-        _record_matches(sim)
+        _record_matches(sim, bit_equal)
 
 
 def test_record_flags_a_non_finite_state(settled_physical):

@@ -242,17 +242,7 @@ def test_step_limit_can_be_rechecked_under_new_loads(settled_physical):
     assert 0.8 * sim.dt < lim.dt_limit_s[sim.integrator.name] < 1.2 * sim.dt
 
 
-def _same(a, b) -> bool:
-    """Bit for bit: same type, same values (NaN where NaN), same dtype and shape for arrays."""
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype
-                and a.shape == b.shape and a.tobytes() == b.tobytes())
-    if isinstance(a, dict):
-        return isinstance(b, dict) and list(a) == list(b) and all(_same(a[k], b[k]) for k in a)
-    return type(a) is type(b) and (a == b or (a != a and b != b))
-
-
-def test_scalar_outputs_equal_outputs_bit_for_bit(settled_physical):
+def test_scalar_outputs_equal_outputs_bit_for_bit(settled_physical, bit_equal):
     """The recorders' cheap accessor gives every non-element field of ``outputs()`` unchanged."""
     from dataclasses import fields
     cfg, st = settled_physical
@@ -265,7 +255,7 @@ def test_scalar_outputs_equal_outputs_bit_for_bit(settled_physical):
         names = [f.name for f in fields(out) if f.name not in element]
         assert set(sc) == set(names) | {"pins_stick", "pins_slip", "pins_in_contact"}
         for name in names:
-            assert _same(sc[name], getattr(out, name)), name
+            assert bit_equal(sc[name], getattr(out, name)), name
         assert sc["pins_stick"] == np.count_nonzero(out.stick == 2) > 0
         assert sc["pins_slip"] == np.count_nonzero(out.stick == 1)
         assert sc["pins_in_contact"] == np.count_nonzero(out.pulley) > 0
