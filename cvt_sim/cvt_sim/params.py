@@ -440,6 +440,17 @@ def resolve_shipped_yaml(name_or_path: str | Path, directory: Path, what: str) -
     raise ConfigError(f"{name_or_path}: no such {what} file or shipped {what} (shipped: {shipped})")
 
 
+def read_yaml_mapping(path: Path) -> Mapping:
+    """The top-level mapping of a YAML file; :class:`ConfigError` naming the file if it is not one."""
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{path}: expected a mapping at top level")
+    return raw
+
+
 def resolve_config_path(name_or_path: str | Path) -> Path:
     """A shipped set by name (``thesis_involute``) or a path to a YAML file."""
     return resolve_shipped_yaml(name_or_path, CONFIG_DIR, "configuration")
@@ -449,12 +460,7 @@ def load_config(name_or_path: str | Path, overrides: Mapping[str, Any] | None = 
     """Read, convert to SI and validate a configuration file (the project's only YAML reader)."""
     path = resolve_config_path(name_or_path)
     where = str(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{where}: not valid YAML: {exc}") from None
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{where}: expected a mapping at top level")
+    raw = read_yaml_mapping(path)
     allowed = set(_SECTIONS) | {"name", "description"}
     unknown = set(raw) - allowed
     if unknown:

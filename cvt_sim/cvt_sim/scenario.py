@@ -32,9 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
-from .params import ConfigError, _UNITS, resolve_shipped_yaml
+from .params import ConfigError, _UNITS, read_yaml_mapping, resolve_shipped_yaml
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "configs" / "scenarios"
 
@@ -117,12 +115,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """Read and validate a scenario; raises :class:`ConfigError` naming the file and the key or row."""
     path = resolve_scenario_path(name_or_path)
     w = str(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{w}: not valid YAML: {' '.join(str(exc).split())}") from None
-    if not isinstance(raw, Mapping):
-        raise ConfigError(f"{w}: expected a mapping at top level")
+    raw = read_yaml_mapping(path)
     allowed = {"name", "description", "channels", "table", "time_unit"}
     unknown = set(raw) - allowed
     if unknown:

@@ -575,15 +575,21 @@ SERIES_UNITS = {
 }
 
 
-def simulate(sim: Simulator, duration: float, record_every: int = 1,
-             progress: Callable[[float], None] | None = None, elements: bool = True) -> Result:
-    """Run ``duration`` seconds, recording every ``record_every`` steps (outputs at the recorded state)."""
+def record_plan(dt: float, duration: float, record_every: int) -> tuple[int, int]:
+    """Steps of a run of ``duration`` seconds and its records, one every ``record_every`` steps (the first at
+    the start); refuses a non-positive duration or decimation."""
     if duration <= 0 or not math.isfinite(duration):
         raise ValueError(f"duration must be positive, got {duration!r}")
     if record_every < 1:
         raise ValueError("record_every must be >= 1")
-    n_steps = int(round(duration / sim.dt))
-    n_rec = n_steps // record_every + 1
+    n_steps = int(round(duration / dt))
+    return n_steps, n_steps // record_every + 1
+
+
+def simulate(sim: Simulator, duration: float, record_every: int = 1,
+             progress: Callable[[float], None] | None = None, elements: bool = True) -> Result:
+    """Run ``duration`` seconds, recording every ``record_every`` steps (outputs at the recorded state)."""
+    n_steps, n_rec = record_plan(sim.dt, duration, record_every)
     rec: dict[str, list] = {}
 
     def grab() -> None:

@@ -168,6 +168,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
 
 
 def cmd_bench(a) -> int:
+    from ..bench import _cpu_name
     from .runtime import quiet_rosidl_import
     quiet_rosidl_import()
     log_dir = tempfile.mkdtemp(prefix="cvt_ros_bench_")
@@ -176,7 +177,7 @@ def cmd_bench(a) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_LOG_DIR", log_dir)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")})
-    res = {"machine": {"python": platform.python_version(), "cpu": _cpu(), "cores_visible": os.cpu_count(),
+    res = {"machine": {"python": platform.python_version(), "cpu": _cpu_name(), "cores_visible": os.cpu_count(),
                        "load_average_start": os.getloadavg()}, "config": a.config}
     res["core"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
     topics = a.topics.split(",") if a.topics else None
@@ -231,16 +232,6 @@ def cmd_bench(a) -> int:
               f"{r.get('overruns', 'n/a')}, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
               f"re-anchors {r.get('reanchors', 'n/a')}")
     return 0
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def add_parser(rs) -> None:

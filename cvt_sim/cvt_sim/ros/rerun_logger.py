@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import ParamSpec, StartupError, StopFlag, declare, positive, quiet_rosidl_import, report_startup_error
+from .runtime import (declare, ParamSpec, positive, quiet_rosidl_import, report_startup_error, shutdown_ros,
+                      start_ros, StartupError, StopFlag)
 
 PROG = "rerun_logger"
 LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
@@ -453,14 +454,11 @@ def main(argv: list[str] | None = None) -> int:
     quiet_rosidl_import()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import remove_ros_args
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
     ours = _parse(remove_ros_args(args)[1:])
-    stop = StopFlag()
-    stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = start_ros(args)
     node = logger = executor = None
     try:
         node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
@@ -497,12 +495,7 @@ def main(argv: list[str] | None = None) -> int:
             c = logger.close()
             print(f"{PROG}: {c['received']} messages received, {c['missed']} missed, {c['resets']} resets; "
                   f"recording {c['recording']}", file=sys.stderr, flush=True)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        shutdown_ros(executor, node)
 
 
 def _executor(fallback):

@@ -49,6 +49,28 @@ class StopFlag:
         return self.event.is_set()
 
 
+def start_ros(args: list[str]) -> StopFlag:
+    """The nodes' common start: our own SIGINT / SIGTERM handling (a stop flag the loop polls), then
+    ``rclpy.init`` without rclpy's signal handlers."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    return stop
+
+
+def shutdown_ros(executor, node) -> None:
+    """The nodes' common end, in order: the executor, the node, the rclpy context (each only if it exists)."""
+    import rclpy
+    if executor is not None:
+        executor.shutdown(timeout_sec=1.0)
+    if node is not None:
+        node.destroy_node()
+    if rclpy.ok():
+        rclpy.try_shutdown()
+
+
 @dataclass(frozen=True)
 class ParamSpec:
     """One ROS parameter: name, default, description; ``check`` returns an error text or None."""

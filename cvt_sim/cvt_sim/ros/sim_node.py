@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of,
-                      positive, quiet_rosidl_import, report_startup_error)
+from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positive, quiet_rosidl_import,
+                      report_startup_error, shutdown_ros, start_ros, StartupError, StopFlag)
 
 PROG = "sim_node"
 MODES = ("realtime", "fast", "lockstep")
@@ -878,13 +878,10 @@ def main(argv: list[str] | None = None) -> int:
     quiet_rosidl_import()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    stop = StopFlag()
-    stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = start_ros(args)
     node = None
     executor = None
     spin = None
@@ -917,12 +914,7 @@ def main(argv: list[str] | None = None) -> int:
             plant.publisher.close()          # the last periods' messages go out before the node goes
         if spin is not None:
             spin.join(timeout=5.0)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        shutdown_ros(executor, node)
 
 
 def _spin(executor, stop: StopFlag) -> None:

@@ -18,8 +18,8 @@ import math
 import sys
 import threading
 
-from .runtime import (ParamSpec, StartupError, StopFlag, declare, interval, non_negative, one_of, positive,
-                      quiet_rosidl_import, report_startup_error)
+from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positive, quiet_rosidl_import,
+                      report_startup_error, shutdown_ros, start_ros, StartupError, StopFlag)
 
 PROG = "tcu_node"
 RATIO_RANGE = (0.3, 3.0)        # accepted ratio setpoints (the wrap covers about 0.45-2.2)
@@ -223,12 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     quiet_rosidl_import()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
-    stop = StopFlag()
-    stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = start_ros(args)
     node = None
     executor = None
     try:
@@ -246,12 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        shutdown_ros(executor, node)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ close and the recording holds every record up to the signal.
 from __future__ import annotations
 
 import gc
-import math
 import signal
 import threading
 import time
@@ -26,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..simulate import SERIES_UNITS, Result, Simulator
+from ..simulate import SERIES_UNITS, Result, Simulator, record_plan
 from . import schema
 
 BLOCK_RECORDS = 2000        # scalar records per send_columns block (2 s at 1 kHz: ~1 MB)
@@ -177,12 +176,7 @@ def record(sim: Simulator, duration: float, sinks: list[Sink], *, record_every: 
     (``interrupted``, the signal, records written).  The sinks are closed by the caller
     (with the final metadata) so that an exception still leaves a closed recording.
     """
-    if duration <= 0 or not math.isfinite(duration):
-        raise ValueError(f"duration must be positive, got {duration!r}")
-    if record_every < 1:
-        raise ValueError("record_every must be >= 1")
-    n_steps = int(round(duration / sim.dt))
-    n_rec = n_steps // record_every + 1
+    n_steps, n_rec = record_plan(sim.dt, duration, record_every)
     stop = stop if stop is not None else StopFlag()
     # between stop checks: a record, or ~2 ms of stepping when records are far apart
     chunk = max(1, min(record_every, 200))
