@@ -80,7 +80,7 @@ def test_analyze_refuses_a_run_without_element_series(tmp_path, capsys):
 def test_polygonal_sweep_writes_the_resonance_map(tmp_path, capsys):
     out = tmp_path / "sw"
     assert main(["polygonal-sweep", "--speeds", "2.0,2.5", "--method", "linear_implicit", "--warmup", "0.05",
-                 "--window", "0.12", "--workers", "2", "--quiet", "--out", str(out)]) == 0
+                 "--window", "0.12", "--workers", "2", "--quiet", "--save-runs", "--out", str(out)]) == 0
     assert "geometric mean" in capsys.readouterr().out
     for f in ("resonance_map", "landing_dh"):
         assert (out / f"{f}.png").stat().st_size > 0
@@ -89,6 +89,16 @@ def test_polygonal_sweep_writes_the_resonance_map(tmp_path, capsys):
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["speeds_m_per_s"] == [2.0, 2.5] and len(doc["runs"]) == 4
     assert {r["variant"] for r in doc["runs"]} == {"involute", "pinned"}
+    # --save-runs: every run's window as .npz, which analyses exactly as the sweep's own summary
+    assert sorted(p.name for p in (out / "npz").iterdir()) == ["involute_2.5.npz", "involute_2.npz",
+                                                              "pinned_2.5.npz", "pinned_2.npz"]
+    assert main(["compare", str(out / "npz" / "involute_2.npz"), str(out / "npz" / "pinned_2.npz"),
+                 "--out", str(tmp_path / "cmp")]) == 0
+    cmp = json.loads((tmp_path / "cmp" / "compare.json").read_text())
+    by = {(r["variant"], r["setup"]["speed_m_per_s"]): r for r in doc["runs"]}
+    for run, variant in zip(cmp["runs"], ("involute", "pinned")):
+        assert run["polygonal"]["f_p_Hz"] == by[(variant, 2.0)]["polygonal"]["f_p_Hz"]
+        assert run["amplitudes"] == by[(variant, 2.0)]["amplitudes"]
 
 
 def test_analyze_a_real_recording_and_log_the_results_back(tmp_path, capsys):

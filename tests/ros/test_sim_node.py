@@ -26,6 +26,9 @@ SHIFT_SIM_S = 1.0                   # simulated time of each pressure-shift run
 SHIFT_MIN_RATIO_CHANGE = 0.02       # thrust ratio 1/3 or 3 shifts ~0.05-0.1 per second at 40 rad/s (README)
 HOLD_TORQUE_NM = 3.0                # keeps the chain near its settled speed during the shift runs
 TIMEOUT_SIM_S = 0.5                 # command_timeout of the node under test
+ARRIVAL_LAG_PERIODS = 2             # a command is stamped with the simulated time it arrived at (the start of the
+                                    # period being stepped), applied at the next tick and first shown in the status
+                                    # after that period: the first status showing it is up to two periods later
 DIAG_PERIOD_S = 0.2
 # A Python client spinning one callback at a time reads a few thousand messages per wall second on a
 # loaded machine: at the default rates (3 x 1 kHz + 2 x 200 Hz) it would fall behind a fast-mode plant.
@@ -384,7 +387,8 @@ def test_silent_controller_triggers_the_safe_action_then_recovers(plant):
     # (at least one event: on a loaded machine a re-sent command may still land after the first one)
     assert d["level"] == 1 and int(d["stale_events"]) > ev0 and "stale" in d["message"]
     s = plant.status_after(float(d["sim_time_s"]))
-    assert s.t - on.t > TIMEOUT_SIM_S
+    # stale only after command_timeout from the command's arrival (at most ARRIVAL_LAG_PERIODS before `on`)
+    assert s.t - on.t > TIMEOUT_SIM_S - ARRIVAL_LAG_PERIODS * 1e-3
     assert s["applied_torque_primary_Nm"] == 0.0 and s["applied_torque_secondary_Nm"] == 0.0
     assert s["primary_pressure_Pa"] == p_p          # pressures held
     plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 3.0, "fresh command applied",

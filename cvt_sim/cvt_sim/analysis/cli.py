@@ -213,6 +213,8 @@ def cmd_polygonal_sweep(a: argparse.Namespace) -> int:
     kw = {"method": a.method, "warmup_s": a.warmup, "window_s": a.window, "record_dt_s": a.record_dt,
           "dt_fraction": a.dt_fraction}
     out = Path(a.out)
+    if a.save_runs:
+        kw["save_npz_dir"] = str(out / "npz")
     summaries = run_study(make_points(speeds, a.ratio, kw), out / "runs", workers=workers, progress=not a.quiet)
     cmp = compare(summaries)
     figs = resonance_map(cmp, summaries, out)
@@ -263,4 +265,6 @@ def add_parser(sub) -> None:
     s.add_argument("--workers", type=int, default=0, help="processes (default: min(2, CPUs))")
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--save-runs", action="store_true",
+                   help="also keep every run's recorded window as DIR/npz/VARIANT_SPEED.npz (for analyze / compare)")
     s.set_defaults(func=cmd_polygonal_sweep)

@@ -118,7 +118,12 @@ def strip(summary: dict[str, Any]) -> dict[str, Any]:
 
 # ---- on the sweep engine ("one mechanism for every study") --------------------
 POINT_KEYS = ("method", "dt_s", "dt_fraction", "warmup_s", "window_s", "record_dt_s", "clamp", "points_m",
-              "band_rel", "torque_cutoff_Hz")
+              "band_rel", "torque_cutoff_Hz", "save_npz_dir")
+
+
+def npz_name(variant: str, speed_m_per_s: float) -> str:
+    """File name of a point's recorded window under ``save_npz_dir`` (``polygonal-sweep --save-runs``)."""
+    return f"{variant}_{speed_m_per_s:g}.npz"
 
 
 def make_points(speeds, ratio: float, kw: dict[str, Any], variants=VARIANTS) -> list[dict[str, Any]]:
@@ -139,6 +144,11 @@ def polygonal_point(point: dict[str, Any]) -> dict[str, Any]:
     """Sweep-engine point function: one variant at one speed; the summary travels as JSON text."""
     import json
     kw = {k: (tuple(point[k]) if k == "points_m" else point[k]) for k in POINT_KEYS if k in point}
+    save_dir = kw.pop("save_npz_dir", None)
+    if save_dir:
+        from pathlib import Path
+        Path(save_dir).mkdir(parents=True, exist_ok=True)
+        kw["save_npz"] = str(Path(save_dir) / npz_name(point["variant"], point["speed_m_per_s"]))
     s = strip(run_point(point["variant"], point["speed_m_per_s"], point["ratio"], **kw))
     st = s["steadiness"]
     steady = st["speed_rel_dev"] <= STEADY_SPEED_REL and st["ratio_rel_drift"] <= STEADY_RATIO_REL

@@ -47,6 +47,28 @@ def core_rtf(config: str, control_period: float, seconds: float, method: str | N
             "cpu_real_time_factor": (sim.state.t - t0) / cpu}
 
 
+def core_rtf_neighbour_busy(config: str, control_period: float, seconds: float, method: str | None = None) -> dict:
+    """``core_rtf`` while another process spins on every other CPU: how much the core itself slows when the
+    rest of the machine is busy (on a VM whose CPUs share a physical core, a node's subscribers and DDS
+    threads slow its stepping although they run on another CPU)."""
+    import sys
+    spin = "import os, sys; os.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True: pass"
+    me = os.sched_getaffinity(0)
+    if len(me) < 2:
+        return {"skipped": "one CPU only"}
+    cpu = min(me)
+    os.sched_setaffinity(0, {cpu})
+    procs = [subprocess.Popen([sys.executable, "-c", spin, str(c)]) for c in sorted(me - {cpu})]
+    try:
+        time.sleep(0.2)
+        return core_rtf(config, control_period, seconds, method)
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+        os.sched_setaffinity(0, me)
+
+
 class _Sink:
     """Subscribes to every output of the contract; counts messages and reads diagnostics.
 
@@ -189,6 +211,7 @@ def cmd_bench(a) -> int:
     res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw)
     # the core again after the node window: on a shared machine the load moves; the cost uses the mean
     res["core_after"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
+    res["core_neighbour_busy"] = core_rtf_neighbour_busy(a.config, 1e-3, a.seconds, a.method)
     core_mean = 0.5 * (res["core"]["real_time_factor"] + res["core_after"]["real_time_factor"])
     res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / core_mean
     if "cpu_real_time_factor" in res["node_fast"]:
@@ -208,6 +231,10 @@ def cmd_bench(a) -> int:
     ca = res["core_after"]
     print(f"  core (no ROS)          real-time factor {c['real_time_factor']:.3f} ({c['us_per_step']:.2f} us/step) "
           f"before, {ca['real_time_factor']:.3f} after the node window")
+    nb = res["core_neighbour_busy"]
+    if "real_time_factor" in nb:
+        print(f"  core, other CPUs busy  real-time factor {nb['real_time_factor']:.3f} (a process spinning on every "
+              f"other CPU: what the machine itself takes from the core when the subscriber's CPU is busy)")
     print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}; node parameters: "
           f"{' '.join(params) or 'defaults'}")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "

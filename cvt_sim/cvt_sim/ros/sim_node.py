@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .realtime import check_cpu, check_priority, Scheduling
 from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positive, quiet_rosidl_import,
                       report_startup_error, shutdown_ros, start_ros, StartupError, StopFlag)
 
@@ -108,6 +109,11 @@ def _specs() -> list[ParamSpec]:
                   "DDS writes then overlap the next period's stepping, which runs without the GIL); false (the "
                   "default: faster in fast mode on a 2-core machine, README): publish on the stepping thread",
                   read_only=True),
+        ParamSpec("cpu", -1, "run the stepping thread alone on this CPU and every other thread of the node on the "
+                  "others (-1 = no pinning; README \"Real-time scheduling\")", check_cpu, read_only=True),
+        ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the stepping thread in realtime mode (1..99; 0 = normal "
+                  "scheduling); the OS may refuse it (a warning, the node runs on)", check_priority, read_only=True),
+        ParamSpec("lock_memory", False, "mlockall the node's memory (no page faults in a period)", read_only=True),
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative),
     ]
@@ -446,6 +452,7 @@ class SimNode:
         self._pending: list = []            # messages of this period not yet handed to the publisher
         self._subs: dict[str, bool] | None = None
         self._subs_wall = 0.0
+        self.sched = Scheduling(self.p["cpu"], self.p["rt_priority"], self.p["lock_memory"], self.log)
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -685,7 +692,7 @@ class SimNode:
             "step_limit_rechecks": str(c.step_limit_rechecks),
             "process_cpu_s": f"{time.process_time() - self._start_pcpu:.6f}",
             "publish_thread": str(self.publisher.threaded).lower(), "publish_wait_s": f"{self.publisher.wait_s:.6f}",
-            "publish_error": self.publisher.error or "",
+            "publish_error": self.publisher.error or "", "scheduling": self.sched.state,
         }
         st = DiagnosticStatus(level=level, name=T.DIAGNOSTIC_NAME, message=msg, hardware_id=T.DIAGNOSTIC_HARDWARE_ID,
                               values=[KeyValue(key=k, value=v) for k, v in vals.items()])
@@ -813,6 +820,10 @@ class SimNode:
         # collections would otherwise walk them in the middle of a period
         gc.collect()
         gc.freeze()
+        self.sched.setup()                    # every other thread (executor, DDS, publisher) has started by now
+        self.sched.for_mode(self.p["mode"])
+        if self.sched.pinned or self.sched.fifo or self.sched.memory_locked:
+            self.log.info(f"stepping thread: {self.sched.state}")
         while not self.stop:
             if self._handle_requests():
                 self._publish()
@@ -820,6 +831,7 @@ class SimNode:
                 continue
             if self._mode_changed:
                 self._mode_changed = False
+                self.sched.for_mode(self.p["mode"])
                 self._anchor()
             self._maybe_diagnostics()
             if self.fault or self.paused:
