@@ -132,5 +132,5 @@ DIAG_KEYS = (
     "wall_s", "stepping_wall_s", "cpu_s", "stepping_cpu_s", "overruns", "max_lateness_s", "reanchors", "commands_received", "rejected_commands", "rejected_nonfinite",
     "rejected_out_of_range", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
     "fault_cause", "wrong_type_publishers", "step_limit_violations", "step_limit_rechecks",
-    "process_cpu_s", "publish_thread", "publish_wait_s", "publish_error",
+    "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "scheduling",
 )

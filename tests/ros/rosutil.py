@@ -32,6 +32,38 @@ def executable(name: str) -> str:
     return find_executable("cvt_sim", name)
 
 
+HELPER_EXIT_S = 10.0            # wall: a node's helper processes are gone this long after it exited
+
+
+def cmdline(pid: int) -> bytes:
+    """The command line of a live process, b"" once it is gone (or a zombie)."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except (FileNotFoundError, ProcessLookupError):
+        return b""
+
+
+def children(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux /proc)."""
+    out = []
+    for task in os.listdir(f"/proc/{pid}/task"):
+        out += [int(c) for c in Path(f"/proc/{pid}/task/{task}/children").read_text().split()]
+    return out
+
+
+def output_processes(pid: int) -> list[int]:
+    """The ``publisher:=process`` output processes of the sim_node with ``pid``."""
+    return [c for c in children(pid) if b"cvt_sim.ros.output_process" in cmdline(c)]
+
+
+def wait_gone(pids: list[int], timeout: float = HELPER_EXIT_S) -> list[bytes]:
+    """Wait until every process of ``pids`` has ended; the command lines of those still alive after ``timeout``."""
+    t_end = time.monotonic() + timeout
+    while (alive := [p for p in pids if cmdline(p)]) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    return [cmdline(p) for p in alive]
+
+
 class NodeProcess:
     """A node started as its own process group; ``stop()`` sends a signal and returns the exit code."""
 

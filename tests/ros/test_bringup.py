@@ -13,7 +13,8 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosutil import WALL_TIMEOUT_S, Client, NodeProcess, executable  # noqa: E402
+from rosutil import (STOP_TIMEOUT_S, WALL_TIMEOUT_S, Client, NodeProcess, executable,  # noqa: E402
+                     output_processes, wait_gone)
 
 pytestmark = pytest.mark.ros
 
@@ -159,6 +160,21 @@ def test_bad_parameters_are_refused_at_start_up_naming_them(tmp_path, exe, param
     err = [ln for ln in text.splitlines() if ln.startswith(f"{exe}: error:")]
     assert len(err) == 1 and named in err[0], text[-2000:]
     assert "Traceback" not in text
+
+
+def test_the_output_process_ends_when_its_plant_is_killed(tmp_path):
+    """``publisher:=process``: a plant killed outright (SIGKILL, no clean-up) leaves no output process behind."""
+    p = NodeProcess("sim_node", {"mode": "fast", "publisher": "process"}, log=tmp_path / "sim_node.log")
+    client = Client("kill_observer")
+    try:
+        client.spin_until(lambda: len(output_processes(p.proc.pid)) == 1, what="the output process", proc=p)
+        writer = output_processes(p.proc.pid)
+        os.kill(p.proc.pid, signal.SIGKILL)
+        p.proc.wait(STOP_TIMEOUT_S)
+        assert not wait_gone(writer), p.log_text()[-2000:]
+    finally:
+        client.close()
+        p.stop()
 
 
 def test_sigterm_and_sigint_end_a_node_with_status_0(tmp_path):

@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from rosutil import WALL_TIMEOUT_S, Client, NodeProcess  # noqa: E402
+from rosutil import WALL_TIMEOUT_S, Client, NodeProcess, children, output_processes, wait_gone  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -109,21 +109,31 @@ class Controller:
                 "clock": list(self.clock)}
 
 
-@pytest.fixture(scope="module")
-def lockstep(tmp_path_factory):
+RUNS: dict[str, dict] = {}      # publisher -> the first run of the bit-identity test (compared across publishers)
+
+
+@pytest.fixture(scope="module", params=["inline", "process"])
+def lockstep(request, tmp_path_factory):
+    """The plant in lockstep, its outputs written by the stepping thread (``inline``) or by its output
+    process (``publisher:=process``)."""
     log = tmp_path_factory.mktemp("lockstep") / "sim_node.log"
     proc = NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S,
-                                    "diagnostics_period": 0.2, "command_timeout": 0.0}, log=log)
+                                    "diagnostics_period": 0.2, "command_timeout": 0.0,
+                                    "publisher": request.param}, log=log)
     client = Client("lockstep_controller")
     ctl = Controller(client)
     try:
         # the plant publishes period 0 and re-publishes it while it waits: a late controller still finds it
         client.spin_until(lambda: 0 in ctl.status, what="sim_node start-up", proc=proc)
-        yield client, proc, ctl
+        helpers = children(proc.proc.pid)         # the output process (and multiprocessing's resource tracker)
+        assert len(output_processes(proc.proc.pid)) == (request.param == "process")
+        yield client, proc, ctl, request.param
     finally:
         client.close()
         rc = proc.stop(signal.SIGINT)
         assert rc == 0, f"sim_node exited with {rc} on SIGINT:\n{proc.log_text()[-3000:]}"
+    alive = wait_gone(helpers)                  # every helper process ended with the plant
+    assert not alive, alive
 
 
 def _reset(client, ctl):
@@ -133,9 +143,10 @@ def _reset(client, ctl):
 
 
 def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
-    client, proc, ctl = lockstep
+    client, proc, ctl, publisher = lockstep
     _reset(client, ctl)
     a = ctl.run(proc)
+    RUNS[publisher] = a
     _reset(client, ctl)
     b = ctl.run(proc)
     ks = sorted(a["status"])
@@ -155,7 +166,7 @@ def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
 
 
 def test_a_controller_that_stops_sending_ready_leaves_the_plant_paused_with_a_warning(lockstep):
-    client, proc, ctl = lockstep
+    client, proc, ctl, _ = lockstep
     _reset(client, ctl)
     for k in range(10):
         ctl.step(k, proc)
@@ -173,3 +184,16 @@ def test_a_controller_that_stops_sending_ready_leaves_the_plant_paused_with_a_wa
     ctl.step(10, proc)                                                        # resume
     client.spin_until(lambda: 11 * PERIOD_NS in ctl.status, timeout=WALL_TIMEOUT_S, what="resume", proc=proc)
     assert proc.alive()
+
+
+def test_the_output_process_publishes_the_states_the_stepping_thread_does():
+    """``publisher:=process`` changes who writes, not what: the same commands give the same published
+    states, bit for bit, as the stepping thread's own writes (runs of the bit-identity test above)."""
+    if set(RUNS) != {"inline", "process"}:
+        pytest.skip("needs the bit-identity test's runs of both publishers (run the whole module)")
+    a, b = RUNS["inline"], RUNS["process"]
+    for key in ("status", "joints", "elements"):
+        assert sorted(a[key]) == sorted(b[key])
+        for t in a[key]:
+            assert a[key][t].tobytes() == b[key][t].tobytes(), f"{key} differs at t = {t * 1e-9} s"
+    assert sorted(set(a["clock"])) == sorted(set(b["clock"]))     # (a period re-published while waiting repeats)

@@ -69,6 +69,45 @@ def core_rtf_neighbour_busy(config: str, control_period: float, seconds: float, 
         os.sched_setaffinity(0, me)
 
 
+PROBE_LATE_S = 2e-4           # the node's overrun threshold: OVERRUN_JITTER x the 1 ms period
+
+
+def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority: int = 0) -> dict:
+    """A cyclictest-like probe of the machine: a thread that only sleeps to absolute 1 ms deadlines (pinned
+    to ``cpu`` and at ``SCHED_FIFO priority`` when given, as the node's stepping thread), and how late it wakes.
+    Periods later than the node's overrun threshold here are the floor of its realtime overruns."""
+    import threading
+    res: dict = {}
+
+    def probe():
+        from .realtime import Scheduling
+
+        class _Log:
+            def warning(self, msg):
+                res["warning"] = msg
+        sch = Scheduling(cpu, priority, False, _Log())
+        if cpu >= 0:
+            os.sched_setaffinity(0, {cpu})
+        sch.for_mode("realtime")
+        late = []
+        t0 = nxt = time.monotonic()
+        while nxt - t0 < seconds:
+            nxt += period
+            now = time.monotonic()
+            if nxt > now:
+                time.sleep(nxt - now)
+            late.append(time.monotonic() - nxt)
+        sch.for_mode("fast")
+        late.sort()
+        n = len(late)
+        res.update(periods=n, late_over_threshold=sum(x > PROBE_LATE_S for x in late), p99_s=late[int(0.99 * n)],
+                   p999_s=late[int(0.999 * n)], max_s=late[-1], cpu=cpu, priority=priority, threshold_s=PROBE_LATE_S)
+    t = threading.Thread(target=probe, name="latency-probe")
+    t.start()
+    t.join()
+    return res
+
+
 class _Sink:
     """Subscribes to every output of the contract; counts messages and reads diagnostics.
 
@@ -78,7 +117,7 @@ class _Sink:
     message as a Python object, as a typical rclpy client does.
     """
 
-    def __init__(self, node, ns: str, topics: list[str] | None = None, raw: bool = True):
+    def __init__(self, node, ns: str, topics: list[str] | None = None, raw: bool = True, depth: int = 0):
         from diagnostic_msgs.msg import DiagnosticArray
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
@@ -90,7 +129,11 @@ class _Sink:
         self.raw = raw
         for name in self.count:
             typ = T.TOPICS[name].type
-            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), T.qos_for(name), raw=raw)
+            qos = T.qos_for(name)
+            if depth:
+                from rclpy.qos import QoSProfile
+                qos = QoSProfile(depth=depth, history=qos.history, reliability=qos.reliability, durability=qos.durability)
+            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), qos, raw=raw)
         node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
 
     def _cb(self, name):
@@ -111,7 +154,8 @@ class _Sink:
 
 
 def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
-             topics: list[str] | None = None, params: list[str] | None = None, raw: bool = True) -> dict:
+             topics: list[str] | None = None, params: list[str] | None = None, raw: bool = True,
+             depth: int = 0) -> dict:
     """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
     import rclpy
     from .bringup import find_executable
@@ -128,7 +172,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    sink = _Sink(node, ns, topics, raw)
+    sink = _Sink(node, ns, topics, raw, depth)
     try:
         t_end = time.monotonic() + STARTUP_TIMEOUT_S
         while sink.clock_t is None:
@@ -176,11 +220,12 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
         if dc_main > 0:
             out["cpu_real_time_factor"] = d_sim / dc_main      # simulated s per CPU s of the stepping thread
         if "process_cpu_s" in d1 and "process_cpu_s" in d0:
-            # every thread of the node (stepping, publisher, executor, DDS) per wall second of the window
-            out["process_cpu_per_wall"] = (float(d1["process_cpu_s"]) - float(d0["process_cpu_s"])) / dw if dw > 0 \
-                else float("nan")
-            out["publish_thread"] = d1.get("publish_thread")
+            # every thread of the node (stepping, publisher, executor, DDS) and its output process, if any,
+            # per wall second of the window
             dp = float(d1["process_cpu_s"]) - float(d0["process_cpu_s"])
+            dp += float(d1.get("output_process_cpu_s", 0.0)) - float(d0.get("output_process_cpu_s", 0.0))
+            out["process_cpu_per_wall"] = dp / dw if dw > 0 else float("nan")
+            out["publisher"] = d1.get("publisher")
             out["process_cpu_real_time_factor"] = d_sim / dp if dp > 0 else float("nan")
             out["publish_wait_s"] = float(d1.get("publish_wait_s", 0.0)) - float(d0.get("publish_wait_s", 0.0))
         dc = float(d1["cpu_s"]) - float(d0["cpu_s"])
@@ -204,11 +249,13 @@ def cmd_bench(a) -> int:
     res["core"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
     topics = a.topics.split(",") if a.topics else None
     res["subscribed"] = topics or "all"
-    params = [f"method:={a.method}"] * bool(a.method) + list(a.param or [])
+    params = [f"method:={a.method}"] * bool(a.method) + [f"qos_depth:={a.qos_depth}"] * bool(a.qos_depth) \
+        + list(a.param or [])
     res["node_params"] = params
     raw = not a.deserialize
     res["subscriber"] = "raw (counts serialized messages)" if raw else "deserializing rclpy subscriber"
-    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw)
+    res["qos_depth"] = a.qos_depth or "contract (10)"
+    res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw, a.qos_depth)
     # the core again after the node window: on a shared machine the load moves; the cost uses the mean
     res["core_after"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
     res["core_neighbour_busy"] = core_rtf_neighbour_busy(a.config, 1e-3, a.seconds, a.method)
@@ -217,8 +264,13 @@ def cmd_bench(a) -> int:
     if "cpu_real_time_factor" in res["node_fast"]:
         cpu_mean = 0.5 * (res["core"]["cpu_real_time_factor"] + res["core_after"]["cpu_real_time_factor"])
         res["telemetry_cost_cpu"] = 1.0 - res["node_fast"]["cpu_real_time_factor"] / cpu_mean
+    if a.probe_seconds > 0:
+        kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
+        res["wakeup_probe"] = wakeup_latency(a.probe_seconds, 1e-3, int(kv.get("cpu", -1)),
+                                             int(kv.get("rt_priority", 0)))
     if a.realtime_seconds > 0:
-        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics, params, raw)
+        res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics, params, raw,
+                                        a.qos_depth)
     res["machine"]["load_average_end"] = os.getloadavg()
     if a.json:
         print(json.dumps(res, indent=2))
@@ -235,7 +287,7 @@ def cmd_bench(a) -> int:
     if "real_time_factor" in nb:
         print(f"  core, other CPUs busy  real-time factor {nb['real_time_factor']:.3f} (a process spinning on every "
               f"other CPU: what the machine itself takes from the core when the subscriber's CPU is busy)")
-    print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}; node parameters: "
+    print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}, QoS depth {res['qos_depth']}; node parameters: "
           f"{' '.join(params) or 'defaults'}")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
           f"{100 * res['telemetry_cost']:.1f} % of the core's speed (mean of before and after; goal < 20 %)")
@@ -250,14 +302,20 @@ def cmd_bench(a) -> int:
               f"{f['cpu_real_time_factor']:.3f} (telemetry {100 * (1 - f['cpu_real_time_factor'] / cc):.1f} % of it), "
               f"all its threads {f.get('process_cpu_real_time_factor', float('nan')):.3f}")
     if "process_cpu_per_wall" in f:
-        print(f"  the node process used {f['process_cpu_per_wall']:.2f} cores (all its threads; publisher thread: "
-              f"{f['publish_thread']}, stepping waited {f['publish_wait_s']:.2f} s for a full publish queue)")
+        print(f"  the node process used {f['process_cpu_per_wall']:.2f} cores (all its threads and its output process, if any; publisher: "
+              f"{f['publisher']}, stepping waited {f['publish_wait_s']:.2f} s for a full publish queue)")
     print("  received / due in the window: " + ", ".join(f"{k} {v:.3f}" for k, v in f["received_fraction"].items()))
     if "node_realtime" in res:
         r = res["node_realtime"]
         print(f"  sim_node realtime      {r['wall_s']:.0f} s: real-time factor {r['real_time_factor']:.4f}, overruns "
               f"{r.get('overruns', 'n/a')}, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
               f"re-anchors {r.get('reanchors', 'n/a')}")
+    if "wakeup_probe" in res:
+        w = res["wakeup_probe"]
+        print(f"  machine wake-up probe  {w['periods']} periods of 1 ms (sleep only, cpu {w['cpu']}, priority "
+              f"{w['priority']}): {w['late_over_threshold']} woke more than {1e3 * w['threshold_s']:.1f} ms late, "
+              f"p99 {1e3 * w['p99_s']:.3f} ms, p99.9 {1e3 * w['p999_s']:.3f} ms, max {1e3 * w['max_s']:.2f} ms "
+              "(the floor of realtime overruns on this machine)")
     return 0
 
 
@@ -266,11 +324,16 @@ def add_parser(rs) -> None:
     b.add_argument("--config", default="physical_involute")
     b.add_argument("--seconds", type=float, default=10.0, help="wall time of the core and fast-mode windows")
     b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
+    b.add_argument("--probe-seconds", type=float, default=10.0,
+                   help="machine wake-up latency probe before the realtime window (0 = skip)")
     b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
                    "e.g. status for a plant that serves only a controller")
     b.add_argument("--method", help="integrator of the core and the node (default: the configuration's)")
     b.add_argument("--param", action="append", metavar="NAME:=VALUE",
-                   help="further sim_node parameter (repeatable), e.g. publish_thread:=false")
+                   help="further sim_node parameter (repeatable), e.g. publisher:=process")
+    b.add_argument("--qos-depth", type=int, default=0,
+                   help="history depth of the node's writers and the benchmark's readers (default: the contract's 10); "
+                        "a reader that must receive everything on a busy machine needs more, e.g. 1000")
     b.add_argument("--deserialize", action="store_true",
                    help="the subscriber builds every message as a Python object (default: counts raw messages)")
     b.add_argument("--json", action="store_true")

@@ -55,11 +55,12 @@ class Scheduling:
         self.moved_threads = 0
         self._tid: int | None = None
 
-    def setup(self) -> None:
-        """Call once from the stepping thread, after every other thread of the process has started."""
+    def setup(self, other_pids=()) -> None:
+        """Call once from the stepping thread, after every other thread of the process has started;
+        ``other_pids``: helper processes of the node (the output process) that go with the other threads."""
         self._tid = threading.get_native_id()
         if self.cpu >= 0:
-            self._pin()
+            self._pin(other_pids)
         if self.lock_memory:
             libc = ctypes.CDLL(None, use_errno=True)
             if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0:
@@ -68,11 +69,16 @@ class Scheduling:
                 self.log.warning(f"lock_memory: mlockall refused ({os.strerror(ctypes.get_errno())}); "
                                  "pages may fault in a period (needs CAP_IPC_LOCK or a memlock limit)")
 
-    def _pin(self) -> None:
+    def _pin(self, other_pids=()) -> None:
         allowed = os.sched_getaffinity(0)
         others = allowed - {self.cpu} or allowed          # one CPU only: everything shares it
-        for name in os.listdir("/proc/self/task"):
-            tid = int(name)
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for pid in other_pids:
+            try:
+                tids += [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+            except FileNotFoundError:
+                pass
+        for tid in tids:
             if tid == self._tid:
                 continue
             try:

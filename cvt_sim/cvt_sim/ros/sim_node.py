@@ -8,7 +8,10 @@ each tick and converts outputs to messages with ``cvt_msgs_py``.  No physics her
 Threads: the ROS executor (subscriptions, services, parameter callbacks) spins in a
 background thread and only records commands and requests; the main thread owns the
 simulator and runs the timing loop (``realtime`` / ``fast`` / ``lockstep``), so a
-command flood or a slow subscriber never touches the model mid-step.
+command flood or a slow subscriber never touches the model mid-step.  The outputs are written by
+the main thread (``publisher:=inline``), a publisher thread (``thread``) or a child process fed
+through shared memory (``process``, :mod:`cvt_sim.ros.output_process`); ``cpu`` / ``rt_priority`` /
+``lock_memory`` pin and prioritise the stepping thread (:mod:`cvt_sim.ros.realtime`).
 
 Run::
 
@@ -33,6 +36,7 @@ from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positi
 PROG = "sim_node"
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
+PUBLISHERS = ("inline", "thread", "process")
 
 
 def steps_per_period(period: float, dt_limit: float, dt_requested: float = 0.0) -> int:
@@ -105,10 +109,9 @@ def _specs() -> list[ParamSpec]:
                   "not lose samples in fast mode may ask for more, e.g. 1000", lambda v: None if isinstance(v, int)
                   and 1 <= v <= 100000 else "must be an integer in [1, 100000]", read_only=True),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
-        ParamSpec("publish_thread", False, "hand the serialized outputs of each period to a publisher thread (the "
-                  "DDS writes then overlap the next period's stepping, which runs without the GIL); false (the "
-                  "default: faster in fast mode on a 2-core machine, README): publish on the stepping thread",
-                  read_only=True),
+        ParamSpec("publisher", "inline", "who writes the outputs: inline (the stepping thread), thread (a publisher "
+                  "thread of the node) or process (a child process fed through shared memory; README \"Speed\")",
+                  one_of(*PUBLISHERS), read_only=True),
         ParamSpec("cpu", -1, "run the stepping thread alone on this CPU and every other thread of the node on the "
                   "others (-1 = no pinning; README \"Real-time scheduling\")", check_cpu, read_only=True),
         ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the stepping thread in realtime mode (1..99; 0 = normal "
@@ -201,11 +204,13 @@ class OutputMessages:
     patched.  The bytes equal those of the plain converters fed from ``Simulator.outputs()`` (tested).
     """
 
-    def __init__(self, sim, frame_id: str):
+    def __init__(self, sim, frame_id: str, n: int | None = None):
+        """From ``sim``'s records (``refresh``), or with ``sim`` None for ``n`` elements from records
+        handed over (``load``: the output process)."""
         from cvt_msgs_py import convert as C
         from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS
         self.C, self.sim = C, sim
-        n = sim.model.n
+        n = sim.model.n if sim is not None else n
         self.ser_joints = C.JointStatesSerializer(frame_id)
         self.ser_status = C.RecordSerializer(C.STATUS_FIELDS, frame_id)
         self.ser_elements = C.ElementsSerializer(n, frame_id)
@@ -219,7 +224,15 @@ class OutputMessages:
         self._pts = self.cloud.points.view("<f8").reshape(n, len(C.ELEMENT_FIELDS))     # z stays 0
         self._dst = np.array([C.ELEMENT_FIELDS.index(f) for f in ELEMENT_CLOUD_COLUMNS.values()])
         self._src = np.array([ELEMENT_RECORD_COLUMNS.index(c) for c in ELEMENT_CLOUD_COLUMNS])
-        self.t = sim.state.t
+        self.t = sim.state.t if sim is not None else 0.0
+
+    def load(self, t: float, rec: np.ndarray, table: np.ndarray | None = None) -> None:
+        """Take a period's records made elsewhere (``Simulator.fill_record`` / ``fill_elements`` output)."""
+        self.t = t
+        self.rec[:] = rec
+        if table is not None:
+            self.table[:] = table
+            self._table_to_cloud()
 
     def refresh(self) -> bool:
         """Take the scalar record of the current state; False when it is not finite (publish nothing)."""
@@ -243,6 +256,9 @@ class OutputMessages:
 
     def refresh_elements(self) -> None:
         self.sim.fill_elements(self.table)
+        self._table_to_cloud()
+
+    def _table_to_cloud(self) -> None:
         self._pts[:, self._dst] = self.table[:, self._src]
         self.cloud.t = self.t
 
@@ -351,12 +367,13 @@ class _Counters:
 class SimNode:
     """The plant node: a ``rclpy`` node plus the stepping loop that owns the simulator."""
 
-    def __init__(self, node, params: dict, stop: StopFlag):
+    def __init__(self, node, params: dict, stop: StopFlag, argv: list[str] | None = None):
         from cvt_msgs_py import topics as T
         self.node = node
         self.log = node.get_logger()
         self.p = params
         self.stop = stop
+        self.argv = list(sys.argv if argv is None else argv)
         self.T = T
         self.lock = threading.Lock()          # guards the command slots and requests
         self.cnt = _Counters()
@@ -426,12 +443,16 @@ class SimNode:
         self.C = C
         q = QoSProfile(depth=self.p["qos_depth"], history=T.OUTPUT_QOS.history, reliability=T.OUTPUT_QOS.reliability,
                        durability=T.OUTPUT_QOS.durability)
-        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, q)
-        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q)
-        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, q)
-        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, q)
-        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, q)
-        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, q)
+        self._output_qos = q
+        self.ring = None
+        if self.p["publisher"] == "process":
+            from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS
+            from .output_process import OutputRing, ros_args_of
+            self.ring = OutputRing(self.sim.model.n, len(SCALAR_RECORD_FIELDS), len(ELEMENT_RECORD_COLUMNS),
+                                   self.p["frame_id"], self.p["qos_depth"], nd.get_name(), nd.get_namespace(),
+                                   ros_args_of(self.argv))
+        else:
+            self._make_output_publishers()
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         # command subscriptions first: when a command and cmd/ready are ready together, the executor
         # runs the callbacks in creation order, so the commands of a period land before its ready
@@ -448,11 +469,34 @@ class SimNode:
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         nd.add_on_set_parameters_callback(self._on_set_parameters)
         self.msgs = OutputMessages(self.sim, self.p["frame_id"])
-        self.publisher = Publisher(bool(self.p["publish_thread"]))
+        self.publisher = Publisher(self.p["publisher"] == "thread")
         self._pending: list = []            # messages of this period not yet handed to the publisher
         self._subs: dict[str, bool] | None = None
         self._subs_wall = 0.0
         self.sched = Scheduling(self.p["cpu"], self.p["rt_priority"], self.p["lock_memory"], self.log)
+        self.ring_error: str | None = None
+
+    def _make_output_publishers(self) -> None:
+        from geometry_msgs.msg import PoseArray
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState, PointCloud2
+        from std_msgs.msg import Float64
+        T, nd, q = self.T, self.node, self._output_qos
+        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, q)
+        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q)
+        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, q)
+        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, q)
+        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, q)
+        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, q)
+
+    def _ring_failed(self) -> None:
+        """The output process is gone: say so, and publish from this process from now on."""
+        err = self.ring.error or "output process gone"
+        self.log.error(f"{err}; publishing from the plant's own thread from now on")
+        self.ring_error = err
+        self.ring = None
+        self._make_output_publishers()
+        self._subs = None
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -598,6 +642,13 @@ class SimNode:
 
     def _subscribers(self) -> dict[str, bool]:
         now = time.monotonic()
+        if self.ring is not None:
+            from . import output_process as O
+            w = self.ring.wanted
+            chain = bool(w & (O.B_POSES | O.B_ELEMENTS))
+            return {"rate_joint_states": bool(w & O.B_JOINTS), "rate_ratio": bool(w & O.B_RATIO),
+                    "rate_status": bool(w & O.B_STATUS), "rate_chain": chain, "poses": bool(w & O.B_POSES),
+                    "elements": bool(w & O.B_ELEMENTS), "clock": bool(w & O.B_CLOCK)}
         if self._subs is None or now - self._subs_wall > SUBSCRIBERS_RECHECK_S:
             self._subs_wall = now
             poses, elements = (self.pub_poses.get_subscription_count() > 0,
@@ -618,6 +669,9 @@ class SimNode:
         # subscription counts are asked of the middleware at most every SUBSCRIBERS_RECHECK_S)
         subs = self._subscribers()
         due = {r: d > 0 and k % d == 0 and subs[r] for r, d in div.items()}
+        if self.ring is not None:
+            self._publish_ring(due, subs)
+            return
         m = self.msgs
         batch = []
         if any(due.values()):
@@ -641,6 +695,32 @@ class SimNode:
         if self.p["publish_clock"] and subs["clock"]:
             batch.append((self.pub_clock, m.clock(self.sim.state.t)))
         self._pending.extend(batch)
+
+    def _publish_ring(self, due: dict[str, bool], subs: dict[str, bool]) -> None:
+        """``_publish`` through the output process: this period's records into the next ring slot."""
+        from . import output_process as O
+        chain = due["rate_chain"]
+        mask = (O.B_JOINTS * due["rate_joint_states"] | O.B_RATIO * due["rate_ratio"] | O.B_STATUS * due["rate_status"]
+                | O.B_POSES * (chain and subs["poses"]) | O.B_ELEMENTS * (chain and subs["elements"]))
+        if self.p["publish_clock"] and subs["clock"]:
+            mask |= O.B_CLOCK
+        if not mask:
+            return
+        ring = self.ring
+        slot = ring.claim() if ring.alive() else None
+        if slot is None:
+            self._ring_failed()
+            self._publish()
+            return
+        rec_end = O.SLOT_REC + ring.nrec
+        if mask & ~O.B_CLOCK and not self.sim.fill_record(slot[O.SLOT_REC:rec_end]):
+            self._set_fault(f"non-finite state at t = {self.sim.state.t:.6g} s")
+            return
+        if mask & (O.B_POSES | O.B_ELEMENTS):
+            self.sim.fill_elements(slot[rec_end:].reshape(ring.n, ring.ncols))
+        slot[O.SLOT_T] = self.sim.state.t
+        slot[O.SLOT_MASK] = mask
+        ring.commit()
 
     # ---- diagnostics ---------------------------------------------------------------------
     def _maybe_diagnostics(self, force: bool = False) -> None:
@@ -669,6 +749,10 @@ class SimNode:
             warn.append(f"dt {self.sim.dt:.4g} s above the current step limit {self.step_limit_s:.4g} s")
         if self.publisher.error:
             warn.append(f"publisher thread: {self.publisher.error}")
+        if self.ring is not None and not self.ring.alive():
+            warn.append(self.ring.error)
+        if self.ring_error:
+            warn.append(f"{self.ring_error}: publishing from the plant's thread")
         if self.paused:
             msg = "paused (~/pause)"
         if warn:
@@ -691,8 +775,10 @@ class SimNode:
             "wrong_type_publishers": str(len(wrong)), "step_limit_violations": str(c.step_limit_violations),
             "step_limit_rechecks": str(c.step_limit_rechecks),
             "process_cpu_s": f"{time.process_time() - self._start_pcpu:.6f}",
-            "publish_thread": str(self.publisher.threaded).lower(), "publish_wait_s": f"{self.publisher.wait_s:.6f}",
-            "publish_error": self.publisher.error or "", "scheduling": self.sched.state,
+            "publisher": self.p["publisher"] if self.ring is not None or not self.ring_error else "inline",
+            "publish_wait_s": f"{self.publisher.wait_s + (self.ring.wait_s if self.ring is not None else 0.0):.6f}",
+            "publish_error": self.publisher.error or self.ring_error or "", "scheduling": self.sched.state,
+            "output_process_cpu_s": f"{self.ring.cpu_s():.6f}" if self.ring is not None else "0",
         }
         st = DiagnosticStatus(level=level, name=T.DIAGNOSTIC_NAME, message=msg, hardware_id=T.DIAGNOSTIC_HARDWARE_ID,
                               values=[KeyValue(key=k, value=v) for k, v in vals.items()])
@@ -820,7 +906,8 @@ class SimNode:
         # collections would otherwise walk them in the middle of a period
         gc.collect()
         gc.freeze()
-        self.sched.setup()                    # every other thread (executor, DDS, publisher) has started by now
+        # every other thread (executor, DDS, publisher) has started by now; the output process goes with them
+        self.sched.setup(other_pids=[self.ring.proc.pid] if self.ring is not None else [])
         self.sched.for_mode(self.p["mode"])
         if self.sched.pinned or self.sched.fifo or self.sched.memory_locked:
             self.log.info(f"stepping thread: {self.sched.state}")
@@ -906,7 +993,7 @@ def main(argv: list[str] | None = None) -> int:
                 err = _rate_error(params[r], params["control_period"])
                 if err:
                     raise StartupError(f"parameter {r!r}: {err}")
-            plant = SimNode(node, params, stop)
+            plant = SimNode(node, params, stop, args)
         except StartupError as exc:
             return report_startup_error(PROG, str(exc))
         if stop:
@@ -924,6 +1011,8 @@ def main(argv: list[str] | None = None) -> int:
         if plant is not None:
             plant._handoff()
             plant.publisher.close()          # the last periods' messages go out before the node goes
+            if plant.ring is not None:
+                plant.ring.close(PUBLISH_DRAIN_S)
         if spin is not None:
             spin.join(timeout=5.0)
         shutdown_ros(executor, node)
