@@ -129,7 +129,7 @@ DIAGNOSTIC_HARDWARE_ID = "cvt_sim"
 # keys of DiagnosticStatus.values (string values; numbers in plain decimal notation)
 DIAG_KEYS = (
     "mode", "sim_time_s", "real_time_factor", "dt_s", "dt_limit_s", "steps_per_period", "control_period_s",
-    "wall_s", "stepping_wall_s", "cpu_s", "stepping_cpu_s", "overruns", "max_lateness_s", "reanchors", "commands_received", "rejected_commands", "rejected_nonfinite",
+    "wall_s", "stepping_wall_s", "cpu_s", "stepping_cpu_s", "overruns", "overrun_episodes", "max_lateness_s", "reanchors", "commands_received", "rejected_commands", "rejected_nonfinite",
     "rejected_out_of_range", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
     "fault_cause", "wrong_type_publishers", "step_limit_violations", "step_limit_rechecks",
     "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "scheduling",

@@ -84,3 +84,17 @@ def test_cpu_parameter_check(value, ok):
                                        (50.0, False)])
 def test_priority_parameter_check(value, ok):
     assert (check_priority(value) is None) == ok
+
+
+def test_lateness_counts_overruns_their_episodes_and_reanchors():
+    from cvt_sim.ros.sim_node import OVERRUN_JITTER, REANCHOR_PERIODS, _Counters, count_lateness
+    period = 1e-3
+    c = _Counters()
+    small, over = 0.5 * OVERRUN_JITTER * period, 2 * OVERRUN_JITTER * period
+    # early, on time within the jitter, then one stall making three late periods, early, one more late one
+    seq = [-1e-4, small, over, over, over, -1e-5, over]
+    assert [count_lateness(c, x, period) for x in seq] == [False] * len(seq)
+    assert (c.overruns, c.overrun_episodes, c.reanchors) == (4, 2, 0)
+    assert c.max_lateness_s == over
+    assert count_lateness(c, 1.5 * REANCHOR_PERIODS * period, period)         # too far behind: re-anchor
+    assert (c.overruns, c.overrun_episodes, c.reanchors) == (5, 2, 1)        # still the second episode

@@ -98,6 +98,8 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
                 time.sleep(nxt - now)
             late.append(time.monotonic() - nxt)
         sch.for_mode("fast")
+        over = [x > PROBE_LATE_S for x in late]
+        res["episodes"] = sum(o and not p for o, p in zip(over, [False] + over[:-1]))
         late.sort()
         n = len(late)
         res.update(periods=n, late_over_threshold=sum(x > PROBE_LATE_S for x in late), p99_s=late[int(0.99 * n)],
@@ -209,6 +211,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
            "exit_code": proc.returncode}
     if d1 and d0:
         out["overruns"] = int(d1.get("overruns", 0)) - int(d0.get("overruns", 0))
+        out["overrun_episodes"] = int(d1.get("overrun_episodes", 0)) - int(d0.get("overrun_episodes", 0))
         out["max_lateness_s"] = float(d1.get("max_lateness_s", "nan"))
         out["reanchors"] = int(d1.get("reanchors", 0)) - int(d0.get("reanchors", 0))
         dw = float(d1["wall_s"]) - float(d0["wall_s"])
@@ -308,12 +311,12 @@ def cmd_bench(a) -> int:
     if "node_realtime" in res:
         r = res["node_realtime"]
         print(f"  sim_node realtime      {r['wall_s']:.0f} s: real-time factor {r['real_time_factor']:.4f}, overruns "
-              f"{r.get('overruns', 'n/a')}, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
+              f"{r.get('overruns', 'n/a')} in {r.get('overrun_episodes', 'n/a')} episodes, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
               f"re-anchors {r.get('reanchors', 'n/a')}")
     if "wakeup_probe" in res:
         w = res["wakeup_probe"]
         print(f"  machine wake-up probe  {w['periods']} periods of 1 ms (sleep only, cpu {w['cpu']}, priority "
-              f"{w['priority']}): {w['late_over_threshold']} woke more than {1e3 * w['threshold_s']:.1f} ms late, "
+              f"{w['priority']}): {w['late_over_threshold']} (in {w['episodes']} episodes) woke more than {1e3 * w['threshold_s']:.1f} ms late, "
               f"p99 {1e3 * w['p99_s']:.3f} ms, p99.9 {1e3 * w['p999_s']:.3f} ms, max {1e3 * w['max_s']:.2f} ms "
               "(the floor of realtime overruns on this machine)")
     return 0

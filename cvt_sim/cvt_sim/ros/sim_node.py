@@ -352,6 +352,8 @@ class _Counters:
         self.rejected_out_of_range = 0
         self.stale_events = 0
         self.overruns = 0
+        self.overrun_episodes = 0      # runs of consecutive overrun periods (one stall makes many late periods)
+        self.in_overrun = False
         self.ready_timeouts = 0
         self.step_limit_violations = 0
         self.step_limit_rechecks = 0
@@ -766,7 +768,7 @@ class SimNode:
             "steps_per_period": str(self.steps_per_period), "control_period_s": f"{self.period:.6g}",
             "wall_s": f"{time.perf_counter() - self._start_wall:.6f}", "stepping_wall_s": f"{self.stepping_wall_s:.6f}",
             "cpu_s": f"{time.thread_time() - self._start_cpu:.6f}", "stepping_cpu_s": f"{self.stepping_cpu_s:.6f}",
-            "overruns": str(c.overruns), "max_lateness_s": f"{c.max_lateness_s:.6f}", "reanchors": str(c.reanchors),
+            "overruns": str(c.overruns), "overrun_episodes": str(c.overrun_episodes), "max_lateness_s": f"{c.max_lateness_s:.6f}", "reanchors": str(c.reanchors),
             "commands_received": str(c.received), "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
             "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
             "stale": str(self.stale).lower(), "ready_timeouts": str(c.ready_timeouts),
@@ -957,15 +959,30 @@ class SimNode:
         deadline = self._wall0 + (self.sim.state.t - self._t0)
         now = time.monotonic()
         late = now - deadline
-        if late < 0:
-            self._wait(-late)
-            return
-        self.cnt.max_lateness_s = max(self.cnt.max_lateness_s, late)
-        if late > OVERRUN_JITTER * self.period:
-            self.cnt.overruns += 1
-        if late > REANCHOR_PERIODS * self.period:
-            self.cnt.reanchors += 1
+        if count_lateness(self.cnt, late, self.period):
             self._anchor()
+        elif late < 0:
+            self._wait(-late)
+
+
+def count_lateness(c: _Counters, late: float, period: float) -> bool:
+    """Count one realtime period that ended ``late`` seconds after its deadline (negative: early) into
+    ``c``: overruns (later than ``OVERRUN_JITTER`` periods), their episodes (runs of consecutive overruns)
+    and the largest lateness.  True when the loop is to re-anchor (further behind than
+    ``REANCHOR_PERIODS``), which is counted too."""
+    if late < 0:
+        c.in_overrun = False
+        return False
+    c.max_lateness_s = max(c.max_lateness_s, late)
+    over = late > OVERRUN_JITTER * period
+    if over:
+        c.overruns += 1
+        c.overrun_episodes += not c.in_overrun
+    c.in_overrun = over
+    if late > REANCHOR_PERIODS * period:
+        c.reanchors += 1
+        return True
+    return False
 
 
 def _has_subscribers(pubs) -> bool:
