@@ -21,6 +21,12 @@
     command_timeout: 0.5             # s; then safe_action
     safe_action: zero_torque         # zero_torque (torques to zero, pressures held) | hold
     ready_timeout: 1.0               # s wall, lockstep only
+    # who writes the outputs, and real-time scheduling of the stepping thread (README "Speed"); for a
+    # hardware-in-the-loop rig on Linux e.g. publisher: process, cpu: 1, rt_priority: 80, lock_memory: true
+    publisher: inline                # inline | thread | process (a child process writes the outputs)
+    cpu: -1                          # run the stepping thread alone on this CPU (-1: no pinning)
+    rt_priority: 0                   # SCHED_FIFO priority in realtime mode (0: normal scheduling)
+    lock_memory: false               # mlockall (no page faults in a period)
 
 /**/tcu_node:
   ros__parameters:
