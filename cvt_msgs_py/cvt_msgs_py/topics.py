@@ -101,6 +101,11 @@ DIAGNOSTICS_QOS = QoSProfile(depth=QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
                              reliability=ReliabilityPolicy.RELIABLE)
 
 
+def with_depth(qos: QoSProfile, depth: int) -> QoSProfile:
+    """``qos`` with another history depth (a writer or reader that must hold more samples)."""
+    return QoSProfile(depth=depth, history=qos.history, reliability=qos.reliability, durability=qos.durability)
+
+
 def qos_for(name: str) -> QoSProfile:
     """The QoS profile of a topic of the contract."""
     if name in (CMD_PRIMARY_TORQUE, CMD_LOAD_TORQUE, CMD_PRIMARY_PRESSURE, CMD_SECONDARY_PRESSURE, CMD_READY,

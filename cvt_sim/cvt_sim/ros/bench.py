@@ -69,14 +69,13 @@ def core_rtf_neighbour_busy(config: str, control_period: float, seconds: float, 
         os.sched_setaffinity(0, me)
 
 
-PROBE_LATE_S = 2e-4           # the node's overrun threshold: OVERRUN_JITTER x the 1 ms period
-
-
 def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority: int = 0) -> dict:
     """A cyclictest-like probe of the machine: a thread that only sleeps to absolute 1 ms deadlines (pinned
     to ``cpu`` and at ``SCHED_FIFO priority`` when given, as the node's stepping thread), and how late it wakes.
     Periods later than the node's overrun threshold here are the floor of its realtime overruns."""
     import threading
+    from .sim_node import OVERRUN_JITTER
+    threshold = OVERRUN_JITTER * period          # the node's own overrun threshold
     res: dict = {}
 
     def probe():
@@ -98,12 +97,12 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
                 time.sleep(nxt - now)
             late.append(time.monotonic() - nxt)
         sch.for_mode("fast")
-        over = [x > PROBE_LATE_S for x in late]
+        over = [x > threshold for x in late]
         res["episodes"] = sum(o and not p for o, p in zip(over, [False] + over[:-1]))
         late.sort()
         n = len(late)
-        res.update(periods=n, late_over_threshold=sum(x > PROBE_LATE_S for x in late), p99_s=late[int(0.99 * n)],
-                   p999_s=late[int(0.999 * n)], max_s=late[-1], cpu=cpu, priority=priority, threshold_s=PROBE_LATE_S)
+        res.update(periods=n, late_over_threshold=sum(over), p99_s=late[int(0.99 * n)],
+                   p999_s=late[int(0.999 * n)], max_s=late[-1], cpu=cpu, priority=priority, threshold_s=threshold)
     t = threading.Thread(target=probe, name="latency-probe")
     t.start()
     t.join()
@@ -131,10 +130,7 @@ class _Sink:
         self.raw = raw
         for name in self.count:
             typ = T.TOPICS[name].type
-            qos = T.qos_for(name)
-            if depth:
-                from rclpy.qos import QoSProfile
-                qos = QoSProfile(depth=depth, history=qos.history, reliability=qos.reliability, durability=qos.durability)
+            qos = T.with_depth(T.qos_for(name), depth) if depth else T.qos_for(name)
             node.create_subscription(typ, T.qualified(name, ns), self._cb(name), qos, raw=raw)
         node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
 

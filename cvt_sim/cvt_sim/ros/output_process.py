@@ -21,6 +21,7 @@ and ends the child); SIGTERM makes it drain and exit.
 """
 from __future__ import annotations
 
+import math
 import os
 import select
 import signal
@@ -43,6 +44,49 @@ PARENT_CHECK_S = 0.1            # ... and checks that its parent is alive this o
 FULL_BACKOFF_S = 1e-4           # the parent polls a full ring this often
 READY_TIMEOUT_S = 60.0          # the child must have its publishers within this (imports on a loaded machine)
 NODE_SUFFIX = "_out"
+
+
+B_CHAIN = B_POSES | B_ELEMENTS
+
+
+def create_output_publishers(node, depth: int) -> dict[int, object]:
+    """The plant's output writers on ``node``, by topic bit: the contract's types and QoS, history ``depth``."""
+    from geometry_msgs.msg import PoseArray
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, PointCloud2
+    from std_msgs.msg import Float64
+    from cvt_msgs_py import topics as T
+    q = T.with_depth(T.OUTPUT_QOS, depth)
+    return {B_JOINTS: node.create_publisher(JointState, T.PULLEY_JOINT_STATES, q),
+            B_RATIO: node.create_publisher(Float64, T.RATIO, q),
+            B_STATUS: node.create_publisher(PointCloud2, T.STATUS, q),
+            B_POSES: node.create_publisher(PoseArray, T.CHAIN_POSES, q),
+            B_ELEMENTS: node.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q),
+            B_CLOCK: node.create_publisher(Clock, T.CLOCK, q)}
+
+
+def wanted_mask(pubs: dict[int, object]) -> int:
+    """The bits of the writers that have a subscriber (a middleware call each)."""
+    return sum(b for b, p in pubs.items() if p.get_subscription_count() > 0)
+
+
+def output_batch(m, pubs: dict[int, object], mask: int, t: float) -> list:
+    """``(writer, bytes)`` of every output in ``mask``, in the contract's order, from ``m``
+    (:class:`~cvt_sim.ros.sim_node.OutputMessages` holding the period's records); ``t``: the ``/clock`` stamp."""
+    out = []
+    if mask & B_JOINTS:
+        out.append((pubs[B_JOINTS], m.joint_states()))
+    if mask & B_RATIO and math.isfinite(m.ratio):
+        out.append((pubs[B_RATIO], m.ratio_bytes()))
+    if mask & B_STATUS:
+        out.append((pubs[B_STATUS], m.status()))
+    if mask & B_POSES:
+        out.append((pubs[B_POSES], m.poses()))
+    if mask & B_ELEMENTS:
+        out.append((pubs[B_ELEMENTS], m.elements()))
+    if mask & B_CLOCK:
+        out.append((pubs[B_CLOCK], m.clock(t)))
+    return out
 
 
 def _layout(n: int, nrec: int, ncols: int) -> tuple[int, int]:
@@ -178,25 +222,13 @@ def main(argv: list[str] | None = None) -> int:
     from .runtime import quiet_rosidl_import
     quiet_rosidl_import()
     import rclpy
-    from geometry_msgs.msg import PoseArray
-    from rclpy.qos import QoSProfile
     from rclpy.signals import SignalHandlerOptions
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState, PointCloud2
-    from std_msgs.msg import Float64
-    from cvt_msgs_py import topics as T
+    from .runtime import shutdown_ros
     from .sim_node import OutputMessages
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)     # SIGINT / SIGTERM: see above
     node = rclpy.create_node("sim_node" + NODE_SUFFIX)
-    q = QoSProfile(depth=depth, history=T.OUTPUT_QOS.history, reliability=T.OUTPUT_QOS.reliability,
-                   durability=T.OUTPUT_QOS.durability)
-    pubs = {B_POSES: node.create_publisher(PoseArray, T.CHAIN_POSES, q),
-            B_ELEMENTS: node.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q),
-            B_JOINTS: node.create_publisher(JointState, T.PULLEY_JOINT_STATES, q),
-            B_RATIO: node.create_publisher(Float64, T.RATIO, q),
-            B_STATUS: node.create_publisher(PointCloud2, T.STATUS, q),
-            B_CLOCK: node.create_publisher(Clock, T.CLOCK, q)}
+    pubs = create_output_publishers(node, depth)
     m = OutputMessages(None, frame_id, n=n)
     rec_end = SLOT_REC + nrec
     hdr[H_READY] = 1
@@ -207,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
             now = time.monotonic()
             if now >= next_wanted:
                 next_wanted = now + WANTED_REFRESH_S
-                hdr[H_WANTED] = sum(b for b, p in pubs.items() if p.get_subscription_count() > 0)
+                hdr[H_WANTED] = wanted_mask(pubs)
             if now >= next_parent:
                 next_parent = now + PARENT_CHECK_S
                 if os.getppid() != parent:      # the plant is gone (killed): nothing more will come
@@ -225,25 +257,12 @@ def main(argv: list[str] | None = None) -> int:
             s = slots[r % RING_SLOTS]
             mask = int(s[SLOT_MASK])
             t = float(s[SLOT_T])
-            chain = mask & (B_POSES | B_ELEMENTS)
-            m.load(t, s[SLOT_REC:rec_end], s[rec_end:].reshape(n, ncols) if chain else None)
-            if mask & B_JOINTS:
-                pubs[B_JOINTS].publish(m.joint_states())
-            if mask & B_RATIO and np.isfinite(m.ratio):
-                pubs[B_RATIO].publish(m.ratio_bytes())
-            if mask & B_STATUS:
-                pubs[B_STATUS].publish(m.status())
-            if mask & B_POSES:
-                pubs[B_POSES].publish(m.poses())
-            if mask & B_ELEMENTS:
-                pubs[B_ELEMENTS].publish(m.elements())
-            if mask & B_CLOCK:
-                pubs[B_CLOCK].publish(m.clock(t))
+            m.load(t, s[SLOT_REC:rec_end], s[rec_end:].reshape(n, ncols) if mask & B_CHAIN else None)
+            for pub, msg in output_batch(m, pubs, mask, t):
+                pub.publish(msg)
             hdr[H_READ] = r + 1
     finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        shutdown_ros(None, node)
         del hdr, slots, s                       # views of the segment: closing needs them gone
         shm.close()
     return 0

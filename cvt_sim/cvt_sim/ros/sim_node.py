@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import output_process as O
 from .realtime import check_cpu, check_priority, Scheduling
 from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positive, quiet_rosidl_import,
                       report_startup_error, shutdown_ros, start_ros, StartupError, StopFlag)
@@ -328,6 +329,8 @@ class Publisher:
 
 
 RATE_PARAMS = ("rate_joint_states", "rate_ratio", "rate_status", "rate_chain")
+RATE_BITS = {"rate_joint_states": O.B_JOINTS, "rate_ratio": O.B_RATIO, "rate_status": O.B_STATUS,
+             "rate_chain": O.B_CHAIN}           # the outputs each rate parameter paces
 LIMIT_PARAMS = {"primary_torque": "limits.primary_torque", "load_torque": "limits.load_torque",
                 "primary_pressure": "limits.primary_pressure", "secondary_pressure": "limits.secondary_pressure"}
 
@@ -434,19 +437,14 @@ class SimNode:
 
     def _make_interfaces(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
-        from geometry_msgs.msg import PoseArray
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import FluidPressure, JointState, PointCloud2
+        from sensor_msgs.msg import FluidPressure
         from std_msgs.msg import Float64, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
-        from rclpy.qos import QoSProfile
         T, nd = self.T, self.node
         self.C = C
-        q = QoSProfile(depth=self.p["qos_depth"], history=T.OUTPUT_QOS.history, reliability=T.OUTPUT_QOS.reliability,
-                       durability=T.OUTPUT_QOS.durability)
-        self._output_qos = q
         self.ring = None
+        self.pubs: dict[int, object] = {}            # output writers by topic bit (none while the ring writes)
         if self.p["publisher"] == "process":
             from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS
             from .output_process import OutputRing, ros_args_of
@@ -454,7 +452,7 @@ class SimNode:
                                    self.p["frame_id"], self.p["qos_depth"], nd.get_name(), nd.get_namespace(),
                                    ros_args_of(self.argv))
         else:
-            self._make_output_publishers()
+            self.pubs = O.create_output_publishers(nd, self.p["qos_depth"])
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         # command subscriptions first: when a command and cmd/ready are ready together, the executor
         # runs the callbacks in creation order, so the commands of a period land before its ready
@@ -473,23 +471,10 @@ class SimNode:
         self.msgs = OutputMessages(self.sim, self.p["frame_id"])
         self.publisher = Publisher(self.p["publisher"] == "thread")
         self._pending: list = []            # messages of this period not yet handed to the publisher
-        self._subs: dict[str, bool] | None = None
-        self._subs_wall = 0.0
+        self._wanted: int | None = None       # bits of the writers with a subscriber (inline / thread)
+        self._wanted_wall = 0.0
         self.sched = Scheduling(self.p["cpu"], self.p["rt_priority"], self.p["lock_memory"], self.log)
         self.ring_error: str | None = None
-
-    def _make_output_publishers(self) -> None:
-        from geometry_msgs.msg import PoseArray
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import JointState, PointCloud2
-        from std_msgs.msg import Float64
-        T, nd, q = self.T, self.node, self._output_qos
-        self.pub_poses = nd.create_publisher(PoseArray, T.CHAIN_POSES, q)
-        self.pub_elements = nd.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q)
-        self.pub_joints = nd.create_publisher(JointState, T.PULLEY_JOINT_STATES, q)
-        self.pub_ratio = nd.create_publisher(Float64, T.RATIO, q)
-        self.pub_status = nd.create_publisher(PointCloud2, T.STATUS, q)
-        self.pub_clock = nd.create_publisher(Clock, T.CLOCK, q)
 
     def _ring_failed(self) -> None:
         """The output process is gone: say so, and publish from this process from now on."""
@@ -497,8 +482,8 @@ class SimNode:
         self.log.error(f"{err}; publishing from the plant's own thread from now on")
         self.ring_error = err
         self.ring = None
-        self._make_output_publishers()
-        self._subs = None
+        self.pubs = O.create_output_publishers(self.node, self.p["qos_depth"])
+        self._wanted = None
 
     # ---- callbacks (executor thread): record only -------------------------------------------
     def _on_cmd(self, name: str, value: float) -> None:
@@ -642,72 +627,45 @@ class SimNode:
             out[r] = 0 if rate <= 0 else max(1, int(round(1.0 / (rate * self.period))))
         return out
 
-    def _subscribers(self) -> dict[str, bool]:
-        now = time.monotonic()
+    def _subscribed(self) -> int:
+        """Bits of the outputs somebody subscribes to (asked of the middleware at most every
+        ``SUBSCRIBERS_RECHECK_S``; the output process reports its own writers')."""
         if self.ring is not None:
-            from . import output_process as O
-            w = self.ring.wanted
-            chain = bool(w & (O.B_POSES | O.B_ELEMENTS))
-            return {"rate_joint_states": bool(w & O.B_JOINTS), "rate_ratio": bool(w & O.B_RATIO),
-                    "rate_status": bool(w & O.B_STATUS), "rate_chain": chain, "poses": bool(w & O.B_POSES),
-                    "elements": bool(w & O.B_ELEMENTS), "clock": bool(w & O.B_CLOCK)}
-        if self._subs is None or now - self._subs_wall > SUBSCRIBERS_RECHECK_S:
-            self._subs_wall = now
-            poses, elements = (self.pub_poses.get_subscription_count() > 0,
-                               self.pub_elements.get_subscription_count() > 0)
-            self._subs = {"rate_joint_states": _has_subscribers(self.pub_joints),
-                          "rate_ratio": _has_subscribers(self.pub_ratio),
-                          "rate_status": _has_subscribers(self.pub_status), "rate_chain": poses or elements,
-                          "poses": poses, "elements": elements, "clock": _has_subscribers(self.pub_clock)}
-        return self._subs
+            return self.ring.wanted
+        now = time.monotonic()
+        if self._wanted is None or now - self._wanted_wall > SUBSCRIBERS_RECHECK_S:
+            self._wanted_wall = now
+            self._wanted = O.wanted_mask(self.pubs)
+        return self._wanted
 
     def _publish(self) -> None:
         """Every output due at tick k, stamped with the simulated time of the state."""
         if self._rates_changed:
             self.div = self._divisors()
             self._rates_changed = False
-        k, div = self.k, self.div
-        # a topic nobody subscribes to costs nothing: its message is neither built nor published (the
-        # subscription counts are asked of the middleware at most every SUBSCRIBERS_RECHECK_S)
-        subs = self._subscribers()
-        due = {r: d > 0 and k % d == 0 and subs[r] for r, d in div.items()}
+        k = self.k
+        mask = O.B_CLOCK if self.p["publish_clock"] else 0
+        for r, d in self.div.items():
+            if d > 0 and k % d == 0:
+                mask |= RATE_BITS[r]
+        # a topic nobody subscribes to costs nothing: its message is neither built nor published
+        mask &= self._subscribed()
+        if not mask:
+            return
         if self.ring is not None:
-            self._publish_ring(due, subs)
+            self._publish_ring(mask)
             return
         m = self.msgs
-        batch = []
-        if any(due.values()):
+        if mask & ~O.B_CLOCK:
             if not m.refresh():
                 self._set_fault(f"non-finite state at t = {m.t:.6g} s")
                 return
-            if due["rate_joint_states"]:
-                batch.append((self.pub_joints, m.joint_states()))
-            if due["rate_ratio"] and math.isfinite(m.ratio):
-                batch.append((self.pub_ratio, m.ratio_bytes()))
-            if due["rate_status"]:
-                batch.append((self.pub_status, m.status()))
-            poses = due["rate_chain"] and subs["poses"]
-            elements = due["rate_chain"] and subs["elements"]
-            if poses or elements:
+            if mask & O.B_CHAIN:
                 m.refresh_elements()
-                if poses:
-                    batch.append((self.pub_poses, m.poses()))
-                if elements:
-                    batch.append((self.pub_elements, m.elements()))
-        if self.p["publish_clock"] and subs["clock"]:
-            batch.append((self.pub_clock, m.clock(self.sim.state.t)))
-        self._pending.extend(batch)
+        self._pending.extend(O.output_batch(m, self.pubs, mask, self.sim.state.t))
 
-    def _publish_ring(self, due: dict[str, bool], subs: dict[str, bool]) -> None:
+    def _publish_ring(self, mask: int) -> None:
         """``_publish`` through the output process: this period's records into the next ring slot."""
-        from . import output_process as O
-        chain = due["rate_chain"]
-        mask = (O.B_JOINTS * due["rate_joint_states"] | O.B_RATIO * due["rate_ratio"] | O.B_STATUS * due["rate_status"]
-                | O.B_POSES * (chain and subs["poses"]) | O.B_ELEMENTS * (chain and subs["elements"]))
-        if self.p["publish_clock"] and subs["clock"]:
-            mask |= O.B_CLOCK
-        if not mask:
-            return
         ring = self.ring
         slot = ring.claim() if ring.alive() else None
         if slot is None:
@@ -718,7 +676,7 @@ class SimNode:
         if mask & ~O.B_CLOCK and not self.sim.fill_record(slot[O.SLOT_REC:rec_end]):
             self._set_fault(f"non-finite state at t = {self.sim.state.t:.6g} s")
             return
-        if mask & (O.B_POSES | O.B_ELEMENTS):
+        if mask & O.B_CHAIN:
             self.sim.fill_elements(slot[rec_end:].reshape(ring.n, ring.ncols))
         slot[O.SLOT_T] = self.sim.state.t
         slot[O.SLOT_MASK] = mask
@@ -777,7 +735,7 @@ class SimNode:
             "wrong_type_publishers": str(len(wrong)), "step_limit_violations": str(c.step_limit_violations),
             "step_limit_rechecks": str(c.step_limit_rechecks),
             "process_cpu_s": f"{time.process_time() - self._start_pcpu:.6f}",
-            "publisher": self.p["publisher"] if self.ring is not None or not self.ring_error else "inline",
+            "publisher": "inline" if self.ring_error else self.p["publisher"],
             "publish_wait_s": f"{self.publisher.wait_s + (self.ring.wait_s if self.ring is not None else 0.0):.6f}",
             "publish_error": self.publisher.error or self.ring_error or "", "scheduling": self.sched.state,
             "output_process_cpu_s": f"{self.ring.cpu_s():.6f}" if self.ring is not None else "0",
@@ -983,11 +941,6 @@ def count_lateness(c: _Counters, late: float, period: float) -> bool:
         c.reanchors += 1
         return True
     return False
-
-
-def _has_subscribers(pubs) -> bool:
-    pubs = pubs if isinstance(pubs, tuple) else (pubs,)
-    return any(p.get_subscription_count() > 0 for p in pubs)
 
 
 def main(argv: list[str] | None = None) -> int:
