@@ -103,8 +103,9 @@ class Controller:
         for k in range(N_PERIODS):
             self.step(k, proc)
         end = N_PERIODS * PERIOD_NS
-        self.client.spin_until(lambda: end in self.status and end in self.elements and end in self.joints,
-                               what="last period", proc=proc)
+        # every topic's last sample: each is its own writer, so status can arrive before the others
+        self.client.spin_until(lambda: end in self.status and end in self.elements and end in self.joints
+                               and end in self.clock, what="last period", proc=proc)
         return {"status": dict(self.status), "joints": dict(self.joints), "elements": dict(self.elements),
                 "clock": list(self.clock)}
 
