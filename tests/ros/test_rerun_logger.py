@@ -290,7 +290,9 @@ def test_connect_streams_to_a_viewer_server(tmp_path, ros_env):
         rc = _stop(proc, signal.SIGINT)
         player.close()
         time.sleep(1.0)
-        os.killpg(server.pid, signal.SIGINT)
+        # SIGTERM, not SIGINT: the server installs no SIGINT handler, so under a shell that started the
+        # tests as a background job (SIGINT ignored, inherited through exec) a Ctrl-C never reaches it
+        os.killpg(server.pid, signal.SIGTERM)
         server.wait(timeout=60)
     assert rc == 0, (tmp_path / "logger.log").read_text()
     with warnings.catch_warnings():
