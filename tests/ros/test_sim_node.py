@@ -388,7 +388,7 @@ def test_silent_controller_triggers_the_safe_action_then_recovers(plant):
     assert d["level"] == 1 and int(d["stale_events"]) > ev0 and "stale" in d["message"]
     s = plant.status_after(float(d["sim_time_s"]))
     # stale only after command_timeout from the command's arrival (at most ARRIVAL_LAG_PERIODS before `on`)
-    assert s.t - on.t > TIMEOUT_SIM_S - ARRIVAL_LAG_PERIODS * 1e-3
+    assert s.t - on.t > TIMEOUT_SIM_S - ARRIVAL_LAG_PERIODS * PERIOD_NS * 1e-9
     assert s["applied_torque_primary_Nm"] == 0.0 and s["applied_torque_secondary_Nm"] == 0.0
     assert s["primary_pressure_Pa"] == p_p          # pressures held
     plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 3.0, "fresh command applied",

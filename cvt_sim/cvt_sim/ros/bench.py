@@ -74,7 +74,7 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
     to ``cpu`` and at ``SCHED_FIFO priority`` when given, as the node's stepping thread), and how late it wakes.
     Periods later than the node's overrun threshold here are the floor of its realtime overruns."""
     import threading
-    from .sim_node import OVERRUN_JITTER
+    from .sim_node import OVERRUN_JITTER, _Counters, count_lateness
     threshold = OVERRUN_JITTER * period          # the node's own overrun threshold
     res: dict = {}
 
@@ -97,11 +97,13 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
                 time.sleep(nxt - now)
             late.append(time.monotonic() - nxt)
         sch.for_mode("fast")
-        over = [x > threshold for x in late]
-        res["episodes"] = sum(o and not p for o, p in zip(over, [False] + over[:-1]))
+        c = _Counters()                          # counted as the node counts its realtime periods
+        for x in late:
+            count_lateness(c, x, period)
+        res["episodes"] = c.overrun_episodes
         late.sort()
         n = len(late)
-        res.update(periods=n, late_over_threshold=sum(over), p99_s=late[int(0.99 * n)],
+        res.update(periods=n, late_over_threshold=c.overruns, p99_s=late[int(0.99 * n)],
                    p999_s=late[int(0.999 * n)], max_s=late[-1], cpu=cpu, priority=priority, threshold_s=threshold)
     t = threading.Thread(target=probe, name="latency-probe")
     t.start()

@@ -42,7 +42,6 @@ RING_SLOTS = 64                 # periods that may wait for the writer process (
 WANTED_REFRESH_S = 0.02         # the child refreshes the subscription mask this often (wall)
 PARENT_CHECK_S = 0.1            # ... and checks that its parent is alive this often
 FULL_BACKOFF_S = 1e-4           # the parent polls a full ring this often
-READY_TIMEOUT_S = 60.0          # the child must have its publishers within this (imports on a loaded machine)
 NODE_SUFFIX = "_out"
 
 
@@ -110,7 +109,6 @@ class OutputRing:
         self.efd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
         self.wait_s = 0.0
         self.error: str | None = None
-        self.written = 0
         cmd = [sys.executable, "-m", "cvt_sim.ros.output_process", self.shm.name, str(n), str(nrec), str(ncols),
                frame_id, str(qos_depth), str(self.efd), "--ros-args", "-r", f"__node:={node_name}{NODE_SUFFIX}", "-r",
                f"__ns:={namespace}", *_without_node_remaps(ros_args)]
@@ -152,7 +150,6 @@ class OutputRing:
 
     def commit(self) -> None:
         self.hdr[H_WRITE] += 1
-        self.written += 1
         os.eventfd_write(self.efd, 1)
 
     def close(self, drain_s: float) -> None:
