@@ -285,7 +285,6 @@ class Publisher:
 
     def __init__(self, threaded: bool):
         self.threaded = threaded
-        self.written = 0
         self.wait_s = 0.0                 # stepping-thread time spent waiting for a full queue
         self.error: str | None = None
         if threaded:
@@ -309,7 +308,6 @@ class Publisher:
     def _write(self, batch: list) -> None:
         for pub, msg in batch:
             pub.publish(msg)
-        self.written += len(batch)
 
     def _run(self) -> None:
         while True:
