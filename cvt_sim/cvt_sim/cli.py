@@ -8,6 +8,7 @@ Subcommands::
     cvt-sim bench [--json] [--seconds S] [--no-scaling] [--accuracy [--fractions F ...]]
     cvt-sim static --rb 0,56.2327e-3,75e-3 --radius 34.9e-3:78e-3:2e-3 [--config FILE] --out DIR
     cvt-sim configs            # list the shipped parameter sets
+    cvt-sim fmu export --config NAME [--set ...] --out cvt_plant.fmu / fmu bench   # FMI 3.0 co-simulation FMU
     cvt-sim analyze FILE --out DIR / compare A B --out DIR / polygonal-sweep --speeds 1.4:3.4:0.25 --out DIR
 
 Every bad input -- unknown config key, wrong unit, unphysical value, a step above
@@ -313,6 +314,8 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .fmu import cli as fmu_cli          # `cvt-sim fmu export | bench` (pythonfmu3 / fmpy imported only when run)
+    fmu_cli.add_parser(sub)
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli
