@@ -35,8 +35,7 @@ class ConfigError(ValueError):
     """A configuration value is missing, mistyped, in the wrong unit or unphysical."""
 
 
-# unit -> (dimension, factor to SI)
-_UNITS: dict[str, tuple[str, float]] = {
+UNITS: dict[str, tuple[str, float]] = {
     "-": ("1", 1.0),
     "m": ("L", 1.0), "mm": ("L", 1e-3), "um": ("L", 1e-6),
     "kg": ("M", 1.0), "g": ("M", 1e-3),
@@ -57,6 +56,10 @@ _UNITS: dict[str, tuple[str, float]] = {
     "N*m/rad": ("TQ/ANG", 1.0),
     "1/s": ("1/T", 1.0),
 }
+"""Units accepted in configuration and scenario files: unit -> (dimension, factor to SI).
+
+A quantity is written ``{value: 5.0, unit: mm}``; its unit must have the dimension of the key it sets.
+"""
 
 
 @dataclass(frozen=True)
@@ -303,9 +306,9 @@ def _quantity(where: str, raw: Any, dim: str) -> Any:
     if dim == "T|auto" and value == "auto":
         return None
     value = [_as_num(v) for v in value] if isinstance(value, list) else _as_num(value)
-    if unit not in _UNITS:
+    if unit not in UNITS:
         raise ConfigError(f"{where}: unknown unit {unit!r}")
-    udim, factor = _UNITS[unit]
+    udim, factor = UNITS[unit]
     want = "L" if dim == "L2vec" else dim.split("|")[0]
     if udim != want:
         raise ConfigError(f"{where}: unit {unit!r} has the wrong dimension (expected {want})")
@@ -441,7 +444,18 @@ def resolve_shipped_yaml(name_or_path: str | Path, directory: Path, what: str) -
 
 
 def read_yaml_mapping(path: Path) -> Mapping:
-    """The top-level mapping of a YAML file; :class:`ConfigError` naming the file if it is not one."""
+    """The top-level mapping of a YAML file: the project's one YAML file reader.
+
+    Configurations, scenarios and sweep specs all come through here.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file when it cannot be read, is not valid YAML or is not a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file")
     try:
         raw = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .params import ConfigError, _UNITS, read_yaml_mapping, resolve_shipped_yaml
+from .params import UNITS, ConfigError, read_yaml_mapping, resolve_shipped_yaml
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "configs" / "scenarios"
 
@@ -141,16 +141,16 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise ConfigError(f"{here}: unknown key(s) {sorted(extra)} (allowed: unit, interpolation, description)")
         unit = spec["unit"]
         dim = CHANNELS[ch][0]
-        if unit not in _UNITS:
+        if unit not in UNITS:
             raise ConfigError(f"{here}.unit: unknown unit {unit!r}")
-        if _UNITS[unit][0] != dim:
+        if UNITS[unit][0] != dim:
             raise ConfigError(f"{here}.unit: {unit!r} has the wrong dimension for {ch} ({CHANNELS[ch][2]})")
         mode = spec.get("interpolation", "linear")
         if mode not in INTERPOLATIONS:
             raise ConfigError(f"{here}.interpolation: {mode!r} is not one of {', '.join(INTERPOLATIONS)}")
         names.append(ch)
         interp.append(mode)
-        factors.append(_UNITS[unit][1])
+        factors.append(UNITS[unit][1])
     table = raw["table"]
     if not isinstance(table, list) or not table:
         raise ConfigError(f"{w}: table: expected a list of rows [t, {', '.join(names)}]")

@@ -31,11 +31,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-import yaml
-
 from .. import __version__
 from ..control import DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_SAFETY_FACTOR
-from ..params import INTEGRATORS, Config, ConfigError, load_config
+from ..params import INTEGRATORS, Config, ConfigError, load_config, read_yaml_mapping
 
 # Axes that are not configuration keys (units in the names, SI).
 POINT_AXES: dict[str, str] = {
@@ -320,7 +318,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not p.is_file():
         raise SpecError(f"{path}: no such sweep spec file")
     try:
-        raw = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: not valid YAML: {exc}") from None
+        raw = read_yaml_mapping(p)
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     return build_spec(raw, str(path), p.resolve().parent)
