@@ -5,7 +5,9 @@ Usage::
 
     python3 dev.py run      # set-up + the main job: plant + mock controller + Rerun logger on the default
                             # scenario, a summary from the recording (options: cvt-sim session --help)
-    python3 dev.py test     # set-up + the whole test suite
+    python3 dev.py test     # set-up + the checks (import contracts, strict docs build) + the whole test suite
+    python3 dev.py test ARGS  # set-up + pytest ARGS only (e.g. tests/unit -k scenario)
+    python3 dev.py check    # set-up + the checks alone
     python3 dev.py bench    # set-up + the speed benchmark
 
 Everything comes from PyPI at the versions pinned in ``requirements.txt``.  The
@@ -89,8 +91,25 @@ def env() -> dict[str, str]:
     return e
 
 
+def checks() -> int:
+    """The layer contracts (``lint-imports``, contracts in pyproject.toml) and the docs site built with
+    warnings as errors (``mkdocs build --strict``, into a temporary directory); 0 if both pass."""
+    import tempfile
+    e = env()
+    e["NO_MKDOCS_2_WARNING"] = "1"
+    rc = _call([VENV / "bin" / "lint-imports", "--no-cache"], cwd=ROOT, env=e)
+    if rc != 0:
+        print("dev.py: lint-imports failed: an import breaks a layer contract (pyproject.toml)", file=sys.stderr)
+        return rc
+    with tempfile.TemporaryDirectory(prefix="cvt-sim-site-") as site:
+        rc = _call([VENV / "bin" / "mkdocs", "build", "--strict", "--quiet", "--site-dir", site], cwd=ROOT, env=e)
+    if rc != 0:
+        print("dev.py: mkdocs build --strict failed: fix the docs warnings above", file=sys.stderr)
+    return rc
+
+
 def main(argv: list[str]) -> int:
-    if not argv or argv[0] not in {"run", "test", "bench"}:
+    if not argv or argv[0] not in {"run", "test", "check", "bench"}:
         print(__doc__)
         return 2
     ensure_venv()
@@ -103,6 +122,10 @@ def main(argv: list[str]) -> int:
         return _call([cli, "session", *args], env=env())
     if cmd == "bench":
         return _call([cli, "bench", *rest], env=env())
+    if cmd == "check" or not rest:             # the whole suite (what CI runs) starts with the checks
+        rc = checks()
+        if rc != 0 or cmd == "check":
+            return rc
     rc = _call([PY, "-m", "pytest", *rest], cwd=ROOT, env=env())
     if rc == 5:
         print("pytest collected no tests: treating as failure", file=sys.stderr)

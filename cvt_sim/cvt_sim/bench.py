@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import jsonsafe
 from .params import load_config, parse_set_args
 
 BENCH_REPEATS = 3      # the median of three timed runs: a shared VM's neighbours make single runs noisy
@@ -167,7 +168,7 @@ def cmd_speed(a, cfg) -> int:
             scaling.append(r)
     machine = _machine()
     if a.json:
-        print(json.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
+        print(jsonsafe.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
         return 0
     print(f"cvt-sim bench: {cfg.name}, {cfg.chain.n_elements} elements, {cfg.contact.law} contact, "
           f"{cfg.friction.law} friction, sheaves {cfg.sheaves.mode}; one core of {machine['cpu']}, "
@@ -190,7 +191,7 @@ def cmd_speed(a, cfg) -> int:
 # ---- accuracy ----------------------------------------------------------------------------------------
 def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACCURACY_RECORD_DT_S) -> dict:
     """Time averages of one run over ``[burn_in, burn_in + window]`` and the wall time of its stepping."""
-    from .analysis import order_amplitude, span_force_spectrum
+    from .spectra import order_amplitude, span_force_spectrum
     from .kernel import layout as L
     from .simulate import Result, span_tensions
     every = max(1, int(round(record_dt_s / sim.dt)))
@@ -345,7 +346,7 @@ def cmd_accuracy(a, cfg) -> int:
     doc = accuracy(cfg, runs, a.burn_in, a.window, a.reference_cache,
                    progress=None if quiet else (lambda s: print(f"  running {s} ...", flush=True)))
     if a.json:
-        print(json.dumps(doc, indent=2, default=float))
+        print(jsonsafe.dumps(doc, indent=2, default=float))
         return 0
     ref = doc["reference"]
     print(f"cvt-sim bench --accuracy: {cfg.name}; {doc['settle']['time_s']:.3f} s settling "

@@ -17,13 +17,13 @@ the stability limit, an unknown case parameter -- is reported as one line
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 import time
 from pathlib import Path
 
+from . import jsonsafe
 from . import __version__
 
 from .params import INTEGRATORS as INTEGRATOR_NAMES
@@ -164,7 +164,7 @@ def cmd_run(a: argparse.Namespace) -> int:
         "settle": sim.settle_report.as_dict() if sim.settle_report else None,
     }
     if a.json:
-        print(json.dumps(summary, indent=2))
+        print(jsonsafe.dumps(summary, indent=2))
     else:
         print(f"cvt-sim run: {cfg.name} ({cfg.source_file})")
         if sim.settle_report:
@@ -203,7 +203,7 @@ def _efficiency_text(o) -> str:
 # ---- validate ------------------------------------------------------------------
 def cmd_validate(a: argparse.Namespace) -> int:
     """Run the implemented cases (default: every one); specified but missing cases are reported as such."""
-    from .validation import CaseParamError, all_cases, json_safe, missing_cases, not_implemented_json, run_case
+    from .validation import CaseParamError, all_cases, missing_cases, not_implemented_json, run_case
     cases = all_cases()
     missing = missing_cases()
     ids = [c.upper() if c.upper() in cases or c.upper() in missing else c for c in a.case] if a.case else list(cases)
@@ -230,7 +230,7 @@ def cmd_validate(a: argparse.Namespace) -> int:
     absent = missing if not a.case else {}
     if a.json:
         doc = [r.to_json() for r in results] + [not_implemented_json(cid, t) for cid, t in absent.items()]
-        print(json.dumps(json_safe(doc), indent=2, allow_nan=False))
+        print(jsonsafe.dumps(doc, indent=2))
     else:
         for r in results:
             print(f"{r.id}  {r.title}: {'PASS' if r.passed else 'FAIL'}")

@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path, PurePath
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -49,7 +49,7 @@ def _float(v: float) -> Any:
     return v
 
 
-def json_safe(obj: Any) -> Any:
+def json_safe(obj: Any, default: Callable[[Any], Any] | None = None) -> Any:
     """``obj`` as plain JSON-ready Python: NaN -> ``None``, +-inf -> ``"inf"`` / ``"-inf"``.
 
     Parameters
@@ -57,6 +57,9 @@ def json_safe(obj: Any) -> Any:
     obj
         Any nesting of dicts, lists, tuples, sets, numpy arrays and scalars, floats, ints, bools,
         strings, ``None`` and paths.
+    default
+        Called with an object of any other type; its result is converted in turn (e.g. ``repr``,
+        or ``float`` for number-like objects).  Without it such an object raises.
 
     Returns
     -------
@@ -67,7 +70,7 @@ def json_safe(obj: Any) -> Any:
     Raises
     ------
     TypeError
-        For an object of another type (never silently ``repr``-ed).
+        For an object of another type and no ``default`` (never silently ``repr``-ed).
     """
     if obj is None or isinstance(obj, (bool, str)):
         return obj
@@ -78,22 +81,24 @@ def json_safe(obj: Any) -> Any:
     if isinstance(obj, (float, np.floating)):
         return _float(float(obj))
     if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
+        return json_safe(obj.tolist(), default)
     if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
+        return {str(k): json_safe(v, default) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
+        return [json_safe(v, default) for v in obj]
     if isinstance(obj, (set, frozenset)):
-        return [json_safe(v) for v in sorted(obj)]
+        return [json_safe(v, default) for v in sorted(obj)]
     if isinstance(obj, PurePath):
         return str(obj)
+    if default is not None:
+        return json_safe(default(obj))
     raise TypeError(f"cannot write {type(obj).__name__} as JSON: {obj!r:.80}")
 
 
-def dumps(obj: Any, **kw: Any) -> str:
+def dumps(obj: Any, default: Callable[[Any], Any] | None = None, **kw: Any) -> str:
     """Standard JSON text of ``obj`` (``json.dumps`` keywords pass through; ``allow_nan`` is always False)."""
     kw["allow_nan"] = False
-    return json.dumps(json_safe(obj), **kw)
+    return json.dumps(json_safe(obj, default), **kw)
 
 
 def write(path: str | Path, obj: Any, **kw: Any) -> Path:

@@ -10,7 +10,6 @@ Typical use::
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -19,6 +18,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import jsonsafe
 from .initial import wrapped_state
 from .integrators import Integrator, get_integrator
 from .kernel import gather as R
@@ -560,7 +560,7 @@ class Result:
         arrays = {f"series/{k}": v for k, v in self.series.items()}
         meta = dict(self.meta, config=self.config, integrator=self.integrator, dt_s=self.dt, units=self.units)
         tmp = path.with_name(path.name + ".partial.npz")
-        np.savez_compressed(tmp, t=self.t, meta=np.array(json.dumps(meta, default=float)), **arrays)
+        np.savez_compressed(tmp, t=self.t, meta=np.array(jsonsafe.dumps(meta, default=float)), **arrays)
         os.replace(tmp, path)
 
 

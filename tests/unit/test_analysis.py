@@ -115,28 +115,19 @@ def test_load_run_errors(tmp_path):
 
 
 def test_rrd_goes_through_the_telemetry_reader(tmp_path, monkeypatch):
-    """``.rrd`` is read by ``cvt_sim.telemetry.load_run``; decimated element series set the time base."""
-    import sys
-    import types
-    from dataclasses import dataclass, field
-
-    @dataclass
-    class FakeRunData:
-        t: np.ndarray
-        series: dict
-        meta: dict
-        element_t: np.ndarray | None = None
-        element_series: dict = field(default_factory=dict)
+    """Run files are read by the one reader, ``cvt_sim.telemetry.load_run``; decimated element series set
+    the time base of the analysis."""
+    import cvt_sim.analysis.io as io
+    from cvt_sim.telemetry.reader import RunData
 
     t = np.arange(10) * 1e-4
-    rec = FakeRunData(t, {"chain_speed_m_per_s": np.arange(10.0)}, {"config": "physical_pinned"},
-                      t[::2], {"poses": np.zeros((5, 75, 3))})
-    fake = types.ModuleType("cvt_sim.telemetry")
-    fake.load_run = lambda path: rec
-    monkeypatch.setitem(sys.modules, "cvt_sim.telemetry", fake)
     p = tmp_path / "r.rrd"
-    p.write_bytes(b"")
+    rec = RunData(str(p), t, {"chain_speed_m_per_s": np.arange(10.0)}, {"config": "physical_pinned"},
+                  element_t=t[::2], element_series={"poses": np.zeros((5, 75, 3))})
+    seen = []
+    monkeypatch.setattr(io, "read_run_file", lambda path: seen.append(path) or rec)
     run = load_run(p)
+    assert seen == [p]
     assert np.array_equal(run.t, t[::2])
     assert np.array_equal(run.series["chain_speed_m_per_s"], [0.0, 2.0, 4.0, 6.0, 8.0])
     assert run.series["poses"].shape == (5, 75, 3) and run.config.name == "physical_pinned"

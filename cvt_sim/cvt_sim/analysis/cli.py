@@ -20,7 +20,6 @@ on the sweep engine (parallel worker processes, resumable: runs already in
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import jsonsafe
 from .io import RunReadError, load_run
 from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ, analyze
 
@@ -37,23 +37,9 @@ SWEEP_JSON = "sweep.json"
 ANALYSIS_RRD = "analysis.rrd"
 
 
-def _json_safe(x):
-    """Non-finite numbers become null (the validate --json convention)."""
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    return x
-
-
 def dump_json(obj, path: Path) -> None:
-    path.write_text(json.dumps(_json_safe(obj), indent=2) + "\n")
+    """Write a result document by the one JSON convention (:mod:`cvt_sim.jsonsafe`)."""
+    jsonsafe.write(path, obj, indent=2)
 
 
 def _floats(text: str, arg: str) -> list[float]:
@@ -144,7 +130,7 @@ def cmd_analyze(a: argparse.Namespace) -> int:
         s["analysis_rrd"] = str(log_rrd)
     dump_json(s, out / SUMMARY_JSON)
     if a.json:
-        print(json.dumps(_json_safe(s), indent=2))
+        print(jsonsafe.dumps(s, indent=2))
     else:
         _print_summary(s)
         print(f"  wrote {len(figs)} figures (PNG + CSV) and {SUMMARY_JSON} to {out}")
@@ -183,7 +169,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
            "figures": [p.name for p in figs]}
     dump_json(doc, out / COMPARE_JSON)
     if a.json:
-        print(json.dumps(_json_safe(doc), indent=2))
+        print(jsonsafe.dumps(doc, indent=2))
     else:
         _print_summary(sa)
         _print_summary(sb)
@@ -199,9 +185,9 @@ def cmd_compare(a: argparse.Namespace) -> int:
 
 # ---- polygonal sweep ---------------------------------------------------------
 def cmd_polygonal_sweep(a: argparse.Namespace) -> int:
-    from ..validation.v8 import compare
     from .figures import resonance_map
-    from .study import make_points, run_study
+    from .study import compare, make_points
+    from .sweep_study import run_study
     speeds = parse_speeds(a.speeds)
     if len(speeds) < 2:
         raise RunReadError("--speeds: a sweep needs at least two speeds")

@@ -1,13 +1,12 @@
-"""One reader for recorded runs: ``load_run(path)`` -> :class:`Run` (series, time, metadata, config).
+"""Recorded runs for the analysis: ``load_run(path)`` -> :class:`Run` (series, time, metadata, config).
 
-``.npz`` is the format ``cvt-sim run`` writes (``Result.save_npz``): ``series/<name>``
-arrays, ``t`` and a JSON ``meta`` that names the configuration file and the
-``--set`` overrides, from which the run's geometry is rebuilt.  ``.rrd`` (Rerun
-recordings) is read through the telemetry package when it is installed.
+The file is read by the project's one run reader, :func:`cvt_sim.telemetry.load_run` (``.npz`` as
+``cvt-sim run --out`` writes it, ``.rrd`` Rerun recordings); this module adds what the analysis needs on
+top: the configuration rebuilt from the metadata (configuration file or shipped name, plus the ``--set``
+overrides) and one time base (element series recorded decimated are analysed at their own instants).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -15,9 +14,11 @@ from typing import Any
 import numpy as np
 
 from ..params import Config, ConfigError, load_config
+from ..telemetry.reader import RecordingReadError, RunData
+from ..telemetry.reader import load_run as read_run_file
 
 
-class RunReadError(ValueError):
+class RunReadError(RecordingReadError):
     """A file that is not a readable run (wrong suffix, missing series, unknown configuration)."""
 
 
@@ -64,38 +65,14 @@ def config_of(meta: dict[str, Any], where: str) -> Config:
                        + (f" ({'; '.join(tried)})" if tried else " (no 'config' entry)"))
 
 
-def _load_npz(path: Path) -> Run:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if "t" not in z.files or "meta" not in z.files:
-                raise RunReadError(f"{path}: not a cvt-sim run (.npz without 't' and 'meta')")
-            t = np.asarray(z["t"])
-            meta = json.loads(str(z["meta"]))
-            series = {k[len("series/"):]: np.asarray(z[k]) for k in z.files if k.startswith("series/")}
-    except (OSError, ValueError) as exc:
-        if isinstance(exc, RunReadError):
-            raise
-        raise RunReadError(f"{path}: cannot read as .npz: {exc}") from None
-    return Run(str(path), t, series, meta, config_of(meta, str(path)))
-
-
-def _load_rrd(path: Path) -> Run:
-    """A Rerun recording through ``cvt_sim.telemetry.load_run`` (``t``, ``series``, ``meta``, and the
-    element series with their own time base ``element_t`` when they were recorded decimated)."""
-    try:
-        from ..telemetry import load_run as telemetry_load_run      # the telemetry package's one reader
-    except ImportError:
-        raise RunReadError(f"{path}: reading .rrd recordings needs cvt_sim.telemetry (not in this build); "
-                           "record with 'cvt-sim run --out FILE.npz' instead") from None
-    try:
-        rec = telemetry_load_run(path)
-    except ValueError as exc:                    # the reader's RecordingReadError is a ValueError
-        raise RunReadError(str(exc)) from None
-    meta = dict(getattr(rec, "meta", {}) or {})
+def from_data(rec: RunData) -> Run:
+    """The :class:`Run` of a run file read by :func:`cvt_sim.telemetry.load_run`."""
+    path = rec.path
+    meta = dict(rec.meta or {})
     t = np.asarray(rec.t)
     series = dict(rec.series)
-    el_t = getattr(rec, "element_t", None)
-    el = dict(getattr(rec, "element_series", {}) or {})
+    el_t = rec.element_t
+    el = dict(rec.element_series or {})
     if el and el_t is not None and not (len(el_t) == len(t) and np.array_equal(el_t, t)):
         # element series decimated: analyse on their time base, scalar series taken at those instants
         el_t = np.asarray(el_t)
@@ -112,12 +89,18 @@ def _load_rrd(path: Path) -> Run:
 
 
 def load_run(path) -> Run:
-    """Read a recorded run, dispatching on the suffix (``.npz``; ``.rrd`` through the telemetry package)."""
-    p = Path(path)
-    if not p.exists():
-        raise RunReadError(f"{p}: no such file")
-    if p.suffix == ".npz":
-        return _load_npz(p)
-    if p.suffix == ".rrd":
-        return _load_rrd(p)
-    raise RunReadError(f"{p}: unknown run format {p.suffix!r} (expected .npz or .rrd)")
+    """Read a recorded run (``.npz`` or ``.rrd``) for the analysis: series, time, metadata and configuration.
+
+    Raises
+    ------
+    RunReadError
+        One line naming the file: missing, not a run, an unknown format, or a configuration that cannot
+        be rebuilt from its metadata.
+    """
+    try:
+        rec = read_run_file(path)
+    except RunReadError:
+        raise
+    except RecordingReadError as exc:
+        raise RunReadError(str(exc)) from None
+    return from_data(rec)

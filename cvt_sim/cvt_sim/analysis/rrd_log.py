@@ -68,7 +68,7 @@ def log_analysis(an, path: str | Path, source: str | Path, summary: dict[str, An
     import rerun as rr
     from ..telemetry.recording import check_writable
     from ..telemetry.tree import seconds_to_ns, sim_time
-    from .cli import _json_safe
+    from .. import jsonsafe
 
     out = check_writable(path, "--log-rrd")
     app_id, rec_id = source_ids(source)
@@ -76,7 +76,7 @@ def log_analysis(an, path: str | Path, source: str | Path, summary: dict[str, An
     rec = rr.RecordingStream(app_id, recording_id=rec_id)
     rec.set_sinks(rr.FileSink(str(out)))
     try:
-        rec.log(f"{ROOT}/summary", rr.AnyValues(json=json.dumps(_json_safe(s), sort_keys=True)), static=True)
+        rec.log(f"{ROOT}/summary", rr.AnyValues(json=jsonsafe.dumps(s, sort_keys=True)), static=True)
         rec.log(f"{ROOT}/summary", rr.TextDocument(digest(s), media_type=rr.MediaType.MARKDOWN), static=True)
         t_ns = seconds_to_ns(an.snapshot_t_s)
         for j, p in enumerate(an.span.points_m):

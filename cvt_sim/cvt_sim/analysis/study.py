@@ -8,9 +8,12 @@ that gives the requested chain speed at the wrapped ratio, the secondary free
 ratio-holding pressure that settling derives, which differs between variants),
 or ``clamp="fixed"``: both sheaves held at their wrapped positions.  After a
 warm-up the run is recorded over the analysis window and analysed in the
-worker; only the JSON-ready summary travels back: :func:`polygonal_point` is the
-sweep engine's point function (``cvt_sim.sweep.run_points``), :func:`run_study`
-runs a list of points on it.
+worker; only the JSON-ready summary travels back.  :func:`polygonal_point` is the
+point function of a study: :func:`run_local` runs a list of points in worker processes
+(what the V8 validation case uses: it needs no sweep engine), and
+:func:`cvt_sim.analysis.sweep_study.run_study` on the sweep engine (resumable; what
+``cvt-sim polygonal-sweep`` and the V8 convergence benchmark use).  :func:`compare`
+gives the involute/pinned ratios of a study's summaries.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import math
 import time
 from typing import Any
 
+import numpy as np
 
 from ..initial import wrap_chain
 from ..model import ChainModel, Inputs
@@ -116,7 +120,7 @@ def strip(summary: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in summary.items() if k != "analysis"}
 
 
-# ---- on the sweep engine ("one mechanism for every study") --------------------
+# ---- points of a study (the sweep engine's, and run_local's) -----------------
 POINT_KEYS = ("method", "dt_s", "dt_fraction", "warmup_s", "window_s", "record_dt_s", "clamp", "points_m",
               "band_rel", "torque_cutoff_Hz", "save_npz_dir")
 
@@ -165,22 +169,66 @@ def point_columns(point: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in point.items() if k != "point_id" and isinstance(v, (int, float, str, bool))}
 
 
-def run_study(points: list[dict[str, Any]], out_dir, *, workers: int | None = None,
-              progress: bool = False) -> list[dict[str, Any]]:
-    """Run the points on the sweep engine (resumable in ``out_dir``); summaries in the points' order."""
+def _run_point_json(point: dict[str, Any]) -> dict[str, Any]:
+    """:func:`polygonal_point` with one BLAS thread, as on a sweep-engine worker (same bits)."""
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):
+        return polygonal_point(point)
+
+
+def run_local(points: list[dict[str, Any]], workers: int = 1) -> list[dict[str, Any]]:
+    """Run the points in ``workers`` processes (1: in this process); summaries in the points' order.
+
+    No sweep engine: nothing is stored, a failing point raises.  Each point runs with one BLAS thread,
+    as on the engine's workers, so the summaries are the engine's bit for bit.
+    """
     import json
-    from ..sweep import run_points, warm_kernel
-    run = run_points(points, polygonal_point, out_dir, workers=workers, serial=workers == 1, warm=warm_kernel,
-                     progress=progress, desc="polygonal sweep", flatten=point_columns)
-    if run.interrupted:
-        raise KeyboardInterrupt
-    rows = {r["point_id"]: r for r in run.table.to_dict("records")}
-    from ..sweep import point_key
+    if workers <= 1:
+        rows = [_run_point_json(p) for p in points]
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
+            rows = list(ex.map(_run_point_json, points))
     out = []
-    for p in points:
-        r = rows.get(p.get("point_id") or point_key(p))
-        if r is None or r.get("status") not in ("ok", "not steady") or not isinstance(r.get("summary_json"), str):
-            msg = r.get("message") if r else "no result"
-            raise RuntimeError(f"polygonal run {p['variant']} at {p['speed_m_per_s']:g} m/s failed: {msg}")
+    for p, r in zip(points, rows):
+        if r.get("status") not in ("ok", "not steady"):
+            raise RuntimeError(f"polygonal run {p['variant']} at {p['speed_m_per_s']:g} m/s failed: {r.get('message')}")
         out.append(json.loads(r["summary_json"]))
+    return out
+
+
+# ---- involute against pinned ------------------------------------------------------
+def geomean(x) -> float:
+    """Geometric mean of positive values (NaN if any is not positive, or none is given)."""
+    x = np.asarray(x, dtype=float)
+    return float(np.exp(np.mean(np.log(x)))) if x.size and np.all(x > 0) else math.nan
+
+
+def compare(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """Involute/pinned ratios per speed and point from the run summaries of both variants."""
+    by = {}
+    for s in summaries:
+        by.setdefault(s["setup"]["speed_m_per_s"], {})[s["variant"]] = s
+    speeds = sorted(by)
+    out: dict[str, Any] = {"speeds_m_per_s": speeds, "f_p_over_f1": {}, "ratios": {}, "torque_rms_ratio": [],
+                           "torque_pp_lowpass_ratio": []}
+    for var in ("involute", "pinned"):
+        out["f_p_over_f1"][var] = [by[v][var]["span_modes"]["f_p_over_f1"] for v in speeds]
+    for order in ("order1", "order2"):
+        for q in ("displacement_m", "force_N"):
+            out["ratios"][f"{order}_{q}"] = [
+                list(np.asarray(by[v]["involute"]["amplitudes"][order][q]) /
+                     np.asarray(by[v]["pinned"]["amplitudes"][order][q])) for v in speeds]
+        for q in ("lagrangian_displacement_m", "lagrangian_force_N"):
+            out["ratios"][f"{order}_{q}"] = [by[v]["involute"]["amplitudes"][order][q] /
+                                             by[v]["pinned"]["amplitudes"][order][q] for v in speeds]
+    for v in speeds:
+        ti, tp = by[v]["involute"]["torque_secondary"], by[v]["pinned"]["torque_secondary"]
+        out["torque_rms_ratio"].append(ti["rms_Nm"] / tp["rms_Nm"])
+        out["torque_pp_lowpass_ratio"].append(ti["pp_lowpass_Nm"] / tp["pp_lowpass_Nm"])
+    out["geomean"] = {k: geomean(np.ravel(v)) for k, v in out["ratios"].items()}
+    out["share_lower"] = {k: float(np.mean(np.ravel(v) < 1.0)) for k, v in out["ratios"].items()}
+    out["geomean"]["torque_rms"] = geomean(out["torque_rms_ratio"])
+    out["geomean"]["torque_pp_lowpass"] = geomean(out["torque_pp_lowpass_ratio"])
     return out

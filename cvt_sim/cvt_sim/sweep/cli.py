@@ -14,10 +14,10 @@ exit status 2; Ctrl-C or SIGTERM keeps every finished point (exit status 130, re
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 from pathlib import Path
+from .. import jsonsafe
 
 
 
@@ -69,7 +69,7 @@ def _summary(run, out: Path, label: str) -> dict:
 
 def _print_summary(s: dict, as_json: bool) -> None:
     if as_json:
-        print(json.dumps(s, indent=2))
+        print(jsonsafe.dumps(s, indent=2))
         return
     counts = ", ".join(f"{v} {k}" for k, v in s["status"].items())
     print(f"cvt-sim {s['sweep']}: {s['points']} points ({counts}); ran {s['ran']}, skipped {s['skipped']} "
@@ -134,7 +134,7 @@ def cmd_sweep_bench(a: argparse.Namespace) -> int:
         return _err("--points and --workers must be >= 1")
     r = run_bench(a.points, a.workers, a.warmup, a.window)
     if a.json:
-        print(json.dumps(r, indent=2))
+        print(jsonsafe.dumps(r, indent=2))
     else:
         print_bench(r)
     return 0

@@ -38,6 +38,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import pandas as pd
 from distributed.diagnostics.plugin import WorkerPlugin
 
+from .. import jsonsafe
 from .spec import point_key
 
 POINTS_DIR = "points"
@@ -77,7 +78,7 @@ def stored_rows(out_dir: str | Path) -> dict[str, dict[str, Any]]:
     if pdir.is_dir():
         for f in sorted(pdir.glob("*.json")):
             try:
-                r = json.loads(f.read_text())
+                r = jsonsafe.loads(f.read_text())
             except (OSError, json.JSONDecodeError):
                 continue            # a file cut by a kill: the point runs again
             rows[str(r["point_id"])] = r
@@ -205,7 +206,7 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
 
     def store(row: dict[str, Any]) -> None:
         ran[0] += 1
-        _atomic_write(out / POINTS_DIR / f"{row['point_id']}.json", json.dumps(row, default=_json_default))
+        _atomic_write(out / POINTS_DIR / f"{row['point_id']}.json", jsonsafe.dumps(row, default=repr))
         if bar is not None:
             bar.update(1)
             bar.set_postfix_str(str(row.get("status")))
@@ -229,18 +230,6 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
             bar.close()
     table = consolidate(out, pts, flatten, units)
     return SweepRun(table, ran[0], skipped, time.perf_counter() - t_start, interrupted, n_workers)
-
-
-def _json_default(v: Any) -> Any:
-    try:
-        import numpy as np
-        if isinstance(v, np.generic):
-            return v.item()
-        if isinstance(v, np.ndarray):
-            return v.tolist()
-    except ImportError:
-        pass
-    return repr(v)
 
 
 def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None, workers: int | None,

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .. import jsonsafe
 from ..control import DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_SAFETY_FACTOR
 from ..params import INTEGRATORS, load_config, parse_set_args
 from .metrics import unit_of
@@ -199,7 +199,7 @@ def write_map_outputs(spec: SweepSpec, table: pd.DataFrame, out: str | Path) -> 
         "protocol": spec.protocol, "integrator": integ,
     }
     files = [out / "map_lookup.json", out / "map_lookup.csv"]
-    files[0].write_text(json.dumps(doc, indent=1, default=repr))
+    files[0].write_text(jsonsafe.dumps(doc, indent=1, default=repr))
     grid = np.meshgrid(*axes, indexing="ij")
     flat = {AXIS_LABELS[k][0]: g.ravel() for k, g in zip(MAP_AXES, grid)}
     flat["status"] = status.ravel()

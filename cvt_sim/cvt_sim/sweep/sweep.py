@@ -1,13 +1,13 @@
 """A validated :class:`SweepSpec` run on the engine: input columns, units, the run record."""
 from __future__ import annotations
 
-import json
 import platform
 from pathlib import Path
 from typing import Any, Mapping
 
 import pandas as pd
 
+from .. import jsonsafe
 from .. import __version__
 from .engine import SweepRun, run_points
 from .metrics import unit_of
@@ -44,7 +44,7 @@ def run_sweep(spec: SweepSpec, out_dir: str | Path, *, scheduler: str | None = N
     out.mkdir(parents=True, exist_ok=True)
     record = {"spec": spec.to_json(), "cvt_sim_version": __version__, "python": platform.python_version(),
               "n_points": len(spec.points)}
-    (out / SPEC_RECORD).write_text(json.dumps(record, indent=1, default=repr))
+    (out / SPEC_RECORD).write_text(jsonsafe.dumps(record, indent=1, default=repr))
     run = run_points(spec.points, simulate_point, out, scheduler=scheduler, workers=workers, serial=serial,
                      warm=warm_kernel, progress=progress, flatten=flatten_point, units=unit_of, desc=spec.name,
                      connect_timeout_s=connect_timeout_s)

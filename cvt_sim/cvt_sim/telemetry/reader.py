@@ -1,5 +1,8 @@
 """Read a run back: ``load_run(path)`` gives the same ``t`` / ``series`` / ``meta`` for ``.rrd`` and ``.npz``.
 
+This is the project's one reader of run files; :func:`cvt_sim.analysis.load_run` builds on it (it adds
+the rebuilt configuration and one time base for the analysis).
+
 ``.rrd`` recordings are read chunk by chunk through :class:`rerun.chunk.RrdReader`; every series
 the writers logged comes back under its ``Result.series`` name, with float64 values bit-equal
 to what was logged.  Scalar series share ``t``; element series (poses, tension, ...) are
@@ -8,13 +11,13 @@ are also in ``series``, exactly as in an ``.npz``.
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .. import jsonsafe
 from . import schema as tree
 
 
@@ -49,12 +52,17 @@ def load_run(path: str | Path) -> RunData:
 
 
 def _load_npz(p: Path) -> RunData:
-    with np.load(p, allow_pickle=False) as z:
-        if "t" not in z.files or "meta" not in z.files:
-            raise RecordingReadError(f"{p}: not a cvt-sim run (.npz without 't' and 'meta')")
-        meta = json.loads(str(z["meta"]))
-        series = {k[len("series/"):]: np.asarray(z[k]) for k in z.files if k.startswith("series/")}
-        t = np.asarray(z["t"])
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            if "t" not in z.files or "meta" not in z.files:
+                raise RecordingReadError(f"{p}: not a cvt-sim run (.npz without 't' and 'meta')")
+            meta = jsonsafe.loads(str(z["meta"]))
+            series = {k[len("series/"):]: np.asarray(z[k]) for k in z.files if k.startswith("series/")}
+            t = np.asarray(z["t"])
+    except RecordingReadError:
+        raise
+    except (OSError, ValueError) as exc:          # a truncated or foreign file: one line naming it
+        raise RecordingReadError(f"{p}: cannot read as .npz: {exc}") from None
     elements = {k: v for k, v in series.items() if k in tree.ELEMENT_FIELDS}
     return RunData(str(p), t, series, meta, dict(meta.get("units", {})), t if elements else None, elements)
 
@@ -116,7 +124,7 @@ def _series(parts: list, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
 def _load_rrd(p: Path) -> RunData:
     temporal, static, views = read_chunks(p)
     meta_col = static.get(tree.META_ENTITY, {}).get("json")
-    meta = json.loads(meta_col.to_pylist()[-1][0]) if meta_col is not None else {}
+    meta = jsonsafe.loads(meta_col.to_pylist()[-1][0]) if meta_col is not None else {}
     dt = meta.get("dt_s")
     # the scalar time base: the step index when logged (exact t = step * dt), else the stamps
     base_ent = tree.STEP_ENTITY if tree.STEP_ENTITY in temporal else next(

@@ -31,7 +31,6 @@ Entity tree (every path absolute)::
 """
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 
@@ -40,6 +39,7 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .. import jsonsafe
 from .schema import (APP_ID, CODE_FIELDS, ELEMENT_FIELDS, META_ENTITY, PAIR, SCALARS, SETPOINT, STATE_ENTITY,
                      STEP_ENTITY, ENERGY_ENTITY, TIMELINE, WALL_TIMELINE, POWER_TERMS, ScalarSeries)  # noqa: F401
 
@@ -104,7 +104,7 @@ def _indexes(t_ns: np.ndarray, wall_ns: np.ndarray | None) -> list[rr.TimeColumn
 def log_static(rec: rr.RecordingStream, meta: dict, *, centres: np.ndarray, pitch_radii: np.ndarray,
                with_setpoint: bool = False) -> None:
     """Metadata, series names and the pulley geometry: logged once, as static."""
-    rec.log(META_ENTITY, rr.AnyValues(json=json.dumps(meta, default=float, sort_keys=True)), static=True)
+    rec.log(META_ENTITY, rr.AnyValues(json=jsonsafe.dumps(meta, default=float, sort_keys=True)), static=True)
     for s in SCALARS + ((SETPOINT,) if with_setpoint else ()):
         rec.log(s.entity, rr.SeriesLines(names=[f"{lab} [{s.unit}]" for lab in s.labels]), static=True)
     rec.log("/chain2d/pulleys/centres", rr.Points2D(centres, radii=1.5e-3, colors=[60, 60, 60],

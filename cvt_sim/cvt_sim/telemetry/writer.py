@@ -1,11 +1,10 @@
 """The ``.rrd`` sink of :func:`.offline.record`: blocks of records streamed through :mod:`.tree`."""
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import rerun as rr
 
+from .. import jsonsafe
 from ..simulate import ELEMENT_RECORD_COLUMNS, SCALAR_RECORD_FIELDS, SCALAR_RECORD_INDEX, Simulator
 from . import tree
 from .offline import BLOCK_FRAMES, BLOCK_RECORDS, Sink
@@ -148,7 +147,7 @@ class RrdSink(Sink):
         self._flush_scalars()
         self._flush_frames()
         # the run's closing facts (interrupted, wall time) go out as static too: the last static value wins
-        self.stream.log(tree.META_ENTITY, rr.AnyValues(json=json.dumps(dict(self.meta, **meta), default=float,
+        self.stream.log(tree.META_ENTITY, rr.AnyValues(json=jsonsafe.dumps(dict(self.meta, **meta), default=float,
                                                                       sort_keys=True)), static=True)
         self.recording.close()
 

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
+from ..jsonsafe import json_safe
 
 
 @dataclass(frozen=True)
@@ -61,8 +61,8 @@ class CaseResult:
     def to_json(self) -> dict[str, Any]:
         """The ``cvt-sim validate --json`` record of this case (validation-targets.md, last section).
 
-        Standard JSON: a non-finite number is written as ``null`` (NaN) or the string
-        ``"inf"`` / ``"-inf"``, never as the non-standard ``NaN`` / ``Infinity`` tokens.
+        Ready for standard JSON by :mod:`cvt_sim.jsonsafe`'s convention: a non-finite number is
+        ``null`` (NaN) or the string ``"inf"`` / ``"-inf"``, never the non-standard tokens.
         Quantity keys are fixed names; the set-up parameters are in ``params``.
         """
         q = [c.quantity for c in self.checks]
@@ -88,28 +88,6 @@ def not_implemented_json(case_id: str, title: str) -> dict[str, Any]:
     return {"id": case_id, "title": title, "status": "not_implemented", "params": {}, "measured": {},
             "expected": {}, "error": {}, "error_kind": {}, "tolerance": {}, "passed": None,
             "passed_by_quantity": {}, "notes": {}, "quantities": []}
-
-
-def json_safe(obj: Any) -> Any:
-    """``obj`` with every non-finite float replaced: NaN -> None, +-inf -> "inf" / "-inf" (standard JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if obj is None or isinstance(obj, str):
-        return obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return v
-    return obj
 
 
 class CaseParamError(ValueError):

@@ -9,7 +9,7 @@ between the variants).  ``n_speeds`` chain speeds from ``speed_min`` to
 ``speed_max``; per run a warm-up, then an analysis window recorded at
 ``record_dt`` (:func:`cvt_sim.analysis.study.run_point`).
 
-Choices, measured (``python -m cvt_sim.validation.v8_convergence``; README, V8 section):
+Choices, measured (``python -m cvt_sim.analysis.v8_convergence``; docs: polygonal action and V8):
 
 * speeds 1.65-3.15 m/s, 7 speeds (0.25 m/s apart): the spec's "e.g. 1.4-3.4 m/s" less its
   two ends, because there the variants are *not steady* by the spec's own criteria -- the
@@ -58,12 +58,17 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ
+from ..analysis.study import (DEFAULT_RECORD_DT_S, STEADY_RATIO_REL, STEADY_SPEED_REL, STEADY_TENSION_REL,
+                              compare, geomean, make_points, run_local)
 from .base import Case, CaseParamError, Check
 
 # --- tolerances (validation-targets.md, V8 in detail) --------------------------
-SPEED_STEADY_TOL = 5e-3          # chain speed steady within 0.5 % over the window
-RATIO_DRIFT_TOL = 1e-3           # ratio drifts < 0.1 % over the window
-TENSION_AGREE_TOL = 0.10         # the variants' span tensions agree within 10 %
+# steadiness: chain speed within 0.5 %, ratio drift < 0.1 % over the window, the variants' span tensions
+# within 10 % -- one definition, the study's (its rows are flagged "not steady" by the same numbers)
+SPEED_STEADY_TOL = STEADY_SPEED_REL
+RATIO_DRIFT_TOL = STEADY_RATIO_REL
+TENSION_AGREE_TOL = STEADY_TENSION_REL
 LINE_FREQ_TOL = 0.02             # a spectral line within 2 % of the counted f_p
 GEOMEAN_RATIO_MAX = 0.8          # geometric-mean involute/pinned ratio at orders 1, 2 and torque RMS
 SHARE_LOWER_MIN = 2.0 / 3.0      # involute lower in >= 2/3 of the speed x point cases
@@ -103,48 +108,11 @@ def point_kwargs(params: dict[str, float]) -> dict[str, Any]:
 
 
 def run_sweep(params: dict[str, float], variants=("involute", "pinned")) -> list[dict[str, Any]]:
-    """Every (speed, variant) run of the case on the sweep engine; summaries in speed-major order."""
-    import tempfile
-    from ..analysis.study import make_points, run_study
+    """Every (speed, variant) run of the case, in worker processes; summaries in speed-major order."""
     kw = point_kwargs(params)
     pts = make_points(speeds_of(params), params["ratio"], kw, variants)
     workers = int(params["workers"]) if params["workers"] >= 1 else min(2, os.cpu_count() or 1)
-    with tempfile.TemporaryDirectory(prefix="cvt-sim-v8-") as tmp:
-        return run_study(pts, tmp, workers=workers)
-
-
-def geomean(x) -> float:
-    x = np.asarray(x, dtype=float)
-    return float(np.exp(np.mean(np.log(x)))) if x.size and np.all(x > 0) else math.nan
-
-
-def compare(summaries: list[dict[str, Any]]) -> dict[str, Any]:
-    """Involute/pinned ratios per speed and point from the run summaries of both variants."""
-    by = {}
-    for s in summaries:
-        by.setdefault(s["setup"]["speed_m_per_s"], {})[s["variant"]] = s
-    speeds = sorted(by)
-    out: dict[str, Any] = {"speeds_m_per_s": speeds, "f_p_over_f1": {}, "ratios": {}, "torque_rms_ratio": [],
-                           "torque_pp_lowpass_ratio": []}
-    for var in ("involute", "pinned"):
-        out["f_p_over_f1"][var] = [by[v][var]["span_modes"]["f_p_over_f1"] for v in speeds]
-    for order in ("order1", "order2"):
-        for q in ("displacement_m", "force_N"):
-            out["ratios"][f"{order}_{q}"] = [
-                list(np.asarray(by[v]["involute"]["amplitudes"][order][q]) /
-                     np.asarray(by[v]["pinned"]["amplitudes"][order][q])) for v in speeds]
-        for q in ("lagrangian_displacement_m", "lagrangian_force_N"):
-            out["ratios"][f"{order}_{q}"] = [by[v]["involute"]["amplitudes"][order][q] /
-                                             by[v]["pinned"]["amplitudes"][order][q] for v in speeds]
-    for v in speeds:
-        ti, tp = by[v]["involute"]["torque_secondary"], by[v]["pinned"]["torque_secondary"]
-        out["torque_rms_ratio"].append(ti["rms_Nm"] / tp["rms_Nm"])
-        out["torque_pp_lowpass_ratio"].append(ti["pp_lowpass_Nm"] / tp["pp_lowpass_Nm"])
-    out["geomean"] = {k: geomean(np.ravel(v)) for k, v in out["ratios"].items()}
-    out["share_lower"] = {k: float(np.mean(np.ravel(v) < 1.0)) for k, v in out["ratios"].items()}
-    out["geomean"]["torque_rms"] = geomean(out["torque_rms_ratio"])
-    out["geomean"]["torque_pp_lowpass"] = geomean(out["torque_pp_lowpass_ratio"])
-    return out
+    return run_local(pts, workers=workers)
 
 
 def checks_of(params: dict[str, float], summaries: list[dict[str, Any]]) -> list[Check]:
@@ -241,13 +209,13 @@ CASE = Case(
         "ratio": 1.0,                   # 1:1
         "warmup_s": 0.3,                # >= 0.3 s
         "window_s": 0.5,                # >= 0.5 s; doubling it moves the ratios <= 3.7 % (module doc)
-        "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
+        "record_dt_s": DEFAULT_RECORD_DT_S,   # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
         "integrator": 0.0,              # 0 rk4, 1 semi_implicit, 2 linear_implicit: RK4 (module doc)
         "dt_fraction": 0.5,             # of the method's step limit: halving it moves the ratios <= 2.7 %
         "dt_s": 0.0,                    # > 0: a fixed step instead
-        "span_offset_m": 0.04,          # observation points: mid-span and +- this
-        "band_rel": 0.03,               # order band +-3 % (at least the window's main lobe)
-        "torque_cutoff_Hz": 2000.0,
+        "span_offset_m": SPAN_POINTS_M[-1],   # observation points: mid-span and +- this
+        "band_rel": ORDER_BAND_REL,     # order band +-3 % (at least the window's main lobe)
+        "torque_cutoff_Hz": TORQUE_CUTOFF_HZ,
         "workers": 0.0,                 # processes; 0 = min(2, CPUs)
     },
     run=run,

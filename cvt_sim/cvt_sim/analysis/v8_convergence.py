@@ -4,15 +4,15 @@ One long recording per (variant, speed, integrator, step) is analysed over sever
 windows cut from it, so that "the window doubled" is the *same* trajectory analysed
 over twice the time (the simulation is deterministic: the first 1 s of a 2 s
 recording is the 1 s recording).  For every window the script prints V8's
-geometric-mean involute/pinned ratios (:func:`cvt_sim.validation.v8.compare`) and the
+geometric-mean involute/pinned ratios (:func:`cvt_sim.analysis.study.compare`, what the V8 case asserts on) and the
 steadiness figures per speed, and the relative change of every ratio between a
 window and its double, or between two steps on the same window.
 
-    python -m cvt_sim.validation.v8_convergence run --out DIR --speeds 1.4:3.4:0.25 \\
+    python -m cvt_sim.analysis.v8_convergence run --out DIR --speeds 1.4:3.4:0.25 \\
         --record-s 2.0 --windows 0.3:0.8,0.3:1.3,0.3:2.3
-    python -m cvt_sim.validation.v8_convergence report --out DIR --speeds 1.65:3.15:0.25 \\
+    python -m cvt_sim.analysis.v8_convergence report --out DIR --speeds 1.65:3.15:0.25 \\
         --pair 0.3:1.3,0.3:2.3
-    python -m cvt_sim.validation.v8_convergence report --out DIR --step 0.5,0.25 --window 0.3:1.3
+    python -m cvt_sim.analysis.v8_convergence report --out DIR --step 0.5,0.25 --window 0.3:1.3
 
 Runs go through the sweep engine (resumable: stored runs in ``DIR`` are not run again).
 Window bounds are seconds after the end of the settle (``a:b`` = from ``a`` to ``b``; the
@@ -31,7 +31,12 @@ from typing import Any
 
 import numpy as np
 
-from . import v8
+from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ
+from .study import DEFAULT_RECORD_DT_S, STEADY_RATIO_REL, STEADY_SPEED_REL, STEADY_TENSION_REL, compare
+
+# the V8 case's analysis settings (cvt_sim.validation.v8 takes the same constants)
+V8_ANALYSIS = {"record_dt_s": DEFAULT_RECORD_DT_S, "span_offset_m": SPAN_POINTS_M[-1], "band_rel": ORDER_BAND_REL,
+               "torque_cutoff_Hz": TORQUE_CUTOFF_HZ}
 
 RATIO_KEYS = ("order1_displacement_m", "order1_force_N", "order2_displacement_m", "order2_force_N",
               "torque_rms", "torque_pp_lowpass")
@@ -58,8 +63,8 @@ def _windows(text: str) -> list[tuple[float, float]]:
 
 def convergence_point(point: dict[str, Any]) -> dict[str, Any]:
     """Sweep-engine point: one long recording, analysed over every listed window (seconds after settling)."""
-    from ..analysis.polygonal import analyze
-    from ..analysis.study import record_point, strip
+    from .polygonal import analyze
+    from .study import record_point, strip
     wins = [tuple(w) for w in point["windows"]]
     a0 = min(a for a, _ in wins)
     run, setup = record_point(point["variant"], point["speed_m_per_s"], point["ratio"], method=point["method"],
@@ -79,7 +84,7 @@ def convergence_point(point: dict[str, Any]) -> dict[str, Any]:
 
 def make_points(speeds, windows, record_s, method="semi_implicit", dt_fraction=0.5, ratio=1.0,
                 defaults=None, clamp="pressure") -> list[dict[str, Any]]:
-    d = dict(v8.CASE.defaults if defaults is None else defaults)
+    d = dict(V8_ANALYSIS if defaults is None else defaults)
     pts = []
     for v in speeds:
         for var in ("involute", "pinned"):
@@ -145,9 +150,9 @@ def print_steadiness(summaries) -> bool:
     print("  speed  |dv|/v inv  pin   drift inv  pin    T inv   T pin  mismatch  f_p/f1 inv pin  steady")
     ok_all = True
     for r in steadiness_rows(summaries):
-        ok = (max(r["speed_dev_inv"], r["speed_dev_pin"]) <= v8.SPEED_STEADY_TOL
-              and max(r["drift_inv"], r["drift_pin"]) <= v8.RATIO_DRIFT_TOL
-              and r["tension_mismatch"] <= v8.TENSION_AGREE_TOL)
+        ok = (max(r["speed_dev_inv"], r["speed_dev_pin"]) <= STEADY_SPEED_REL
+              and max(r["drift_inv"], r["drift_pin"]) <= STEADY_RATIO_REL
+              and r["tension_mismatch"] <= STEADY_TENSION_REL)
         ok_all &= ok
         print(f"  {r['speed']:5.3g}  {r['speed_dev_inv']:7.2%} {r['speed_dev_pin']:7.2%}  {r['drift_inv']:7.3%} "
               f"{r['drift_pin']:7.3%}  {r['T_inv']:6.0f}  {r['T_pin']:6.0f}  {r['tension_mismatch']:7.1%}   "
@@ -156,7 +161,7 @@ def print_steadiness(summaries) -> bool:
 
 
 def geomeans(summaries) -> dict[str, Any]:
-    cmp = v8.compare(summaries)
+    cmp = compare(summaries)
     g = {k: cmp["geomean"][k] for k in RATIO_KEYS}
     g["share"] = {k: cmp["share_lower"][k] for k in RATIO_KEYS[:4]}
     g["cmp"] = cmp
@@ -178,7 +183,7 @@ def print_change(la: str, ga, lb: str, gb, tol: float = WINDOW_CHANGE_TOL) -> fl
 
 def print_pointwise(sa, sb) -> None:
     """Per speed and point: the ratio under a and under b (where does the geometric mean move?)."""
-    ca, cb = v8.compare(sa), v8.compare(sb)
+    ca, cb = compare(sa), compare(sb)
     for key in RATIO_KEYS[:4]:
         print(f"  {key}:")
         for v, ra, rb in zip(ca["speeds_m_per_s"], ca["ratios"][key], cb["ratios"][key]):
@@ -264,7 +269,7 @@ def cmd_report(a) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cvt_sim.validation.v8_convergence", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m cvt_sim.analysis.v8_convergence", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run the recordings (resumable)")
     r.add_argument("--out", required=True)
