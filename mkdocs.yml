@@ -20,6 +20,7 @@ nav:
       - The model: model.md
       - Integrators and accuracy: integrators.md
       - ROS 2: ros.md
+      - FMU (FMI co-simulation): fmu.md
       - Telemetry and the main job: telemetry.md
       - Sweeps and maps: sweeps.md
       - Polygonal action and V8: polygonal.md

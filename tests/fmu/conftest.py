@@ -48,7 +48,7 @@ def fmu_data(plant_fmu, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def fmu_meta(fmu_data) -> dict:
-    return json.loads((fmu_data / "export.json").read_text())
+    return json.loads((fmu_data / "export.json").read_text(encoding="utf-8"))
 
 
 class Master:

@@ -20,6 +20,8 @@ from cvt_sim.simulate import SCALAR_RECORD_FIELDS, SCALAR_RECORD_INDEX as RI, Si
 H = 1e-3                 # communication step: the ROS node's control period
 HORIZON_S = 0.15         # 150 communication steps of the default scenario's spin-up (keeps the tier short)
 NREC = len(SCALAR_RECORD_FIELDS)
+LIMIT_REL = 1e-9         # the FMU recomputes the stability limit at the same state: an eigenvalue solve, equal to
+                         # the export's up to LAPACK's round-off
 
 
 class Tcu:
@@ -56,15 +58,18 @@ def _fmu_run(m, cfg, steps: int):
 
 
 def _direct_run(cfg, fmu_data, meta, dt: float, steps: int):
-    state = ChainState.load(fmu_data / "settled.npz", ChainModel.from_config(cfg))
-    sim0 = Simulator.from_config(cfg, settled=state, inputs=Inputs(np.array(meta["settled_inputs"])))
-    # the plant step: h / n with the least n that keeps it within the core's step (its limit here)
+    """The same plant through the core's API: the exported settled state and inputs, the FMU's plant step."""
+    model = ChainModel.from_config(cfg)
+    state = ChainState.load(fmu_data / "settled.npz", model)
+    # the plant step: h / n with the least n that keeps it within the core's step (the stored stability limit)
+    limit = meta["step_limit"]["dt_limit_s"][cfg.integrator.method]
     n = round(H / dt)
-    assert n * dt == H or abs(n * dt - H) <= 1e-15, "plant step does not divide the communication step"
-    assert dt <= sim0.dt and (n == 1 or H / (n - 1) > sim0.dt), "plant step is not the largest within the limit"
+    assert abs(n * dt - H) <= 1e-15, "plant step does not divide the communication step"
+    assert dt <= limit * (1 + LIMIT_REL) and (n == 1 or H / (n - 1) > limit * (1 - LIMIT_REL)), \
+        f"plant step {dt} is not the largest h/n within the limit {limit}"
+    sim = Simulator(model, state, Inputs(np.array(meta["settled_inputs"])), cfg.integrator.method, dt)
     tcu = Tcu(cfg)
-    recs = [sim0.scalar_record()]
-    sim = Simulator(sim0.model, sim0.state, sim0.inputs, sim0.integrator, dt, sim0.limit)
+    recs = [sim.scalar_record()]       # the record does not depend on the step
     t = 0.0
     for _ in range(steps):
         c = tcu(t, recs[-1])
@@ -89,17 +94,19 @@ def test_default_scenario_traces_equal_a_direct_run_bit_for_bit(master, fmu_data
     assert fmu_recs[-1, RI["t"]] == direct[-1, RI["t"]] and math.isclose(fmu_recs[-1, RI["t"]], HORIZON_S)
 
 
-def test_integrator_change_keeps_the_stored_settled_state(master):
+def test_integrator_change_keeps_the_stored_settled_state(master, fmu_data, fmu_meta):
     """integrator.method does not touch the settled state: the FMU starts from the exported one (no settling)."""
-    a = master("as_exported")
-    a.init()
-    b = master("rk4")
-    b.fmu.setString([b.vr["integrator.method"]], ["rk4"])
-    b.init()
-    assert "settling" not in b.messages()
-    names = ["pulley_angle_primary_rad", "clamp_force_secondary_N", "chain_torque_primary_Nm"]
-    assert a.get(names) == b.get(names), "same settled state, same outputs at t = 0"
-    assert b.get(["plant_step_s"])[0] < a.get(["plant_step_s"])[0], "rk4's limit is below linear_implicit_2d's"
+    m = master("rk4")
+    m.fmu.setString([m.vr["integrator.method"]], ["rk4"])
+    m.init()
+    assert "settling" not in m.messages()
+    cfg = load_config(fmu_data / "config.yaml", fmu_meta["overrides"])
+    model = ChainModel.from_config(cfg)
+    sim = Simulator(model, ChainState.load(fmu_data / "settled.npz", model),
+                    Inputs(np.array(fmu_meta["settled_inputs"])), "rk4", 1e-6)
+    got = np.array(m.get(list(SCALAR_RECORD_FIELDS)))
+    assert got.tobytes() == sim.scalar_record().tobytes(), "not the exported settled state (bit for bit)"
+    assert math.isclose(m.get(["plant_step_s"])[0], fmu_meta["step_limit"]["dt_limit_s"]["rk4"], rel_tol=LIMIT_REL)
 
 
 def test_a_changed_physical_parameter_settles_anew(master, fmu_meta):

@@ -9,7 +9,8 @@ one communication step at a time (default 1 ms, the ROS node's control period):
   ``fmi3GetFloat64`` of every output.
 
 The timed blocks alternate (direct, FMU, direct, ...) so that the load of a shared machine falls on both alike;
-the figure is the median over the blocks of the wall time per communication step (the CPU time beside it).
+the overhead is the median over the pairs of the FMU block's time over the direct one's, minus one (wall time;
+CPU time beside it), and the FMI layer's cost the median difference per communication step.
 """
 from __future__ import annotations
 
@@ -23,8 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-BENCH_BLOCKS = 5            # alternating timed blocks per side
-BENCH_BLOCK_SIM_S = 0.2     # simulated time per block (200 communication steps at 1 ms)
+BENCH_BLOCKS = 40           # timed blocks per side, in pairs (direct, FMU / FMU, direct alternately)
+BENCH_BLOCK_SIM_S = 0.025   # simulated time per block (25 communication steps at 1 ms): short blocks, so that the
+                            # two of a pair see the same load on a shared machine
 WARM_STEPS = 20             # communication steps before timing (first-call costs, the plant-step choice)
 
 
@@ -34,7 +36,7 @@ def _direct_simulator(data: Path, dt: float, start_u):
     from ..params import load_config
     from ..simulate import Simulator
     from .plant import CONFIG_FILE, META_FILE, STATE_FILE
-    meta = json.loads((data / META_FILE).read_text())
+    meta = json.loads((data / META_FILE).read_text(encoding="utf-8"))
     cfg = load_config(data / CONFIG_FILE, meta["overrides"])
     state = ChainState.load(data / STATE_FILE, ChainModel.from_config(cfg))
     sim = Simulator.from_config(cfg, settled=state, inputs=Inputs(np.asarray(start_u)))
@@ -77,41 +79,54 @@ def measure_overhead(fmu_path: str | Path, *, step_s: float = 1e-3, blocks: int 
             sim.advance(n)
             sim.fill_record(buf)
         k = max(1, int(round(block_sim_s / step_s)))
-        res = {"direct": {"wall": [], "cpu": []}, "fmu": {"wall": [], "cpu": []}}
-        load0 = os.getloadavg()
-        for _ in range(blocks):
-            w0, c0 = time.perf_counter(), time.process_time()
-            inp = sim.inputs
+        inp = sim.inputs
+
+        def direct_block():
             for _ in range(k):
                 for name, x in zip(names, in_val):
                     setattr(inp, name, x)
                 sim.advance(n)
                 sim.fill_record(buf)
-            res["direct"]["wall"].append((time.perf_counter() - w0) / k)
-            res["direct"]["cpu"].append((time.process_time() - c0) / k)
-            w0, c0 = time.perf_counter(), time.process_time()
+
+        def fmu_block():
+            nonlocal t
             for _ in range(k):
                 fmu.setFloat64(in_vr, in_val)
                 fmu.doStep(t, step_s)
                 fmu.getFloat64(out_vr)
                 t += step_s
-            res["fmu"]["wall"].append((time.perf_counter() - w0) / k)
-            res["fmu"]["cpu"].append((time.process_time() - c0) / k)
+
+        res = {"direct": {"wall": [], "cpu": []}, "fmu": {"wall": [], "cpu": []}}
+        load0 = os.getloadavg()
+        for b in range(blocks):
+            # ABBA order: a drift of the machine's load within a pair falls on both sides alike
+            for side, fn in ((("direct", direct_block), ("fmu", fmu_block)) if b % 2 == 0 else
+                             (("fmu", fmu_block), ("direct", direct_block))):
+                w0, c0 = time.perf_counter(), time.process_time()
+                fn()
+                res[side]["wall"].append((time.perf_counter() - w0) / k)
+                res[side]["cpu"].append((time.process_time() - c0) / k)
         load1 = os.getloadavg()
         fmu.terminate()
         fmu.freeInstance()
     finally:
         shutil.rmtree(unzip, ignore_errors=True)
     med = {side: {m: statistics.median(v) for m, v in d.items()} for side, d in res.items()}
+    ratio = {m: statistics.median(f / d for f, d in zip(res["fmu"][m], res["direct"][m])) - 1.0
+             for m in ("wall", "cpu")}
+    layer = {m: statistics.median(f - d for f, d in zip(res["fmu"][m], res["direct"][m])) for m in ("wall", "cpu")}
+    # the least-disturbed block of each side: on a loaded machine the minimum is the steadier estimator
+    best = {m: min(res["fmu"][m]) / min(res["direct"][m]) - 1.0 for m in ("wall", "cpu")}
     return {
         "fmu": str(fmu_path), "communication_step_s": step_s, "plant_step_s": dt, "plant_steps_per_step": n,
         "outputs": len(out_vr), "inputs": len(in_vr), "blocks": blocks, "steps_per_block": k,
         "direct_wall_s_per_step": med["direct"]["wall"], "fmu_wall_s_per_step": med["fmu"]["wall"],
         "direct_cpu_s_per_step": med["direct"]["cpu"], "fmu_cpu_s_per_step": med["fmu"]["cpu"],
-        "overhead_wall": med["fmu"]["wall"] / med["direct"]["wall"] - 1.0,
-        "overhead_cpu": med["fmu"]["cpu"] / med["direct"]["cpu"] - 1.0,
-        "fmi_layer_wall_s_per_step": med["fmu"]["wall"] - med["direct"]["wall"],
-        "blocks_wall_s": res, "load_average": [load0, load1], "cpus": os.cpu_count(),
+        "overhead_wall": ratio["wall"], "overhead_cpu": ratio["cpu"],
+        "overhead_wall_best": best["wall"], "overhead_cpu_best": best["cpu"],
+        "direct_wall_s_per_step_best": min(res["direct"]["wall"]), "fmu_wall_s_per_step_best": min(res["fmu"]["wall"]),
+        "fmi_layer_wall_s_per_step": layer["wall"], "fmi_layer_cpu_s_per_step": layer["cpu"],
+        "blocks_s_per_step": res, "load_average": [load0, load1], "cpus": os.cpu_count(),
     }
 
 
@@ -119,7 +134,7 @@ def _start_u(unzip: Path, ins, in_val):
     """The settled inputs of the export with the FMU's input start values applied (as the FMU starts)."""
     from ..model import Inputs
     from .plant import DATA_DIR, META_FILE
-    meta = json.loads((unzip / "resources" / DATA_DIR / META_FILE).read_text())
+    meta = json.loads((unzip / "resources" / DATA_DIR / META_FILE).read_text(encoding="utf-8"))
     x = Inputs(np.asarray(meta["settled_inputs"], dtype=float))
     for v, val in zip(ins, in_val):
         setattr(x, v.name, val)
@@ -135,11 +150,15 @@ def print_report(r: dict) -> None:
           f"{r['direct_cpu_s_per_step'] * ms:.4f} ms CPU per step")
     print(f"  through the FMU (fmpy, FMI 3.0):          {r['fmu_wall_s_per_step'] * ms:.4f} ms wall, "
           f"{r['fmu_cpu_s_per_step'] * ms:.4f} ms CPU per step")
-    print(f"  FMI layer: {r['fmi_layer_wall_s_per_step'] * 1e6:.1f} us per step, overhead "
+    print(f"  FMI layer: {r['fmi_layer_wall_s_per_step'] * 1e6:.1f} us wall ({r['fmi_layer_cpu_s_per_step'] * 1e6:.1f} "
+          f"us CPU) per step, overhead "
           f"{100 * r['overhead_wall']:.1f} % wall ({100 * r['overhead_cpu']:.1f} % CPU); goal < 10 %: "
           f"{'met' if r['overhead_wall'] < 0.10 else 'NOT met'}")
+    print(f"  fastest block of each side: {r['direct_wall_s_per_step_best'] * ms:.4f} ms direct, "
+          f"{r['fmu_wall_s_per_step_best'] * ms:.4f} ms FMU: overhead {100 * r['overhead_wall_best']:.1f} % wall "
+          f"({100 * r['overhead_cpu_best']:.1f} % CPU)")
     la = r["load_average"]
-    print(f"  median of {r['blocks']} alternating blocks of {r['steps_per_block']} steps; load average "
+    print(f"  medians over {r['blocks']} pairs of blocks of {r['steps_per_block']} steps; load average "
           f"{la[0][0]:.2f} -> {la[1][0]:.2f} on {r['cpus']} CPUs")
     if not all(math.isfinite(v) for v in (r["overhead_wall"], r["overhead_cpu"])):
         print("  (a timing was zero: run longer blocks)")

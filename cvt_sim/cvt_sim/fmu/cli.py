@@ -6,16 +6,29 @@ import json
 import sys
 
 
+def _progress(enabled: bool):
+    """A settling progress bar on stderr (tqdm), and its closer."""
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+    bar = tqdm(total=1000, desc="settling", unit="‰", leave=False, file=sys.stderr)
+
+    def cb(frac: float) -> None:
+        k = int(frac * 1000)
+        if k > bar.n:
+            bar.update(k - bar.n)
+    return cb, bar.close
+
+
 def cmd_export(a: argparse.Namespace) -> int:
     from pathlib import Path
-    from ..cli import _progress
     from ..params import load_config, parse_set_args
     from .export import export_fmu
     overrides = parse_set_args(a.set)
     load_config(a.config, overrides)          # a bad configuration or --set fails here, before any progress bar
     if Path(a.out).suffix != ".fmu":
         raise ValueError(f"--out {a.out}: expected a .fmu file")
-    cb, close = _progress("settling", not a.quiet and not a.load_state)
+    cb, close = _progress(not a.quiet and not a.load_state)
     try:
         r = export_fmu(a.config, a.out, overrides=overrides, load_state=a.load_state, stop_time=a.stop_time,
                        step_size=a.step, progress=cb)
@@ -67,8 +80,8 @@ def add_parser(sub) -> None:
     b.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
     b.add_argument("--load-state", help="with --config: embed this settled state instead of settling")
     b.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
-    b.add_argument("--blocks", type=int, default=5, help="alternating timed blocks per side")
-    b.add_argument("--block-seconds", type=float, default=0.2, help="simulated time per block [s]")
+    b.add_argument("--blocks", type=int, default=40, help="pairs of timed blocks (direct, FMU)")
+    b.add_argument("--block-seconds", type=float, default=0.025, help="simulated time per block [s]")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
 

@@ -77,7 +77,7 @@ def export_fmu(config: str | Path, out: str | Path, *, overrides: dict[str, str]
                 "settle": settle, "step_limit": sim.limit.as_dict() if sim.limit else None,
                 "default_experiment": {"start_time": 0.0, "stop_time": float(stop_time),
                                        "step_size": float(step_size)}}
-        (data / META_FILE).write_text(json.dumps(meta, indent=1))
+        (data / META_FILE).write_text(json.dumps(meta, indent=1), encoding="utf-8")
         script = tmp / f"{MODEL_IDENTIFIER}.py"
         shutil.copyfile(Path(__file__).with_name(f"{MODEL_IDENTIFIER}.py"), script)
         from pythonfmu3.builder import FmuBuilder

@@ -66,7 +66,7 @@ class CvtPlantSlave(Fmi3Slave):
         super().__init__(**kwargs)
         data = Path(self.resources) / DATA_DIR
         self._data = data
-        self._meta = json.loads((data / META_FILE).read_text())
+        self._meta = json.loads((data / META_FILE).read_text(encoding="utf-8"))
         self._cfg0 = load_config(data / CONFIG_FILE, self._meta["overrides"])
         cfg = self._cfg0
         self.description = (f"cvt_sim chain CVT plant '{cfg.name}' ({self._meta['cvt_sim_version']}): "

@@ -118,7 +118,8 @@ def _describe_record(name: str, unit: str) -> str:
         words = f"power {stem[2:].replace('_', ' ')}"
     elif stem.startswith("E_"):
         words = f"energy {stem[2:].replace('_', ' ')}"
-    return f"{words} (drive-positive; scalar record field {name})"
+    signed = "; drive-positive" if stem.startswith(("pulley_", "chain_torque", "applied_torque")) else ""
+    return f"{words} (scalar record field {name}{signed})"
 
 
 def output_specs() -> list[OutputSpec]:
