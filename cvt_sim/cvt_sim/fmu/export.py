@@ -100,8 +100,11 @@ def _settled(cfg: Config, load_state, progress) -> Simulator:
     if load_state is None:
         return Simulator.from_config(cfg, progress=progress)
     model = ChainModel.from_config(cfg)
-    state = ChainState.load(load_state, model)
-    inputs = ChainState.load_inputs(load_state)
+    try:
+        state = ChainState.load(load_state, model)
+        inputs = ChainState.load_inputs(load_state)
+    except (EOFError, zipfile.BadZipFile) as exc:      # ChainState.load names OSError / KeyError / ValueError only
+        raise ConfigError(f"--load-state {load_state}: not a saved cvt_sim state ({exc})") from None
     if inputs is None:
         raise ConfigError(f"--load-state {load_state}: saved without its inputs; save it with cvt-sim run "
                           "--save-state (which stores the balanced pressures)")

@@ -84,7 +84,7 @@ class CvtPlantSlave(Fmi3Slave):
         self._dt_max = float("nan")
         self._time = 0.0
         self._rec = np.full(len(SCALAR_RECORD_FIELDS), np.nan)
-        self._rec_list = self._rec.tolist()
+        self._rec_list = self._rec.tolist() + [math.nan]
         self._settled_u = np.array(self._meta["settled_inputs"], dtype=float)
         self._outputs = V.output_specs()
         self._params = V.parameter_specs(cfg, read_yaml_mapping(data / CONFIG_FILE))
@@ -108,11 +108,14 @@ class CvtPlantSlave(Fmi3Slave):
                      description=o.description, unit=o.unit, getter=(lambda j=o.index: self._get_out(j)))
             self.register_variable(v, nested=False)
             self._out_vr[v.value_reference] = o.index
+        # the plant step rides at the end of the output list (one lookup path for every output)
+        j_step = len(SCALAR_RECORD_FIELDS)
         v = _F64(PLANT_STEP_OUTPUT, causality=Fmi3Causality.output, variability=Fmi3Variability.discrete,
                  unit="s", description="the plant's own step inside a communication step (before the first step: "
                  "its upper bound, the configuration's integrator.dt or the stability limit)",
-                 getter=lambda: self._dt if self._dt is not None else self._dt_max)
+                 getter=lambda: self._get_out(j_step))
         self.register_variable(v, nested=False)
+        self._out_vr[v.value_reference] = j_step
         for i in self._inputs:
             self.register_variable(_F64(i.name, causality=Fmi3Causality.input, variability=Fmi3Variability.continuous,
                                         start=i.start, unit=i.unit, description=i.description,
@@ -212,6 +215,7 @@ class CvtPlantSlave(Fmi3Slave):
     def _record(self) -> bool:
         ok = self.sim.fill_record(self._rec)
         self._rec_list = self._rec.tolist()
+        self._rec_list.append(self._dt if self._dt is not None else self._dt_max)
         return ok
 
     def _refuse(self, msg: str) -> Fmi3StepResult:
