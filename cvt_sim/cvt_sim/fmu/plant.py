@@ -141,13 +141,12 @@ class CvtPlantSlave(Fmi3Slave):
 
     def get_float64(self, vrs):
         # the outputs are read every communication step: one list lookup each, no per-variable dispatch
-        idx = self._out_vr
+        if self.sim is None and self._initializing:
+            self._build_plant()
+        idx, r = self._out_vr, self._rec_list
         try:
-            if self.sim is None and self._initializing:
-                self._build_plant()
-            r = self._rec_list
             return [r[idx[vr]] for vr in vrs]
-        except KeyError:
+        except KeyError:                       # an input or a parameter among them: the generic path
             return super().get_float64(vrs)
 
     def _get_par(self, name: str):
@@ -164,9 +163,6 @@ class CvtPlantSlave(Fmi3Slave):
         self._in[name] = float(value)          # checked at the next doStep (a setter cannot return fmi3Error)
 
     # ---- life cycle ----------------------------------------------------------------------------------
-    def setup_experiment(self, start_time: float):
-        self._time = float(start_time)
-
     def enter_initialization_mode(self):
         self._initializing = True
 
