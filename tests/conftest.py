@@ -13,7 +13,7 @@ from cvt_sim.simulate import settle
 @functools.lru_cache(maxsize=None)
 def _settled(name: str):
     cfg = load_config(name)
-    return cfg, settle(cfg)
+    return cfg, settle(cfg).state
 
 
 @pytest.fixture(scope="session")

@@ -11,8 +11,8 @@ from .initial import WrapError, wrap_chain, wrapped_state
 from .integrators import INTEGRATORS, get_integrator
 from .model import ChainModel, ChainState, Inputs
 from .params import Config, ConfigError, load_config, shipped_configs
-from .simulate import (Outputs, Result, SettleReport, SimulationDiverged, Simulator, settle, settle_with_inputs,
-                       settle_with_report, simulate, span_tensions)
+from .simulate import (Outputs, Result, SettleReport, Settled, SimulationDiverged, Simulator, settle, simulate,
+                       span_tensions)
 from .steplimit import StepLimit, StepTooLargeError, step_limit
 
 __version__ = "0.1.0"
@@ -20,8 +20,8 @@ __version__ = "0.1.0"
 __all__ = [
     "Config", "ConfigError", "load_config", "shipped_configs",
     "ChainModel", "ChainState", "Inputs",
-    "Simulator", "simulate", "settle", "settle_with_inputs", "Outputs", "Result", "SimulationDiverged",
-    "settle_with_report", "SettleReport", "span_tensions",
+    "Simulator", "simulate", "settle", "Settled", "Outputs", "Result", "SimulationDiverged",
+    "SettleReport", "span_tensions",
     "StepLimit", "StepTooLargeError", "step_limit", "INTEGRATORS", "get_integrator",
     "WrapError", "wrap_chain", "wrapped_state", "__version__",
 ]

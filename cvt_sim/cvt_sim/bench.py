@@ -74,8 +74,8 @@ def _cpu_name() -> str:
 # ---- speed -------------------------------------------------------------------------------------------
 def bench_one(cfg, method: str, seconds: float, settled=None) -> dict:
     """Speed of one integrator at its limit; ``settled = (state, inputs, report)`` reuses one settling."""
-    from .simulate import Simulator, settle_with_report
-    state, inputs, report = settled if settled is not None else settle_with_report(cfg)
+    from .simulate import Simulator, settle
+    state, inputs, report = settled if settled is not None else settle(cfg)
     sim = Simulator.from_config(cfg, method=method, settled=state, inputs=inputs)
     sim.settle_report = report
     start = sim.state.copy()
@@ -156,8 +156,8 @@ def _methods(a, cfg) -> list[str]:
 
 def cmd_speed(a, cfg) -> int:
     methods = _methods(a, cfg)
-    from .simulate import settle_with_report
-    settled = settle_with_report(cfg)           # one settled state for every integrator
+    from .simulate import settle
+    settled = settle(cfg)           # one settled state for every integrator
     rows = [bench_one(cfg, m, a.seconds, settled) for m in methods]
     scaling = []
     if not a.no_scaling:
@@ -287,11 +287,11 @@ def accuracy(cfg, runs: list[tuple[str, float | None]], burn_in_s: float = ACCUR
              window_s: float = ACCURACY_WINDOW_S, reference_cache: str | None = None,
              progress=None) -> dict:
     """Accuracy bench: ``runs`` are ``(integrator, fraction of its limit or None = its default step)``."""
-    from .simulate import Simulator, settle_with_report
+    from .simulate import Simulator, settle
     from .steplimit import step_limit
     from .model import ChainModel
     t0 = time.perf_counter()
-    state, inputs, rep = settle_with_report(cfg)
+    state, inputs, rep = settle(cfg)
     limit = step_limit(ChainModel.from_config(cfg), state, inputs)
     t_settle = time.perf_counter() - t0
 

@@ -18,7 +18,12 @@ from .kernel.step import (LI2_RHO_INF, LI2D_RHO_INF, METHOD_LINEAR_IMPLICIT, MET
 RK4_IMAGINARY_AXIS_BOUND = 2.8284271247461903   # RK4 stability interval on the imaginary axis: 2 sqrt(2)
 RK4_ZETA_DIGITS = 4          # damping ratios rounded for the cache: the bound moves < 1e-4 per 1e-4 of zeta
 RK4_SCAN_STEP = 1e-3         # scan of h omega for the first exit from the stability region, then bisection
+RK4_BISECTION_TOL = 1e-12    # h omega of RK4's boundary to 1e-12: round-off level, far inside the 0.9 safety factor
 SYNCED_RADIUS_TOL = 1e-12    # round-off of the 3x3 eigenvalues: a radius of 1 + 1e-12 still counts as stable
+SYNCED_BISECTION_TOL = 1e-9  # each bisection step is a 3x3 eigenvalue problem; 1e-9 of h omega is far inside the
+                             # 0.9 safety factor and the bound is cached per damping ratio anyway
+KICK_DRIFT_UNDAMPED_BOUND = 2.0   # h omega < 2: kick-drift (leapfrog) stability interval of an undamped mode
+ZETA_RANGE = (0.0, 1.0)      # the bounds are taken for underdamped rays; overdamped modes use zeta = 1
 
 
 def _rk4_amplification(z: complex) -> float:
@@ -30,7 +35,7 @@ def rk4_stable_h_omega(zeta: float) -> float:
     """Largest ``h omega`` with ``|R(h lambda)| <= 1`` for ``lambda = omega (-zeta + i sqrt(1 - zeta^2))``.
 
     ``R`` is RK4's amplification polynomial; the first exit along the ray is found by a scan
-    and refined by bisection to 1e-12.  On the imaginary axis it is ``2 sqrt 2`` exactly.
+    and refined by bisection to ``RK4_BISECTION_TOL``.  On the imaginary axis it is ``2 sqrt 2`` exactly.
     """
     if zeta <= 0.0:
         return RK4_IMAGINARY_AXIS_BOUND
@@ -39,7 +44,7 @@ def rk4_stable_h_omega(zeta: float) -> float:
     while _rk4_amplification(x * d) <= 1.0:
         x += RK4_SCAN_STEP
     lo, hi = x - RK4_SCAN_STEP, x
-    while hi - lo > 1e-12:
+    while hi - lo > RK4_BISECTION_TOL:
         mid = 0.5 * (lo + hi)
         if _rk4_amplification(mid * d) <= 1.0:
             lo = mid
@@ -62,12 +67,12 @@ def synced_stable_h_omega(zeta: float) -> float:
     ratio ``zeta``: 2 undamped as semi-implicit Euler, but lower with damping (0.83 at zeta = 0.5 against
     1.24), because the extrapolated rate amplifies the damping force's phase error."""
     if zeta <= 0.0:
-        return 2.0
+        return KICK_DRIFT_UNDAMPED_BOUND
     x = RK4_SCAN_STEP
     while _synced_leapfrog_radius(x, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
         x += RK4_SCAN_STEP
     lo, hi = x - RK4_SCAN_STEP, x
-    while hi - lo > 1e-9:
+    while hi - lo > SYNCED_BISECTION_TOL:
         mid = 0.5 * (lo + hi)
         if _synced_leapfrog_radius(mid, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
             lo = mid
@@ -100,7 +105,7 @@ class RK4(Integrator):
     def stable_h_omega(self, zeta: float) -> float:
         # exact boundary of the RK4 stability region along the mode's ray: 2.83 at zeta = 0 (the
         # spec's imaginary-axis bound), 2.62 at zeta = 0.5, 2.79 on the real axis
-        return rk4_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
+        return rk4_stable_h_omega(round(min(max(zeta, ZETA_RANGE[0]), ZETA_RANGE[1]), RK4_ZETA_DIGITS))
 
 
 @dataclass(frozen=True)
@@ -112,8 +117,8 @@ class SemiImplicitEuler(Integrator):
 
     def stable_h_omega(self, zeta: float) -> float:
         # kick-drift with explicit velocity damping: h omega <= 2 (sqrt(1 + zeta^2) - zeta)
-        z = min(max(zeta, 0.0), 1.0)
-        return 2.0 * (math.sqrt(1.0 + z * z) - z)
+        z = min(max(zeta, ZETA_RANGE[0]), ZETA_RANGE[1])
+        return KICK_DRIFT_UNDAMPED_BOUND * (math.sqrt(1.0 + z * z) - z)
 
 
 @dataclass(frozen=True)
@@ -156,7 +161,7 @@ class LinearImplicitSynced(LinearImplicitEuler):
 
     def stable_h_omega(self, zeta: float) -> float:
         # the synchronised (extrapolated) rates lower the damped modes' bound below semi-implicit Euler's
-        return synced_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
+        return synced_stable_h_omega(round(min(max(zeta, ZETA_RANGE[0]), ZETA_RANGE[1]), RK4_ZETA_DIGITS))
 
 
 @dataclass(frozen=True)
@@ -180,7 +185,7 @@ class LinearImplicit2(LinearImplicitEuler):
 
     def stable_h_omega(self, zeta: float) -> float:
         # the explicit modes see kick-drift with synchronised (extrapolated) rates
-        return synced_stable_h_omega(round(min(max(zeta, 0.0), 1.0), RK4_ZETA_DIGITS))
+        return synced_stable_h_omega(round(min(max(zeta, ZETA_RANGE[0]), ZETA_RANGE[1]), RK4_ZETA_DIGITS))
 
 
 @dataclass(frozen=True)

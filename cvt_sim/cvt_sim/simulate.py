@@ -14,7 +14,7 @@ import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -146,7 +146,7 @@ class Simulator:
             state = settled.copy()
             inputs = inputs.copy() if inputs is not None else Inputs.from_config(cfg)
         else:
-            state, balanced, report = settle_with_report(cfg, ratio=ratio, progress=progress)
+            state, balanced, report = settle(cfg, ratio=ratio, progress=progress)
             inputs = inputs.copy() if inputs is not None else balanced
         limit = step_limit(model, state, inputs)
         req = dt if dt is not None else cfg.integrator.dt_s
@@ -382,19 +382,6 @@ def check_stick_band(model: ChainModel, state: ChainState, dt: float, inputs: In
                          f"{4 * dt:.3g} s")
 
 
-def settle(cfg: Config, *, ratio: float | None = None, progress: Callable[[float], None] | None = None
-           ) -> ChainState:
-    """Settled initial state (see :func:`settle_with_inputs`; the inputs it balanced are dropped)."""
-    return settle_with_inputs(cfg, ratio=ratio, progress=progress)[0]
-
-
-def settle_with_inputs(cfg: Config, *, ratio: float | None = None,
-                       progress: Callable[[float], None] | None = None) -> tuple[ChainState, Inputs]:
-    """Settled state and the inputs it was balanced with (see :func:`settle_with_report`)."""
-    state, inputs, _ = settle_with_report(cfg, ratio=ratio, progress=progress)
-    return state, inputs
-
-
 @dataclass(frozen=True)
 class SettleReport:
     """How settling ended: per phase its simulated time, whether it became stationary, the last windows."""
@@ -484,10 +471,20 @@ def _settle_phase(sim: "Simulator", name: str, t_min: float, t_max: float, held_
     return out
 
 
-def settle_with_report(cfg: Config, *, ratio: float | None = None,
-                       progress: Callable[[float], None] | None = None
-                       ) -> tuple[ChainState, Inputs, SettleReport]:
+class Settled(NamedTuple):
+    """What :func:`settle` gives: the settled state, the inputs it was balanced with, and how it ended."""
+
+    state: ChainState
+    inputs: Inputs
+    report: SettleReport
+
+
+def settle(cfg: Config, *, ratio: float | None = None,
+           progress: Callable[[float], None] | None = None) -> Settled:
     """Wrap and settle until stationary; ``t`` and energies reset.  Returns state, inputs and a report.
+
+    The one settling procedure (``Simulator.from_config``, the benchmarks, the validation cases and the
+    tests all use it): ``state, inputs, report = settle(cfg)``, or ``settle(cfg).state``.
 
     Criterion: over windows of ``initial.settle_window``, the mean of the upper and lower span
     tensions (and, while the primary sheave is held, of the axial force the pins put on it) over
@@ -539,7 +536,7 @@ def settle_with_report(cfg: Config, *, ratio: float | None = None,
                           f"window means of span tensions{' and held-sheave force' if pressure else ''} "
                           f": mean of the last two {ini.settle_window_s:g} s windows within "
                           f"{ini.settle_tolerance:g} of the two before")
-    return state, inputs, report
+    return Settled(state, inputs, report)
 
 
 @dataclass

@@ -62,7 +62,7 @@ def line(spec, f0: float) -> tuple[float, float]:
 @pytest.fixture(scope="module")
 def runs():
     cfg = load_config("physical_involute", {"drive.load_torque_Nm": "0"})
-    st = settle(cfg)
+    st = settle(cfg).state
     out = {}
     default = cfg.integrator.method
     for method, fraction in (("semi_implicit", 1.0), ("linear_implicit", 1.0), ("rk4", 1.0),

@@ -50,7 +50,7 @@ def test_solve_ring_matches_dense(n, open_chain):
 def test_linear_implicit_tracks_explicit_at_small_step():
     """At a step far below every joint period the implicit joints change nothing visible."""
     cfg = load_config("physical_involute")
-    st = settle(cfg)
+    st = settle(cfg).state
     model = ChainModel.from_config(cfg)
     from cvt_sim.model import Inputs
     a = Simulator(model, st.copy(), Inputs.from_config(cfg), "semi_implicit", 2e-7)

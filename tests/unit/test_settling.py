@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from cvt_sim.params import load_config
-from cvt_sim.simulate import SPAN_TENSION_FLOOR_N, Simulator, _steady, settle_with_report, span_tensions
+from cvt_sim.simulate import SPAN_TENSION_FLOOR_N, Simulator, _steady, settle, span_tensions
 
 CONTINUE_S = 0.1             # run on after settling with the set's own integrator
 # after settling the span tensions stay within this of the settled means: the criterion's 1 % on
@@ -18,7 +18,7 @@ TRANSIENT_TENSION_RATIO = 0.5   # the wrapped chain starts slack: its spans carr
 @pytest.fixture(scope="module")
 def physical():
     cfg = load_config("physical_involute")
-    return cfg, settle_with_report(cfg)
+    return cfg, settle(cfg)
 
 
 def test_physical_set_settles_to_a_stationary_state(physical):
@@ -54,7 +54,7 @@ def test_not_stationary_is_reported():
     cfg = load_config("thesis_involute").with_overrides({"initial.settle_time_s": 0.005,
                                                          "initial.settle_max_time_s": 0.005,
                                                          "initial.settle_window_s": 0.001})
-    _, _, rep = settle_with_report(cfg)
+    _, _, rep = settle(cfg)
     assert not rep.stationary
     assert "NOT stationary" in rep.summary()
 

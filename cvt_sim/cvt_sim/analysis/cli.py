@@ -242,7 +242,7 @@ def add_parser(sub) -> None:
     s.add_argument("--ratio", type=float, default=1.0, help="geometric ratio (default %(default)s)")
     s.add_argument("--method", choices=("rk4", "semi_implicit", "linear_implicit"), default="rk4",
                    help="integrator (default %(default)s, as V8: at half its limit, halving the step moves the "
-                        "ratios <= 2.7 %%; semi-implicit Euler is not converged there, see README)")
+                        "ratios <= 2.7 %%; semi-implicit Euler is not converged there, see the docs, Polygonal action and V8)")
     s.add_argument("--dt-fraction", type=float, default=0.5,
                    help="step as a fraction of the method's limit (default %(default)s, as V8)")
     s.add_argument("--warmup", type=float, default=0.3, help="warm-up before the window [s]")

@@ -26,13 +26,13 @@ from pathlib import Path
 from typing import Sequence
 
 from ..params import ConfigError, load_config
-from .discrete import (N_ELEMENTS, EntranceSweep, StaticArgumentError, check_base_radius, check_radii,
-                       design_sweep, radius_range)
+from .discrete import (DEFAULT_ROTATION_STEPS, N_ELEMENTS, EntranceSweep, StaticArgumentError, check_base_radius,
+                       check_radii, design_sweep, radius_range)
 
 DEFAULT_RB = "0,56.2327e-3,75e-3"
 DEFAULT_RADIUS = "34.9e-3:78e-3:2e-3"
 DEFAULT_CONFIG = "thesis_involute"
-DEFAULT_STEPS = 21
+DEFAULT_STEPS = DEFAULT_ROTATION_STEPS
 SOLVES_CSV = "static_solves.csv"
 SUMMARY_CSV = "static_summary.csv"
 

@@ -158,7 +158,7 @@ def add_parser(subparsers) -> None:
     from .map import add_map_arguments
     s = subparsers.add_parser("sweep", help="parameter study from a YAML spec, on Dask (Parquet + CSV)",
                               description=__doc__.split("\n\n")[0])
-    s.add_argument("spec", help="sweep spec YAML (see cvt_sim/sweep/spec.py and the README)")
+    s.add_argument("spec", help="sweep spec YAML (see the docs, Sweeps and maps)")
     s.add_argument("--plot", action="append", metavar="X:SERIES:Y1,Y2",
                    help="line plots of the results, e.g. ratio:chain.base_radius_m:efficiency (repeatable)")
     _executor_args(s)

@@ -50,7 +50,7 @@ MAP_QUANTITIES = (
 MAP_METRICS = ["efficiency", "losses", "slip", "tensions", "creep", "ripple", "clamp"]
 USABLE_STATUS = ("ok", "not steady")   # values kept in the lookup arrays (status array says which)
 
-# Each integrator's accuracy against converged RK4, measured with this engine (README, "Design sweeps":
+# Each integrator's accuracy against converged RK4, measured with this engine (docs, "Sweeps and maps":
 # physical_involute, 60 N m, 40 rad/s, ratios 1.0 and 1.4, 0.2 s warm-up, 0.1 s window).  Tolerances as in
 # the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %, efficiency 0.5 points.
 # A map made with an integrator that misses them says so on the figure and in the JSON.

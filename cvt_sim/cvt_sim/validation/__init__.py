@@ -1,4 +1,4 @@
-"""Validation cases V1-V8 and conservation of ``../shared/validation-targets.md``, shared by the tests and ``cvt-sim validate``.
+"""Validation cases V1-V8 and conservation of the validation targets (docs: Validation), shared by the tests and ``cvt-sim validate``.
 
 ``SPECIFIED_CASES`` lists every case the targets document asks for; ``CASE_MODULES`` the ones
 implemented here.  A specified case without a module is reported as not implemented (never

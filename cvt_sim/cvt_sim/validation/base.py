@@ -1,4 +1,4 @@
-"""Common result type and registry of the validation cases (``../shared/validation-targets.md``).
+"""Common result type and registry of the validation cases (the validation targets; docs: Validation).
 
 A case is a module-level :class:`Case`: a dictionary of default set-up
 parameters in SI units (the names accepted by ``cvt-sim validate --set``) and a

@@ -118,7 +118,7 @@ def _settled_y() -> tuple[np.ndarray, np.ndarray]:
     ov = {k: v for k, v in CONSERVATIVE_OVERRIDES.items() if k not in SETTLE_KEEPS}
     ov["initial.chain_speed_m_per_s"] = 0.0
     ov["initial.settle_time_s"] = SETTLE_TIME_S
-    st = settle(load_config(CONFIG).with_overrides(ov))
+    st = settle(load_config(CONFIG).with_overrides(ov)).state
     y = st.y.copy()
     y.setflags(write=False)
     return y, st.mode.copy()
