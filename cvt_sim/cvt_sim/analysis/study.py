@@ -145,7 +145,17 @@ def make_points(speeds, ratio: float, kw: dict[str, Any], variants=VARIANTS) -> 
 
 
 def polygonal_point(point: dict[str, Any]) -> dict[str, Any]:
-    """Sweep-engine point function: one variant at one speed; the summary travels as JSON text."""
+    """Point function of a study: one variant at one speed; the summary travels as JSON text.
+
+    Runs with one BLAS thread (the step limit's eigenvalues and the wrap go through LAPACK, whose last bits
+    depend on the thread count), so a point gives the same bits in any process, serial or on a worker.
+    """
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _polygonal_point(point)
+
+
+def _polygonal_point(point: dict[str, Any]) -> dict[str, Any]:
     import json
     kw = {k: (tuple(point[k]) if k == "points_m" else point[k]) for k in POINT_KEYS if k in point}
     save_dir = kw.pop("save_npz_dir", None)
@@ -169,27 +179,20 @@ def point_columns(point: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in point.items() if k != "point_id" and isinstance(v, (int, float, str, bool))}
 
 
-def _run_point_json(point: dict[str, Any]) -> dict[str, Any]:
-    """:func:`polygonal_point` with one BLAS thread, as on a sweep-engine worker (same bits)."""
-    from threadpoolctl import threadpool_limits
-    with threadpool_limits(limits=1, user_api="blas"):
-        return polygonal_point(point)
-
-
 def run_local(points: list[dict[str, Any]], workers: int = 1) -> list[dict[str, Any]]:
     """Run the points in ``workers`` processes (1: in this process); summaries in the points' order.
 
-    No sweep engine: nothing is stored, a failing point raises.  Each point runs with one BLAS thread,
-    as on the engine's workers, so the summaries are the engine's bit for bit.
+    No sweep engine: nothing is stored, a failing point raises.  The summaries are those the engine gives
+    for the same points (:func:`polygonal_point` fixes the BLAS thread count).
     """
     import json
     if workers <= 1:
-        rows = [_run_point_json(p) for p in points]
+        rows = [polygonal_point(p) for p in points]
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
         with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as ex:
-            rows = list(ex.map(_run_point_json, points))
+            rows = list(ex.map(polygonal_point, points))
     out = []
     for p, r in zip(points, rows):
         if r.get("status") not in ("ok", "not steady"):
