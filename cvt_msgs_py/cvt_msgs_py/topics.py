@@ -138,4 +138,7 @@ DIAG_KEYS = (
     "rejected_out_of_range", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
     "fault_cause", "wrong_type_publishers", "step_limit_violations", "step_limit_rechecks",
     "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "scheduling",
+    # the values in use (the parameters ratio, method, dt and the rates hold the request)
+    "method", "ratio_initial", "rate_joint_states_hz", "rate_ratio_hz", "rate_status_hz", "rate_chain_hz",
+    "start_s", "settled_from_cache",
 )

@@ -304,14 +304,14 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("configs", help="list the shipped parameter sets")
     c.set_defaults(func=cmd_configs)
 
-    from .telemetry import session
+    from .ros import session
     session.add_parser(sub)
     try:
         from .static import cli as static_cli
         static_cli.add_parser(sub)
     except ImportError:      # static models not installed in this build
         pass
-    from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
+    from .ros import cli as ros_cli          # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)

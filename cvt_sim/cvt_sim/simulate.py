@@ -133,8 +133,9 @@ class Simulator:
     @classmethod
     def from_config(cls, cfg: Config, *, ratio: float | None = None, dt: float | None = None,
                     method: str | None = None, settled: ChainState | None = None, inputs: Inputs | None = None,
-                    progress: Callable[[float], None] | None = None) -> "Simulator":
-        """Wrap, settle (unless a settled state is given), compute the step limit, check ``dt``.
+                    progress: Callable[[float], None] | None = None, limit: StepLimit | None = None) -> "Simulator":
+        """Wrap, settle (unless a settled state is given), compute the step limit (unless given: the one
+        of that settled state and inputs, e.g. from :mod:`cvt_sim.cache`), check ``dt``.
 
         ``inputs`` default to the ones settling balanced (pressure-driven sheaves: the primary
         pressure that holds the ratio), or to the configuration's with a given settled state.
@@ -148,7 +149,8 @@ class Simulator:
         else:
             state, balanced, report = settle_with_report(cfg, ratio=ratio, progress=progress)
             inputs = inputs.copy() if inputs is not None else balanced
-        limit = step_limit(model, state, inputs)
+        if limit is None or settled is None:
+            limit = step_limit(model, state, inputs)
         req = dt if dt is not None else cfg.integrator.dt_s
         dt_use = limit.dt_limit_s[method] if req is None else req
         limit.check(method, dt_use, where="--dt" if dt is not None else f"{cfg.source_file}: integrator.dt")

@@ -4,6 +4,9 @@
   Jazzy install:  ros2 launch cvt_sim cvt.launch.xml mode:=lockstep scenario:=ratio_step
   pip set-up:     cvt-sim ros up with mode=lockstep scenario=ratio_step   (reads this file and the same parameter file)
   Both read one parameter file (arg "params"), so the two start-up paths cannot drift.
+  Every node has on_exit="shutdown": when one ends (a failed start-up, tcu_node's exit_after_scenario) the
+  launch ends.  sim_node and tcu_node also get the file's name (params_file) and refuse to start when it is
+  missing: launch itself only warns about a <param from> it cannot read.
 -->
 <launch>
   <arg name="params" default="$(find-pkg-share cvt_sim)/configs/ros/default.yaml"
@@ -17,25 +20,29 @@
   <!-- With the logger, the plant's output writers keep 2000 samples (2 s at 1 kHz) instead of the contract's
        10, so a reliable reader that lags (a loaded machine) catches up and loses nothing. -->
   <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
-        unless="$(var logger)">
+        unless="$(var logger)" on_exit="shutdown">
     <param from="$(var params)"/>
+    <param name="params_file" value="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
   </node>
   <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
-        if="$(var logger)">
+        if="$(var logger)" on_exit="shutdown">
     <param from="$(var params)"/>
+    <param name="params_file" value="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
     <param name="qos_depth" value="2000"/>
   </node>
 
-  <node pkg="cvt_sim" exec="tcu_node" name="tcu_node" namespace="$(var namespace)" output="screen">
+  <node pkg="cvt_sim" exec="tcu_node" name="tcu_node" namespace="$(var namespace)" output="screen"
+        on_exit="shutdown">
     <param from="$(var params)"/>
+    <param name="params_file" value="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
     <param name="scenario" value="$(var scenario)"/>
   </node>
 
   <node pkg="cvt_sim" exec="rerun_logger" name="rerun_logger" namespace="$(var namespace)" output="screen"
-        if="$(var logger)">
+        if="$(var logger)" on_exit="shutdown">
     <param from="$(var params)"/>
   </node>
 </launch>

@@ -15,6 +15,22 @@ from pathlib import Path
 
 WALL_TIMEOUT_S = 240.0       # start-up (settling, compiled-code cache) on a loaded 2-core machine
 STOP_TIMEOUT_S = 30.0
+ROS_SWITCH_ENV = "CVT_SIM_ROS"      # "off": skip this tier where rclpy is missing (never in CI: CI=true fails)
+LOG_TAIL_CHARS = 3000               # what a failure message quotes of a node's output
+
+
+def require_ros() -> None:
+    """Called by every test module of the tier before it imports ROS: a missing rclpy fails the run (a
+    collection error naming the cause), unless the tier is switched off explicitly outside CI."""
+    import pytest
+    try:
+        import rclpy  # noqa: F401
+    except ImportError as exc:
+        in_ci = os.environ.get("CI", "").lower() in ("true", "1", "yes")
+        if os.environ.get(ROS_SWITCH_ENV) == "off" and not in_ci:
+            pytest.skip(f"rclpy is not importable ({exc}) and {ROS_SWITCH_ENV}=off", allow_module_level=True)
+        raise ImportError(f"the ROS test tier needs rclpy (the pinned PyPI wheels, requirements.txt): {exc}; "
+                          f"outside CI, {ROS_SWITCH_ENV}=off skips the tier") from exc
 
 
 def ros_env(log_dir: Path) -> dict[str, str]:
@@ -28,7 +44,7 @@ def ros_env(log_dir: Path) -> dict[str, str]:
 
 def executable(name: str) -> str:
     """An installed console script of cvt_sim (``lib/cvt_sim`` of an ament prefix, or this venv's bin)."""
-    from cvt_sim.ros.bringup import find_executable
+    from cvt_sim.ros.runtime import find_executable
     return find_executable("cvt_sim", name)
 
 
@@ -134,9 +150,10 @@ class Client:
         while not pred():
             if proc is not None and not proc.alive():
                 raise AssertionError(f"node exited with {proc.proc.returncode} while waiting for {what}:\n"
-                                     + proc.log_text()[-3000:])
+                                     + proc.log_text()[-LOG_TAIL_CHARS:])
             if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout:g} s (wall) waiting for {what}")
+                tail = f"; the node's output ends:\n{proc.log_text()[-LOG_TAIL_CHARS:]}" if proc is not None else ""
+                raise AssertionError(f"timed out after {timeout:g} s (wall) waiting for {what}{tail}")
             self.ex.spin_once(timeout_sec=0.02)
 
     def call(self, srv_type, name: str, request, timeout: float = 60.0):

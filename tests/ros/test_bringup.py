@@ -11,7 +11,9 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from rosutil import (STOP_TIMEOUT_S, WALL_TIMEOUT_S, Client, NodeProcess, executable,  # noqa: E402
                      output_processes, wait_gone)

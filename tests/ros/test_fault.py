@@ -13,7 +13,9 @@ import threading
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from rosutil import Client  # noqa: E402
 
@@ -29,6 +31,7 @@ def test_divergence_is_reported_and_reset_recovers():
     from cvt_msgs_py import convert as C
     from cvt_msgs_py import topics as T
     from cvt_sim.ros import sim_node as S
+    from cvt_sim.ros.plant.settings import specs
     from cvt_sim.ros.runtime import StopFlag, declare
 
     ctx = rclpy.Context()
@@ -37,7 +40,7 @@ def test_divergence_is_reported_and_reset_recovers():
                                   "-p", "rate_ratio:=100.0", "-p", "rate_chain:=20.0"])
     node = rclpy.create_node("sim_node", namespace="/cvt", context=ctx)
     stop = StopFlag()
-    plant = S.SimNode(node, declare(node, S._specs()), stop)
+    plant = S.SimNode(node, declare(node, specs()), stop)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
 

@@ -8,7 +8,9 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from rosutil import WALL_TIMEOUT_S, Client, NodeProcess, children, output_processes, wait_gone  # noqa: E402
 
@@ -110,7 +112,9 @@ class Controller:
                 "clock": list(self.clock)}
 
 
-RUNS: dict[str, dict] = {}      # publisher -> the first run of the bit-identity test (compared across publishers)
+def _plant(publisher: str, log):
+    return NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S, "diagnostics_period": 0.2,
+                                    "command_timeout": 0.0, "publisher": publisher}, log=log)
 
 
 @pytest.fixture(scope="module", params=["inline", "process"])
@@ -118,9 +122,7 @@ def lockstep(request, tmp_path_factory):
     """The plant in lockstep, its outputs written by the stepping thread (``inline``) or by its output
     process (``publisher:=process``)."""
     log = tmp_path_factory.mktemp("lockstep") / "sim_node.log"
-    proc = NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S,
-                                    "diagnostics_period": 0.2, "command_timeout": 0.0,
-                                    "publisher": request.param}, log=log)
+    proc = _plant(request.param, log)
     client = Client("lockstep_controller")
     ctl = Controller(client)
     try:
@@ -147,13 +149,12 @@ def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
     client, proc, ctl, publisher = lockstep
     _reset(client, ctl)
     a = ctl.run(proc)
-    RUNS[publisher] = a
     _reset(client, ctl)
     b = ctl.run(proc)
     ks = sorted(a["status"])
     assert ks == [k * PERIOD_NS for k in range(N_PERIODS + 1)]          # one status per period, on the grid
     assert sorted(a["joints"]) == ks
-    assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 5)]   # 200 Hz
+    assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 20)]  # 50 Hz (rate_chain)
     for key in ("status", "joints", "elements"):
         assert sorted(a[key]) == sorted(b[key])
         for t in a[key]:
@@ -187,12 +188,26 @@ def test_a_controller_that_stops_sending_ready_leaves_the_plant_paused_with_a_wa
     assert proc.alive()
 
 
-def test_the_output_process_publishes_the_states_the_stepping_thread_does():
+def _one_run(publisher: str, log) -> dict:
+    """One controller run of N_PERIODS against a fresh plant with ``publisher``, from its settled state."""
+    proc = _plant(publisher, log)
+    client = Client(f"lockstep_controller_{publisher}")
+    try:
+        ctl = Controller(client)
+        client.spin_until(lambda: 0 in ctl.status, what=f"sim_node start-up (publisher {publisher})", proc=proc)
+        _reset(client, ctl)
+        return ctl.run(proc)
+    finally:
+        client.close()
+        rc = proc.stop(signal.SIGINT)
+        assert rc == 0, f"sim_node exited with {rc} on SIGINT:\n{proc.log_text()[-3000:]}"
+
+
+def test_the_output_process_publishes_the_states_the_stepping_thread_does(tmp_path):
     """``publisher:=process`` changes who writes, not what: the same commands give the same published
-    states, bit for bit, as the stepping thread's own writes (runs of the bit-identity test above)."""
-    if set(RUNS) != {"inline", "process"}:
-        pytest.skip("needs the bit-identity test's runs of both publishers (run the whole module)")
-    a, b = RUNS["inline"], RUNS["process"]
+    states, bit for bit, as the stepping thread's own writes (a run of each, in this test)."""
+    a = _one_run("inline", tmp_path / "inline.log")
+    b = _one_run("process", tmp_path / "process.log")
     for key in ("status", "joints", "elements"):
         assert sorted(a[key]) == sorted(b[key])
         for t in a[key]:

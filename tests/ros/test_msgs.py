@@ -6,7 +6,9 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from cvt_msgs_py import convert as C  # noqa: E402
 from cvt_msgs_py import topics as T  # noqa: E402

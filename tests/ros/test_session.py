@@ -12,11 +12,13 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from cvt_sim.telemetry import VIEW_NAMES  # noqa: E402
 from cvt_sim.telemetry.reader import read_chunks  # noqa: E402
-from cvt_sim.telemetry.session import summarize  # noqa: E402
+from cvt_sim.ros.session import summarize  # noqa: E402
 
 pytestmark = pytest.mark.ros
 

@@ -11,7 +11,9 @@ import time
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from rosutil import Client, NodeProcess  # noqa: E402
 
@@ -34,7 +36,9 @@ DIAG_PERIOD_S = 0.2
 # loaded machine: at the default rates (3 x 1 kHz + 2 x 200 Hz) it would fall behind a fast-mode plant.
 # The tests lower the rates (the benchmark measures the defaults) and do not subscribe to the 1 kHz
 # /clock (test_lockstep checks it, where the plant waits for its reader).
-TEST_RATES = {"rate_status": 200.0, "rate_joint_states": 200.0, "rate_ratio": 100.0, "rate_chain": 50.0}
+# (rate_joint_states is given as an integer on purpose: a double parameter takes one, as a user means it)
+TEST_RATES = {"rate_status": 200.0, "rate_joint_states": 200, "rate_ratio": 100.0, "rate_chain": 50.0}
+JOINT_POSITION_AT_RESET_RAD = 0.0   # the settled state's pulley angles start at 0 (bookkeeping, no force uses them)
 
 
 class Collector:
@@ -151,12 +155,21 @@ class Plant:
         self.client.spin_until(done, what=f"{seconds} s of simulated time", proc=self.proc)
 
     def wait_status(self, pred, what, keep_sending=None):
-        """Wait for a status record that satisfies ``pred`` (commands take effect one period after arrival)."""
+        """Wait for a status record that satisfies ``pred`` (commands take effect one period after arrival).
+
+        Fails at once, naming the cause, when the plant rejects the commands sent meanwhile (they are valid:
+        a rejection here is a bug of the range check, not a slow machine)."""
         keep_sending = _throttled(keep_sending)
+        r0 = int(self.col.diag["rejected_commands"]) if self.col.diag else None
 
         def done():
             if keep_sending:
                 keep_sending()
+            d = self.col.diag
+            if keep_sending and r0 is not None and d is not None and int(d["rejected_commands"]) > r0:
+                raise AssertionError(f"waiting for {what}: the plant rejected valid commands (rejected_commands "
+                                     f"{r0} -> {d['rejected_commands']}); its output ends:\n"
+                                     f"{self.proc.log_text()[-3000:]}")
             return bool(self.col.status) and pred(self.col.status[-1])
         self.client.spin_until(done, what=what, proc=self.proc)
         return self.col.status[-1]
@@ -424,7 +437,7 @@ def test_parameters_are_checked_at_run_time(plant):
     r = set_param("mode", type=ParameterType.PARAMETER_STRING, string_value="warp")
     assert not r.successful and "realtime, fast, lockstep" in r.reason
     r = set_param("rate_status", type=ParameterType.PARAMETER_DOUBLE, double_value=5000.0)
-    assert not r.successful and "control rate" in r.reason
+    assert not r.successful and "rate_status" in r.reason and "1000" in r.reason     # the descriptor's range
     r = set_param("config", type=ParameterType.PARAMETER_STRING, string_value="thesis_pinned")
     assert not r.successful
     r = set_param("command_timeout", type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
@@ -436,3 +449,99 @@ def test_parameters_are_checked_at_run_time(plant):
     plant.client.spin_for(0.2)
     ts = np.array([round(e.t * 1e9) for e in plant.col.elements])
     assert len(ts) >= 2 and np.all(ts % (10 * PERIOD_NS) == 0)    # 100 Hz: every 10th period
+
+
+# ---- the parameter interface as ros2 param sees it ------------------------------------------------------
+def _param_client(plant, srv, req):
+    return plant.client.call(srv, f"/cvt/sim_node/{_srv_name(srv)}", req)
+
+
+def _srv_name(srv) -> str:
+    return {"ListParameters": "list_parameters", "GetParameters": "get_parameters",
+            "DescribeParameters": "describe_parameters"}[srv.__name__]
+
+
+def test_every_parameter_has_a_typed_value_so_a_dump_lists_them_all(plant):
+    """ros2 param dump: list_parameters, then get_parameters over every name."""
+    from rcl_interfaces.msg import ParameterType
+    from rcl_interfaces.srv import GetParameters, ListParameters
+    from cvt_sim.ros.plant.settings import specs
+    names = list(_param_client(plant, ListParameters, ListParameters.Request()).result.names)
+    assert {s.name for s in specs()} <= set(names)
+    vals = _param_client(plant, GetParameters, GetParameters.Request(names=names)).values
+    assert len(vals) == len(names)
+    by = dict(zip(names, vals))
+    assert all(v.type != ParameterType.PARAMETER_NOT_SET for v in vals), [n for n, v in by.items() if v.type == 0]
+    assert by["overrides"].type == ParameterType.PARAMETER_STRING_ARRAY and list(by["overrides"].string_array_value) == []
+    # given on the command line as the integer 200: a double
+    assert by["rate_joint_states"].type == ParameterType.PARAMETER_DOUBLE and by["rate_joint_states"].double_value == 200.0
+
+
+def test_descriptors_carry_ranges_and_read_only_flags(plant):
+    from rcl_interfaces.srv import DescribeParameters
+    d = {x.name: x for x in _param_client(plant, DescribeParameters, DescribeParameters.Request(
+        names=["rate_status", "ratio", "qos_depth", "dt", "mode", "command_timeout"])).descriptors}
+    r = d["rate_status"].floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, 1000.0) and not d["rate_status"].read_only   # the control rate
+    assert d["qos_depth"].integer_range[0].to_value == 100000 and d["qos_depth"].read_only
+    assert d["ratio"].read_only and d["dt"].read_only and d["ratio"].floating_point_range
+    assert d["command_timeout"].floating_point_range and not d["mode"].read_only
+
+
+def test_an_integer_for_a_double_is_taken_and_a_rounded_rate_is_warned_about(plant):
+    from rcl_interfaces.msg import ParameterType
+    r = _set_param(plant, "rate_ratio", type=ParameterType.PARAMETER_INTEGER, integer_value=333)
+    assert r.successful, r.reason
+    d = plant.diag_after(lambda d: d["rate_ratio_hz"] != "100", "the new ratio rate in use")
+    assert float(d["rate_ratio_hz"]) == pytest.approx(1000.0 / 3)              # every 3rd period
+    plant.client.spin_until(lambda: "rate_ratio = 333 Hz is not a whole number of control periods" in
+                            plant.proc.log_text(), what="the rounding warning", proc=plant.proc)
+    r = _set_param(plant, "ratio", type=ParameterType.PARAMETER_DOUBLE, double_value=1.1)
+    assert not r.successful and "read-only" in r.reason
+    assert _set_param(plant, "rate_ratio", type=ParameterType.PARAMETER_DOUBLE, double_value=100.0).successful
+
+
+def test_the_values_in_use_are_in_diagnostics(plant):
+    from cvt_msgs_py import topics as T
+    from cvt_sim.integrators import INTEGRATORS
+    d = plant.diag_after(lambda d: True, "diagnostics")
+    assert set(T.DIAG_KEYS) <= set(d)                      # one definition of the keys: the contract's
+    assert d["method"] in INTEGRATORS
+    assert 0.3 < float(d["ratio_initial"]) < 3.0
+    assert float(d["dt_s"]) * int(d["steps_per_period"]) == pytest.approx(1e-3, rel=1e-12)
+    assert float(d["rate_status_hz"]) == 200.0 and float(d["rate_chain_hz"]) == 50.0
+
+
+def test_no_stale_warning_before_any_command_and_joint_positions_from_zero_after_reset(plant):
+    plant.reset()
+    col = plant.col
+    first = next(j for j in col.joints)
+    assert first.t == 0.0 and list(first.position) == [JOINT_POSITION_AT_RESET_RAD] * 2, (first.t, first.position)
+    t0 = col.t
+    plant.run_sim(2 * TIMEOUT_SIM_S)                   # beyond command_timeout with no command at all
+    d = plant.diag_after(lambda d: float(d["sim_time_s"]) > t0 + 2 * TIMEOUT_SIM_S, "diagnostics after the wait")
+    assert d["stale"] == "false" and "stale" not in d["message"], d["message"]
+
+
+SLOW_DT_S = 1e-6        # 1000 steps a 1 ms period: far slower than real time on any machine (tens of ms a period)
+
+
+def test_realtime_diagnostics_warn_behind_real_time_and_error_when_it_reanchors(tmp_path):
+    proc = NodeProcess("sim_node", {"mode": "realtime", "dt": SLOW_DT_S, "diagnostics_period": DIAG_PERIOD_S,
+                                    "rate_chain": 0.0}, log=tmp_path / "sim_node.log")
+    client = Client("rtf_observer")
+    col = Collector(client)
+    seen: dict[int, dict] = {}
+    try:
+        def both():
+            d = col.diag
+            if d is not None:
+                seen.setdefault(int(d["level"]), d)
+            return 1 in seen and 2 in seen
+        client.spin_until(both, what="a WARN and an ERROR record from a plant behind real time", proc=proc)
+        assert "behind real time" in seen[1]["message"] and float(seen[1]["real_time_factor"]) < 0.98
+        assert "re-anchored" in seen[2]["message"] and int(seen[2]["reanchors"]) >= 1
+    finally:
+        client.close()
+        rc = proc.stop(signal.SIGTERM)
+        assert rc == 0, proc.log_text()[-3000:]

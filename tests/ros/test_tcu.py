@@ -7,7 +7,9 @@ import signal
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
+from rosutil import require_ros  # noqa: E402
+
+require_ros()
 
 from rosutil import Client, NodeProcess  # noqa: E402
 

@@ -87,9 +87,9 @@ def test_priority_parameter_check(value, ok):
 
 
 def test_lateness_counts_overruns_their_episodes_and_reanchors():
-    from cvt_sim.ros.sim_node import OVERRUN_JITTER, REANCHOR_PERIODS, _Counters, count_lateness
+    from cvt_sim.ros.plant.pacing import count_lateness, Lateness, OVERRUN_JITTER, REANCHOR_PERIODS
     period = 1e-3
-    c = _Counters()
+    c = Lateness()
     small, over = 0.5 * OVERRUN_JITTER * period, 2 * OVERRUN_JITTER * period
     # early, on time within the jitter, then one stall making three late periods, early, one more late one
     seq = [-1e-4, small, over, over, over, -1e-5, over]

@@ -31,7 +31,7 @@ def core_rtf(config: str, control_period: float, seconds: float, method: str | N
     from ..simulate import Simulator
     cfg = load_config(config)
     sim = Simulator.from_config(cfg, method=method or None)
-    from .sim_node import steps_per_period
+    from .plant.settings import steps_per_period
     n = steps_per_period(control_period, sim.dt)          # the node's own rule
     sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, control_period / n, sim.limit)
     sim.inputs.primary_mode = "torque"
@@ -74,7 +74,7 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
     to ``cpu`` and at ``SCHED_FIFO priority`` when given, as the node's stepping thread), and how late it wakes.
     Periods later than the node's overrun threshold here are the floor of its realtime overruns."""
     import threading
-    from .sim_node import OVERRUN_JITTER, _Counters, count_lateness
+    from .plant.pacing import count_lateness, Lateness, OVERRUN_JITTER
     threshold = OVERRUN_JITTER * period          # the node's own overrun threshold
     res: dict = {}
 
@@ -97,7 +97,7 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
                 time.sleep(nxt - now)
             late.append(time.monotonic() - nxt)
         sch.for_mode("fast")
-        c = _Counters()                          # counted as the node counts its realtime periods
+        c = Lateness()                           # counted as the node counts its realtime periods
         for x in late:
             count_lateness(c, x, period)
         res["episodes"] = c.overrun_episodes
@@ -158,7 +158,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
              depth: int = 0) -> dict:
     """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
     import rclpy
-    from .bringup import find_executable
+    from .runtime import find_executable
     exe = find_executable("cvt_sim", "sim_node")
     ns = "/cvt_bench"
     proc = subprocess.Popen([exe, "--ros-args", "-r", f"__ns:={ns}", "-p", f"mode:={mode}", "-p",
@@ -201,8 +201,11 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
         rclpy.shutdown(context=ctx)
     sim_s = t1 - t0
     periods = sim_s / 1e-3
-    due_all = {"/clock": periods, "pulleys/joint_states": periods, "ratio": periods, "status": periods,
-           "chain/poses": periods / 5, "chain/elements": periods / 5}
+    from .plant.settings import specs
+    rate = {s.name: s.default for s in specs()}      # the node runs at its default rates here
+    due_all = {"/clock": periods, "pulleys/joint_states": sim_s * rate["rate_joint_states"],
+               "ratio": sim_s * rate["rate_ratio"], "status": sim_s * rate["rate_status"],
+               "chain/poses": sim_s * rate["rate_chain"], "chain/elements": sim_s * rate["rate_chain"]}
     due = {k: due_all[k] for k in got}
     out = {"mode": mode, "wall_s": wall, "sim_s": sim_s, "real_time_factor": sim_s / wall,
            "received": got, "received_fraction": {k: got[k] / due[k] if due[k] else float("nan") for k in got},
@@ -318,24 +321,3 @@ def cmd_bench(a) -> int:
               f"p99 {1e3 * w['p99_s']:.3f} ms, p99.9 {1e3 * w['p999_s']:.3f} ms, max {1e3 * w['max_s']:.2f} ms "
               "(the floor of realtime overruns on this machine)")
     return 0
-
-
-def add_parser(rs) -> None:
-    b = rs.add_parser("bench", help="sim_node real-time factor (fast mode, full telemetry) beside the core's")
-    b.add_argument("--config", default="physical_involute")
-    b.add_argument("--seconds", type=float, default=10.0, help="wall time of the core and fast-mode windows")
-    b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
-    b.add_argument("--probe-seconds", type=float, default=10.0,
-                   help="machine wake-up latency probe before the realtime window (0 = skip)")
-    b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
-                   "e.g. status for a plant that serves only a controller")
-    b.add_argument("--method", help="integrator of the core and the node (default: the configuration's)")
-    b.add_argument("--param", action="append", metavar="NAME:=VALUE",
-                   help="further sim_node parameter (repeatable), e.g. publisher:=process")
-    b.add_argument("--qos-depth", type=int, default=0,
-                   help="history depth of the node's writers and the benchmark's readers (default: the contract's 10); "
-                        "a reader that must receive everything on a busy machine needs more, e.g. 1000")
-    b.add_argument("--deserialize", action="store_true",
-                   help="the subscriber builds every message as a Python object (default: counts raw messages)")
-    b.add_argument("--json", action="store_true")
-    b.set_defaults(func=cmd_bench)

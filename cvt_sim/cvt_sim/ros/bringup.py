@@ -9,14 +9,16 @@ paths cannot drift.  The supported subset is the one the shipped file uses: ``<a
 
 Every node runs in its own process group; Ctrl-C / SIGTERM stops them all (SIGTERM,
 then SIGKILL after a grace period), and when one node exits the others are stopped
-too (``tcu_node`` with ``exit_after_scenario`` ends a scenario run that way).
+too -- the launch file's ``on_exit="shutdown"`` (``tcu_node`` with ``exit_after_scenario``
+ends a scenario run that way).  The exit status is that of the first node that ended
+(non-zero when a node failed), else the first non-zero status of the others.
+
+The ``cvt-sim ros ...`` command line is :mod:`cvt_sim.ros.cli`.
 """
 from __future__ import annotations
 
-import argparse
 import os
 import re
-import shutil
 import signal
 import subprocess
 import sys
@@ -24,6 +26,8 @@ import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .runtime import ExecutableNotFound, find_executable
 
 LAUNCH_FILE = "cvt.launch.xml"
 STOP_GRACE_S = 10.0          # SIGTERM, then SIGKILL after this long
@@ -154,9 +158,12 @@ def read_launch(path: str | Path, overrides: dict[str, str] | None = None) -> tu
                 raise BringupError(f"unknown launch argument(s) {', '.join(sorted(overrides))}; known: "
                                    f"{', '.join(declared)}")
             where = f"{w}: node {el.get('exec')}"
-            unknown = set(el.attrib) - {"pkg", "exec", "name", "namespace", "output", "if", "unless"}
+            unknown = set(el.attrib) - {"pkg", "exec", "name", "namespace", "output", "if", "unless", "on_exit"}
             if unknown:
                 raise BringupError(f"{where}: attribute(s) {sorted(unknown)} not supported by cvt-sim ros up")
+            if el.get("on_exit", "shutdown") != "shutdown":
+                raise BringupError(f"{where}: on_exit={el.get('on_exit')!r}: cvt-sim ros up supports 'shutdown' "
+                                   "only (every node's end stops the others)")
             if "if" in el.attrib and not _truth(_substitute(el.get("if"), args, where), where):
                 continue
             if "unless" in el.attrib and _truth(_substitute(el.get("unless"), args, where), where):
@@ -181,31 +188,13 @@ def read_launch(path: str | Path, overrides: dict[str, str] | None = None) -> tu
     return args, nodes
 
 
-def find_executable(pkg: str, exe: str) -> str:
-    """``lib/<pkg>/<exe>`` under each AMENT_PREFIX_PATH prefix (what ``ros2 run`` does), then the
-    scripts directory of this Python (a pip set-up), then PATH."""
-    looked = []
-    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
-        cand = Path(prefix) / "lib" / pkg / exe
-        looked.append(str(cand.parent))
-        if cand.is_file() and os.access(cand, os.X_OK):
-            return str(cand)
-    bindir = Path(sys.executable).parent
-    cand = bindir / exe
-    looked.append(str(bindir))
-    if cand.is_file() and os.access(cand, os.X_OK):
-        return str(cand)
-    found = shutil.which(exe)
-    if found:
-        return found
-    raise BringupError(f"executable {exe!r} of package {pkg} is not installed (looked in {', '.join(looked)} "
-                       "and PATH)")
-
-
 def plan(launch: str | Path | None = None, overrides: dict[str, str] | None = None) -> list[list[str]]:
     """The command line of every process the launch file starts (executables resolved)."""
     _, nodes = read_launch(launch or launch_file_path(), overrides)
-    return [[find_executable(n.pkg, n.executable), *n.ros_args()] for n in nodes]
+    try:
+        return [[find_executable(n.pkg, n.executable), *n.ros_args()] for n in nodes]
+    except ExecutableNotFound as exc:
+        raise BringupError(str(exc)) from None
 
 
 def run(cmds: list[list[str]], out=sys.stderr) -> int:
@@ -260,58 +249,3 @@ def _stop_all(procs: list[subprocess.Popen], out) -> int:
         if p.returncode not in (0, None):
             rc = rc or p.returncode
     return rc
-
-
-# ---- CLI -----------------------------------------------------------------------------------
-def cmd_up(a: argparse.Namespace) -> int:
-    over = {}
-    for item in a.arg or []:
-        k, eq, v = item.partition(":=") if ":=" in item else item.partition("=")
-        if not eq:
-            raise BringupError(f"--arg {item!r}: expected name:=value")
-        over[k] = v
-    for key in ("mode", "scenario", "namespace", "params"):
-        v = getattr(a, key)
-        if v is not None:
-            over[key] = str(Path(v).resolve()) if key == "params" else v
-    if a.logger:
-        over["logger"] = "true"
-    cmds = plan(a.launch, over)
-    if a.print:
-        for c in cmds:
-            print(" ".join(_shell_quote(x) for x in c))
-        return 0
-    return run(cmds)
-
-
-def _shell_quote(s: str) -> str:
-    import shlex
-    return shlex.quote(s)
-
-
-def add_parser(sub) -> None:
-    """``cvt-sim ros up | bench`` (registered by cli.build_parser)."""
-    r = sub.add_parser("ros", help="ROS 2: bring up the plant and controller, ROS speed benchmark")
-    rs = r.add_subparsers(dest="ros_command", required=True, metavar="ROS_COMMAND")
-    u = rs.add_parser("up", help="start sim_node + tcu_node (+ rerun_logger) from the launch file; Ctrl-C stops all")
-    u.add_argument("--mode", choices=("realtime", "fast", "lockstep"), help="timing mode (launch arg mode)")
-    u.add_argument("--scenario", help="scenario for tcu_node ('' = follow cmd/ratio, cmd/torque_demand)")
-    u.add_argument("--namespace", help="topic namespace (default cvt)")
-    u.add_argument("--params", help="ROS parameter file (default configs/ros/default.yaml)")
-    u.add_argument("--logger", action="store_true", help="also start rerun_logger")
-    u.add_argument("--arg", action="append", metavar="NAME:=VALUE", help="any other launch argument")
-    u.add_argument("--launch", help="launch file (default: the shipped cvt.launch.xml)")
-    u.add_argument("--print", action="store_true", help="print the command lines instead of running them")
-    u.set_defaults(func=_guard(cmd_up))
-    from . import bench
-    bench.add_parser(rs)
-
-
-def _guard(fn):
-    def wrapped(a):
-        try:
-            return fn(a)
-        except BringupError as exc:
-            print(f"cvt-sim: error: {exc}", file=sys.stderr)
-            return 2
-    return wrapped

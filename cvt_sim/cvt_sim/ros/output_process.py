@@ -8,20 +8,26 @@ system call); a child process (``python -m cvt_sim.ros.output_process``, node ``
 same namespace, same remaps) builds the very same messages from them (``OutputMessages.load``) and
 publishes them, in order, on the contract's topics with the contract's QoS.
 
-Ring protocol (one writer, one reader; x86 and ARM64 both keep a slot's stores before the counter's
-when CPython writes them through numpy, and the reader reads the counter before the slot):
-``H_WRITE`` counts committed slots (parent), ``H_READ`` published ones (child); the parent waits while
-``H_WRITE - H_READ == slots`` (back-pressure: nothing is dropped, a slow reader makes a late period).
-Each commit also writes an eventfd the child blocks on when the ring is empty (one system call a
-period, instead of the 4–6 DDS writes, each waking a reader).  The child reports which topics have subscribers in ``H_WANTED`` (bit mask, refreshed every
-``WANTED_REFRESH_S``), so the parent skips what nobody reads; ``H_READY`` = 1 once its publishers
-exist; ``H_STOP`` = 1 asks it to publish what is queued and exit.  It also exits when its parent is
-gone.  SIGINT is ignored by the child (a Ctrl-C to the process group stops the parent, which drains
-and ends the child); SIGTERM makes it drain and exit.
+Ring protocol (one writer, one reader).  The counts that order the two sides go through the kernel, never
+through the shared memory: each commit writes 1 to an eventfd (parent -> child) and each published slot
+writes 1 to a second eventfd (child -> parent).  ``eventfd_read`` returns the sum written since the last
+read, so the child learns how many slots are committed and the parent how many are free from system
+calls, which order memory on every architecture (x86 and ARM64 alike: a slot's stores happen before the
+commit's write, the child's loads after its read; the same for a freed slot).  Plain stores to shared
+memory carry no such order on ARM64, so no decision rests on them.  The parent keeps its own counts
+(written, freed) and waits while ``written - freed == slots`` (back-pressure: nothing is dropped, a slow
+reader makes a late period); it reads the free count only then (no system call while the ring has room).
+The child blocks on the commit eventfd when it has nothing to publish (one system call a period, instead
+of the 4-6 DDS writes, each waking a reader).
+
+Header words (informational, either order is harmless): ``H_WANTED`` the topics with subscribers (bit
+mask, refreshed every ``WANTED_REFRESH_S`` by the child, so the parent skips what nobody reads),
+``H_READY`` = 1 once the child's publishers exist, ``H_PARENT`` the parent's pid (the child exits when
+its parent is gone).  SIGINT is ignored by the child (a Ctrl-C to the process group stops the parent,
+which drains and ends the child); SIGTERM (the parent's close) makes it publish what is committed and exit.
 """
 from __future__ import annotations
 
-import math
 import os
 import select
 import signal
@@ -31,11 +37,11 @@ import time
 
 import numpy as np
 
+from .messages import B_CHAIN, create_output_publishers, output_batch, wanted_mask
+
 # header words (int64)
-H_WRITE, H_READ, H_STOP, H_WANTED, H_READY, H_PARENT = range(6)
+H_WANTED, H_READY, H_PARENT = range(3)
 HEADER_WORDS = 8
-# topic bits of a slot's mask and of H_WANTED
-B_JOINTS, B_RATIO, B_STATUS, B_POSES, B_ELEMENTS, B_CLOCK = (1 << i for i in range(6))
 SLOT_T, SLOT_MASK, SLOT_REC = 0, 1, 2          # slot layout: t, mask, scalar record, element table
 
 RING_SLOTS = 64                 # periods that may wait for the writer process (64 ms of outputs at 1 kHz)
@@ -45,74 +51,118 @@ FULL_BACKOFF_S = 1e-4           # the parent polls a full ring this often
 NODE_SUFFIX = "_out"
 
 
-B_CHAIN = B_POSES | B_ELEMENTS
 
-
-def create_output_publishers(node, depth: int) -> dict[int, object]:
-    """The plant's output writers on ``node``, by topic bit: the contract's types and QoS, history ``depth``."""
-    from geometry_msgs.msg import PoseArray
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState, PointCloud2
-    from std_msgs.msg import Float64
-    from cvt_msgs_py import topics as T
-    q = T.with_depth(T.OUTPUT_QOS, depth)
-    return {B_JOINTS: node.create_publisher(JointState, T.PULLEY_JOINT_STATES, q),
-            B_RATIO: node.create_publisher(Float64, T.RATIO, q),
-            B_STATUS: node.create_publisher(PointCloud2, T.STATUS, q),
-            B_POSES: node.create_publisher(PoseArray, T.CHAIN_POSES, q),
-            B_ELEMENTS: node.create_publisher(PointCloud2, T.CHAIN_ELEMENTS, q),
-            B_CLOCK: node.create_publisher(Clock, T.CLOCK, q)}
-
-
-def wanted_mask(pubs: dict[int, object]) -> int:
-    """The bits of the writers that have a subscriber (a middleware call each)."""
-    return sum(b for b, p in pubs.items() if p.get_subscription_count() > 0)
-
-
-def output_batch(m, pubs: dict[int, object], mask: int, t: float) -> list:
-    """``(writer, bytes)`` of every output in ``mask``, in the contract's order, from ``m``
-    (:class:`~cvt_sim.ros.sim_node.OutputMessages` holding the period's records); ``t``: the ``/clock`` stamp."""
-    out = []
-    if mask & B_JOINTS:
-        out.append((pubs[B_JOINTS], m.joint_states()))
-    if mask & B_RATIO and math.isfinite(m.ratio):
-        out.append((pubs[B_RATIO], m.ratio_bytes()))
-    if mask & B_STATUS:
-        out.append((pubs[B_STATUS], m.status()))
-    if mask & B_POSES:
-        out.append((pubs[B_POSES], m.poses()))
-    if mask & B_ELEMENTS:
-        out.append((pubs[B_ELEMENTS], m.elements()))
-    if mask & B_CLOCK:
-        out.append((pubs[B_CLOCK], m.clock(t)))
-    return out
-
-
-def _layout(n: int, nrec: int, ncols: int) -> tuple[int, int]:
+def _layout(n: int, nrec: int, ncols: int, slots: int = RING_SLOTS) -> tuple[int, int]:
     width = SLOT_REC + nrec + n * ncols
-    return width, 8 * (HEADER_WORDS + RING_SLOTS * width)
+    return width, 8 * (HEADER_WORDS + slots * width)
 
 
-class OutputRing:
+class RingWriter:
+    """The writer's side of the ring: shared memory, the two eventfds, the writer's own counts."""
+
+    def __init__(self, n: int, nrec: int, ncols: int, slots: int = RING_SLOTS):
+        from multiprocessing import shared_memory
+        self.n, self.nrec, self.ncols, self.nslots = n, nrec, ncols, slots
+        self.width, size = _layout(n, nrec, ncols, slots)
+        self.shm = shared_memory.SharedMemory(create=True, size=size)
+        self.hdr = np.ndarray((HEADER_WORDS,), np.int64, self.shm.buf, 0)
+        self.slots = np.ndarray((slots, self.width), np.float64, self.shm.buf, 8 * HEADER_WORDS)
+        self.hdr[:] = 0
+        self.hdr[H_PARENT] = os.getpid()
+        self.efd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)          # commits: writer -> reader
+        self.efd_free = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)     # published slots: reader -> writer
+        self.written = 0
+        self.freed = 0
+        self.wait_s = 0.0
+
+    def args(self) -> list[str]:
+        """What a reader needs: segment name, sizes and both descriptors (passed to it with ``pass_fds``)."""
+        return [self.shm.name, str(self.n), str(self.nrec), str(self.ncols), str(self.nslots), str(self.efd),
+                str(self.efd_free)]
+
+    def claim(self, alive=lambda: True) -> np.ndarray | None:
+        """The next free slot (waits while the ring is full); None when ``alive()`` says the reader is gone."""
+        if self.written - self.freed >= self.nslots:
+            w = time.monotonic()
+            while True:
+                try:
+                    self.freed += os.eventfd_read(self.efd_free)
+                except BlockingIOError:
+                    pass
+                if self.written - self.freed < self.nslots:
+                    break
+                if not alive():
+                    return None
+                time.sleep(FULL_BACKOFF_S)
+            self.wait_s += time.monotonic() - w
+        return self.slots[self.written % self.nslots]
+
+    def commit(self) -> None:
+        self.written += 1
+        os.eventfd_write(self.efd, 1)
+
+    def close(self) -> None:
+        self.hdr = self.slots = None
+        self.shm.close()
+        self.shm.unlink()
+        os.close(self.efd)
+        os.close(self.efd_free)
+
+
+class RingReader:
+    """The reader's side: attach to the segment, take committed slots in order, free them."""
+
+    def __init__(self, argv: list[str]):
+        from multiprocessing import resource_tracker, shared_memory
+        name, n, nrec, ncols, nslots, efd, efd_free = argv[0], *map(int, argv[1:7])
+        self.n, self.nrec, self.ncols, self.nslots, self.efd, self.efd_free = n, nrec, ncols, nslots, efd, efd_free
+        self.shm = shared_memory.SharedMemory(name=name)
+        try:                                       # the writer owns (and unlinks) the segment
+            resource_tracker.unregister(self.shm._name, "shared_memory")
+        except Exception:
+            pass
+        width, _ = _layout(n, nrec, ncols, nslots)
+        self.hdr = np.ndarray((HEADER_WORDS,), np.int64, self.shm.buf, 0)
+        self.slots = np.ndarray((nslots, width), np.float64, self.shm.buf, 8 * HEADER_WORDS)
+        self.read = 0
+        self.available = 0                         # committed, not yet read (from the commit eventfd)
+
+    def poll(self, timeout: float) -> int:
+        """Slots committed and not yet read, waiting up to ``timeout`` for one when there is none."""
+        if self.available == 0 and timeout > 0:
+            select.select([self.efd], [], [], timeout)
+        try:
+            self.available += os.eventfd_read(self.efd)
+        except BlockingIOError:
+            pass
+        return self.available
+
+    def slot(self) -> np.ndarray:
+        return self.slots[self.read % self.nslots]
+
+    def release(self) -> None:
+        """The current slot is published: the writer may reuse it."""
+        self.read += 1
+        self.available -= 1
+        os.eventfd_write(self.efd_free, 1)
+
+    def close(self) -> None:
+        self.hdr = self.slots = None
+        self.shm.close()
+
+
+class OutputRing(RingWriter):
     """The parent's side: the shared ring and the child process that empties it."""
 
     def __init__(self, n: int, nrec: int, ncols: int, frame_id: str, qos_depth: int, node_name: str,
                  namespace: str, ros_args: list[str]):
-        from multiprocessing import shared_memory
-        self.n, self.nrec, self.ncols = n, nrec, ncols
-        self.width, size = _layout(n, nrec, ncols)
-        self.shm = shared_memory.SharedMemory(create=True, size=size)
-        self.hdr = np.ndarray((HEADER_WORDS,), np.int64, self.shm.buf, 0)
-        self.slots = np.ndarray((RING_SLOTS, self.width), np.float64, self.shm.buf, 8 * HEADER_WORDS)
-        self.hdr[:] = 0
-        self.hdr[H_PARENT] = os.getpid()
-        self.efd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
-        self.wait_s = 0.0
+        super().__init__(n, nrec, ncols)
         self.error: str | None = None
-        cmd = [sys.executable, "-m", "cvt_sim.ros.output_process", self.shm.name, str(n), str(nrec), str(ncols),
-               frame_id, str(qos_depth), str(self.efd), "--ros-args", "-r", f"__node:={node_name}{NODE_SUFFIX}", "-r",
-               f"__ns:={namespace}", *_without_node_remaps(ros_args)]
-        self.proc = subprocess.Popen(cmd, pass_fds=(self.efd,))
+        # the child's own name and namespace first (rcl applies the first matching remap rule), then the
+        # parent's command line as it is (its ROS arguments; the child removes them with remove_ros_args)
+        cmd = [sys.executable, "-m", "cvt_sim.ros.output_process", *self.args(), frame_id, str(qos_depth),
+               "--ros-args", "-r", f"__node:={node_name}{NODE_SUFFIX}", "-r", f"__ns:={namespace}", "--", *ros_args]
+        self.proc = subprocess.Popen(cmd, pass_fds=(self.efd, self.efd_free))
 
     @property
     def ready(self) -> bool:
@@ -137,98 +187,45 @@ class OutputRing:
             return float("nan")
 
     def claim(self) -> np.ndarray | None:
-        """The next free slot (waits while the ring is full); None when the child is gone."""
-        h = self.hdr
-        if h[H_WRITE] - h[H_READ] >= RING_SLOTS:
-            w = time.monotonic()
-            while h[H_WRITE] - h[H_READ] >= RING_SLOTS:
-                if not self.alive():
-                    return None
-                time.sleep(FULL_BACKOFF_S)
-            self.wait_s += time.monotonic() - w
-        return self.slots[int(h[H_WRITE]) % RING_SLOTS]
-
-    def commit(self) -> None:
-        self.hdr[H_WRITE] += 1
-        os.eventfd_write(self.efd, 1)
+        return super().claim(self.alive)
 
     def close(self, drain_s: float) -> None:
-        """Let the child publish what is queued (at most ``drain_s``), then end it and free the memory."""
-        self.hdr[H_STOP] = 1
-        os.eventfd_write(self.efd, 1)
+        """Let the child publish what is committed (at most ``drain_s``), then end it and free the memory."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
         try:
             self.proc.wait(timeout=drain_s)
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
-        self.hdr = self.slots = None
-        self.shm.close()
-        self.shm.unlink()
-        os.close(self.efd)
-
-
-def _without_node_remaps(args: list[str]) -> list[str]:
-    """The parent's ROS arguments without its node-name and namespace remaps (the child has its own)."""
-    out, skip = [], False
-    for i, a in enumerate(args):
-        if skip:
-            skip = False
-            continue
-        if a in ("-r", "--remap") and i + 1 < len(args) and args[i + 1].split(":=")[0] in ("__node", "__name",
-                                                                                           "__ns"):
-            skip = True
-            continue
-        if a == "--ros-args":
-            continue
-        out.append(a)
-    return out
-
-
-def ros_args_of(argv: list[str]) -> list[str]:
-    """The ``--ros-args ... [--]`` sections of a command line."""
-    out, inside = [], False
-    for a in argv[1:]:
-        if a == "--ros-args":
-            inside = True
-            continue
-        if a == "--":
-            inside = False
-            continue
-        if inside:
-            out.append(a)
-    return out
+        super().close()
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv if argv is None else argv
-    shm_name, n, nrec, ncols, frame_id, depth, efd = argv[1], *map(int, argv[2:5]), argv[5], int(argv[6]), int(argv[7])
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     stop = {"term": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.__setitem__("term", True))
-    from multiprocessing import resource_tracker, shared_memory
-    shm = shared_memory.SharedMemory(name=shm_name)
-    try:                                       # the parent owns (and unlinks) the segment
-        resource_tracker.unregister(shm._name, "shared_memory")
-    except Exception:
-        pass
-    width, _ = _layout(n, nrec, ncols)
-    hdr = np.ndarray((HEADER_WORDS,), np.int64, shm.buf, 0)
-    slots = np.ndarray((RING_SLOTS, width), np.float64, shm.buf, 8 * HEADER_WORDS)
-    parent = int(hdr[H_PARENT])
+    from rclpy.utilities import remove_ros_args
+    own = remove_ros_args(argv)[1:]
+    ring = RingReader(own[:7])
+    frame_id, depth = own[7], int(own[8])
+    n, nrec, ncols = ring.n, ring.nrec, ring.ncols
+    parent = int(ring.hdr[H_PARENT])
 
     from .runtime import quiet_rosidl_import
     quiet_rosidl_import()
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    from .messages import OutputMessages
     from .runtime import shutdown_ros
-    from .sim_node import OutputMessages
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)     # SIGINT / SIGTERM: see above
     node = rclpy.create_node("sim_node" + NODE_SUFFIX)
     pubs = create_output_publishers(node, depth)
     m = OutputMessages(None, frame_id, n=n)
     rec_end = SLOT_REC + nrec
-    hdr[H_READY] = 1
+    ring.hdr[H_READY] = 1
     next_wanted = next_parent = 0.0
     s = None
     try:
@@ -236,32 +233,27 @@ def main(argv: list[str] | None = None) -> int:
             now = time.monotonic()
             if now >= next_wanted:
                 next_wanted = now + WANTED_REFRESH_S
-                hdr[H_WANTED] = wanted_mask(pubs)
+                ring.hdr[H_WANTED] = wanted_mask(pubs)
             if now >= next_parent:
                 next_parent = now + PARENT_CHECK_S
                 if os.getppid() != parent:      # the plant is gone (killed): nothing more will come
                     break
-            r = int(hdr[H_READ])
-            if r >= int(hdr[H_WRITE]):
-                if hdr[H_STOP] or stop["term"]:
+            term = stop["term"]                 # read before polling: every commit before the signal is seen
+            if ring.poll(0.0 if term else WANTED_REFRESH_S) == 0:
+                if term:
                     break
-                select.select([efd], [], [], WANTED_REFRESH_S)      # until the next commit (or a refresh)
-                try:
-                    os.eventfd_read(efd)
-                except BlockingIOError:
-                    pass
                 continue
-            s = slots[r % RING_SLOTS]
+            s = ring.slot()
             mask = int(s[SLOT_MASK])
             t = float(s[SLOT_T])
             m.load(t, s[SLOT_REC:rec_end], s[rec_end:].reshape(n, ncols) if mask & B_CHAIN else None)
             for pub, msg in output_batch(m, pubs, mask, t):
                 pub.publish(msg)
-            hdr[H_READ] = r + 1
+            ring.release()
     finally:
         shutdown_ros(None, node)
-        del hdr, slots, s                       # views of the segment: closing needs them gone
-        shm.close()
+        del s                                   # a view of the segment: closing needs it gone
+        ring.close()
     return 0
 
 

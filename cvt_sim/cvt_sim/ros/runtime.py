@@ -1,14 +1,20 @@
-"""What every cvt_sim ROS executable shares: start-up errors, signals, parameter reading.
+"""What every cvt_sim ROS executable shares: start-up errors, signals, parameter reading, executables.
 
 A node refuses bad parameters at start-up with one line ``<node>: error: ...`` and exit
-status 2 (no traceback); SIGINT and SIGTERM end it cleanly with exit status 0.
+status 2 (no traceback); SIGINT and SIGTERM end it cleanly with exit status 0, at any moment:
+during start-up (imports, compilation, settling) the signal ends the process at once
+(:meth:`StopFlag.install`, :func:`run_interruptible`), afterwards the node's loop stops in order.
 """
 from __future__ import annotations
 
+import os
+import shutil
 import signal
 import sys
 import threading
+import time
 import warnings
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
@@ -31,33 +37,153 @@ def quiet_rosidl_import() -> None:
 
 
 class StopFlag:
-    """Set by SIGINT / SIGTERM; the node's loop polls it and shuts down in order."""
+    """Set by SIGINT / SIGTERM; the node's loop polls it and shuts down in order.
+
+    Until :meth:`started` is called the process is starting up (imports, building the simulator): there
+    is nothing to shut down in order yet, and a signal ends the process at once with status 0.
+    """
 
     def __init__(self) -> None:
         self.event = threading.Event()
         self.signal: int | None = None
+        self.starting = False
 
-    def install(self) -> None:
+    def install(self, starting: bool = False) -> None:
+        self.starting = starting
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handler)
+
+    def started(self) -> None:
+        """From now on a signal only sets the flag (the node's loop then stops in order)."""
+        self.starting = False
 
     def _handler(self, signum, frame) -> None:
         self.signal = signum
         self.event.set()
+        if self.starting:
+            for f in (sys.stdout, sys.stderr):
+                try:
+                    f.flush()
+                except (OSError, ValueError, RuntimeError):
+                    pass
+            os._exit(0)
 
     def __bool__(self) -> bool:
         return self.event.is_set()
 
 
-def start_ros(args: list[str]) -> StopFlag:
-    """The nodes' common start: our own SIGINT / SIGTERM handling (a stop flag the loop polls), then
-    ``rclpy.init`` without rclpy's signal handlers."""
+def early_stop_flag() -> StopFlag:
+    """The first thing a node's ``main`` does: SIGINT / SIGTERM end the start-up at once (status 0)."""
+    stop = StopFlag()
+    stop.install(starting=True)
+    return stop
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The ``--params-file`` arguments inside the ``--ros-args`` sections of a command line."""
+    out, inside = [], False
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            inside = True
+        elif a == "--":
+            inside = False
+        elif inside and a == "--params-file" and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
+
+
+def check_params_file(path: str, what: str = "--params-file") -> None:
+    """Raise :class:`StartupError` unless ``path`` is a readable YAML mapping (what rcl would choke on)."""
+    p = Path(path)
+    if not p.is_file():
+        raise StartupError(f"{what} {path}: no such file")
+    try:
+        import yaml
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise StartupError(f"{what} {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise StartupError(f"{what} {path}: not valid YAML ({_short(exc)})") from None
+    if not isinstance(doc, dict):
+        raise StartupError(f"{what} {path}: expected a mapping of node names to ros__parameters")
+
+
+def start_ros(args: list[str], stop: StopFlag | None = None) -> StopFlag:
+    """The nodes' common start: our own SIGINT / SIGTERM handling (a stop flag the loop polls), the
+    parameter files checked, then ``rclpy.init`` without rclpy's signal handlers.  A bad parameter file
+    or ROS argument ends the process with one line ``<prog>: error: ...`` and status 2 (no traceback)."""
+    if stop is None:
+        stop = StopFlag()
+        stop.install()
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    stop = StopFlag()
-    stop.install()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        for f in params_files(args):
+            check_params_file(f)
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as exc:          # rclpy's RCLError (a bad --ros-args section)
+            raise StartupError(f"ROS arguments: {_short(exc).split(', at ')[0]}") from None
+    except StartupError as exc:
+        raise SystemExit(report_startup_error(Path(args[0]).name if args else "node", str(exc))) from None
     return stop
+
+
+def params_file_spec() -> "ParamSpec":
+    """``params_file``: the parameter file the launch file loads, passed again by name so that a missing
+    one stops the node (``ros2 launch`` only warns about a ``<param from>`` it cannot read)."""
+    return ParamSpec("params_file", "", "parameter file this node was started with (launch argument params; "
+                     "checked to exist: '' = none)", lambda v: None if v == "" or Path(v).is_file() else
+                     f"parameter file {v} does not exist (launch argument params)", read_only=True)
+
+
+def run_interruptible(fn: Callable[[], Any], stop: StopFlag, on_wait: Callable[[float], None] | None = None,
+                      slice_s: float = 0.05) -> Any:
+    """``fn()`` on a worker thread while the main thread waits in short slices, so that a signal during a
+    long compiled call (compilation, settling) is handled at once (:class:`StopFlag` in start-up mode);
+    ``on_wait(elapsed_s)`` is called at every slice (progress).  Re-raises ``fn``'s exception."""
+    out: dict[str, Any] = {}
+
+    def work() -> None:
+        try:
+            out["value"] = fn()
+        except BaseException as exc:      # handed to the main thread
+            out["error"] = exc
+    th = threading.Thread(target=work, name="start-up", daemon=True)
+    t0 = time.monotonic()
+    th.start()
+    while th.is_alive():
+        th.join(slice_s)
+        if on_wait is not None and th.is_alive():
+            on_wait(time.monotonic() - t0)
+    if "error" in out:
+        raise out["error"]
+    return out.get("value")
+
+
+class ExecutableNotFound(LookupError):
+    """An executable of a package that is not installed."""
+
+
+def find_executable(pkg: str, exe: str) -> str:
+    """``lib/<pkg>/<exe>`` under each AMENT_PREFIX_PATH prefix (what ``ros2 run`` does), then the
+    scripts directory of this Python (a pip set-up), then PATH."""
+    looked = []
+    for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
+        cand = Path(prefix) / "lib" / pkg / exe
+        looked.append(str(cand.parent))
+        if cand.is_file() and os.access(cand, os.X_OK):
+            return str(cand)
+    bindir = Path(sys.executable).parent
+    cand = bindir / exe
+    looked.append(str(bindir))
+    if cand.is_file() and os.access(cand, os.X_OK):
+        return str(cand)
+    found = shutil.which(exe)
+    if found:
+        return found
+    raise ExecutableNotFound(f"executable {exe!r} of package {pkg} is not installed (looked in "
+                             f"{', '.join(looked)} and PATH)")
 
 
 def shutdown_ros(executor, node) -> None:
@@ -73,7 +199,12 @@ def shutdown_ros(executor, node) -> None:
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One ROS parameter: name, default, description; ``check`` returns an error text or None."""
+    """One ROS parameter: name, default, description; ``check`` returns an error text or None.
+
+    ``range``: ``(min, max)`` (inclusive) of a number, or a function of the values declared before it
+    returning one; it becomes the descriptor's ``FloatingPointRange`` / ``IntegerRange`` (``ros2 param
+    describe`` shows it, rclpy enforces it) and is checked at start-up with the parameter's name.
+    """
 
     name: str
     default: Any
@@ -81,40 +212,103 @@ class ParamSpec:
     check: Callable[[Any], str | None] | None = None
     read_only: bool = False
     type_name: str | None = None     # 'string_array' / 'double_array' for defaults that are empty
+    range: tuple[float, float] | Callable[[dict], tuple[float, float]] | None = None
+
+    def bounds(self, declared: dict) -> tuple[float, float] | None:
+        return self.range(declared) if callable(self.range) else self.range
+
+    @property
+    def is_double(self) -> bool:
+        return isinstance(self.default, float) or self.type_name == "double_array" or (
+            isinstance(self.default, list) and bool(self.default) and all(isinstance(x, float) for x in self.default))
+
+
+def range_error(spec: ParamSpec, value: Any, declared: dict) -> str | None:
+    """The range check of ``spec`` (None when in range or without one)."""
+    b = spec.bounds(declared)
+    if b is None or isinstance(value, (list, str, bool)):
+        return None
+    lo, hi = b
+    return None if lo <= value <= hi else f"must lie in [{lo:g}, {hi:g}]"
+
+
+def as_double(value: Any) -> Any:
+    """An integer (or integer array) given for a double parameter, as float: ``rate_status:=500``."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        return float(value)
+    if isinstance(value, (list, tuple)) and value and all(isinstance(x, int) and not isinstance(x, bool)
+                                                         for x in value):
+        return [float(x) for x in value]
+    return value
+
+
+def _descriptor(spec: ParamSpec, declared: dict):
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    b = spec.bounds(declared)
+    if b is not None and isinstance(spec.default, bool):
+        b = None
+    if b is not None and isinstance(spec.default, int):
+        d.integer_range = [IntegerRange(from_value=int(b[0]), to_value=int(b[1]), step=0)]
+    elif b is not None and isinstance(spec.default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(b[0]), to_value=float(b[1]), step=0.0)]
+    return d
+
+
+def coerce_doubles(params, specs: Sequence[ParamSpec]):
+    """``Parameter`` objects with integers for double parameters turned into doubles (a pre-set
+    callback: ``ros2 param set /cvt/sim_node rate_status 500`` is 500.0, as a user means it)."""
+    from rclpy.parameter import Parameter
+    doubles = {s.name for s in specs if s.is_double}
+    out = []
+    for p in params:
+        if p.name in doubles and p.type_ in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY):
+            v = as_double(p.value if p.type_ == Parameter.Type.INTEGER else list(p.value))
+            p = Parameter(p.name, Parameter.Type.DOUBLE if isinstance(v, float) else Parameter.Type.DOUBLE_ARRAY, v)
+        out.append(p)
+    return out
 
 
 def declare(node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
-    """Declare ``specs`` on ``node``, refuse unknown or mistyped overrides, return the values.
+    """Declare ``specs`` on ``node`` (typed, with ranges), refuse unknown or mistyped overrides, return the values.
 
     Raises :class:`StartupError` naming the parameter.
     """
-    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     from rclpy.parameter import Parameter
 
     known = {s.name for s in specs} | {"use_sim_time", "start_type_description_service"}
+    # rclpy keeps the command line's and the parameter file's values here (no public accessor)
     overrides = getattr(node, "_parameter_overrides", {}) or {}
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise StartupError(f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(s.name for s in specs)}")
+    for s in specs:          # -p rate_status:=500 is a double to whoever typed it
+        if s.name in overrides:
+            overrides[s.name] = coerce_doubles([overrides[s.name]], [s])[0]
     values: dict[str, Any] = {}
     for s in specs:
-        desc = ParameterDescriptor(description=s.description, read_only=s.read_only)
+        desc = _descriptor(s, values)
         default = s.default
-        if s.type_name == "string_array" and not default:
-            default = Parameter.Type.STRING_ARRAY
-        elif s.type_name == "double_array" and not default:
-            default = Parameter.Type.DOUBLE_ARRAY
+        array_type = {"string_array": Parameter.Type.STRING_ARRAY, "double_array": Parameter.Type.DOUBLE_ARRAY}.get(
+            s.type_name)
+        if array_type is not None and not default:
+            default = array_type
         try:
             p = node.declare_parameter(s.name, default, desc)
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise StartupError(f"parameter {s.name!r}: {_short(exc)}") from None
         v = p.value
-        if v is None and s.type_name in ("string_array", "double_array"):
+        if v is None and array_type is not None:
+            # a type-only declaration leaves the value NOT_SET, which the get_parameters service (ros2 param
+            # dump) then leaves out, and rclpy types a [] default as a byte array: store the typed empty array
             v = []
+            node._parameters[s.name] = Parameter(s.name, array_type, [])
         if isinstance(v, (tuple,)) or type(v).__name__ == "array":
             v = list(v)
-        err = s.check(v) if s.check else None
+        err = range_error(s, v, values) or (s.check(v) if s.check else None)
         if err:
             raise StartupError(f"parameter {s.name!r} = {v!r}: {err}")
         values[s.name] = v

@@ -18,8 +18,9 @@ import math
 import sys
 import threading
 
-from .runtime import (declare, interval, non_negative, one_of, ParamSpec, positive, quiet_rosidl_import,
-                      report_startup_error, shutdown_ros, start_ros, StartupError, StopFlag)
+from .runtime import (declare, early_stop_flag, interval, non_negative, one_of, params_file_spec, ParamSpec,
+                      positive, quiet_rosidl_import, report_startup_error, shutdown_ros, start_ros, StartupError,
+                      StopFlag)
 
 PROG = "tcu_node"
 RATIO_RANGE = (0.3, 3.0)        # accepted ratio setpoints (the wrap covers about 0.45-2.2)
@@ -31,6 +32,7 @@ def _specs() -> list[ParamSpec]:
     from ..control import (DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_PRESSURE_RANGE_PA, DEFAULT_PRESSURE_RATE_PA_PER_S,
                            DEFAULT_RATIO_KI, DEFAULT_RATIO_KP, DEFAULT_SAFETY_FACTOR, DEFAULT_THRUST_RATIO_RANGE)
     return [
+        params_file_spec(),
         ParamSpec("config", "physical_involute", "plant parameter set the clamp rule is calibrated for "
                   "(friction, sheave angle, piston areas)", read_only=True),
         ParamSpec("overrides", [], "configuration overrides 'section.field=value'", read_only=True,
@@ -220,12 +222,13 @@ class Tcu:
 
 
 def main(argv: list[str] | None = None) -> int:
+    stop = early_stop_flag()            # a signal during start-up ends it at once (status 0)
     quiet_rosidl_import()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
-    stop = start_ros(args)
+    start_ros(args, stop)
     node = None
     executor = None
     try:
@@ -237,6 +240,7 @@ def main(argv: list[str] | None = None) -> int:
             return report_startup_error(PROG, str(exc))
         executor = SingleThreadedExecutor()
         executor.add_node(node)
+        stop.started()
         while not stop:
             executor.spin_once(timeout_sec=0.1)
         return 0

@@ -9,9 +9,9 @@
     mode: realtime                   # realtime | fast | lockstep
     control_period: 0.001            # s; dt is chosen to divide it (within the stability limit)
     rate_joint_states: 1000.0
-    rate_ratio: 1000.0
+    rate_ratio: 100.0                # a convenience for people and plots (the controller reads status)
     rate_status: 1000.0
-    rate_chain: 200.0
+    rate_chain: 50.0                 # viewers (chain dynamics are analysed from offline recordings)
     publish_clock: true
     primary_mode: torque             # torque (cmd/primary_torque) | speed (held at primary_speed)
     limits.primary_torque: [-500.0, 500.0]        # N m

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .offline import StopFlag
+from ..telemetry.offline import StopFlag
 
 LOGGER_READY_S = 120.0        # the logger's first progress file (imports + DDS set-up on a loaded machine)
 STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
@@ -56,7 +56,7 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S
 
 def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
     """The session's figures, read back from the recording (``load_run`` and the logger's final counts)."""
-    from .reader import load_run
+    from ..telemetry.reader import load_run
     r = load_run(rrd)
     s, t = r.series, r.t
     out: dict = {"recording": str(rrd), "sim_time_s": float(t[-1] - t[0]) if len(t) else 0.0,
@@ -113,7 +113,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                 err=sys.stderr) -> tuple[int, dict | None]:
     """Run the product on ``scenario``; (exit status, summary).  Status 130 after a signal."""
     from ..params import ConfigError
-    from ..ros import bringup
+    from . import bringup
     from ..scenario import load_scenario
     try:
         sc = load_scenario(scenario)
@@ -216,7 +216,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
 
 
 def cmd_session(a) -> int:
-    from .recording import check_writable
+    from ..telemetry.recording import check_writable
     try:
         rrd = check_writable(a.rrd, "--rrd")
         rc, sm = run_session(a.scenario, rrd, mode=a.mode, params=a.params, timeout_s=a.timeout,

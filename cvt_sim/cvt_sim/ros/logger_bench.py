@@ -1,4 +1,4 @@
-"""Does ``rerun_logger`` keep up?  ``python -m cvt_sim.telemetry.logger_bench [--seconds 20] [--mode realtime]``
+"""Does ``rerun_logger`` keep up?  ``python -m cvt_sim.ros.logger_bench [--seconds 20] [--mode realtime]``
 
 Two runs of ``sim_node`` at its default publish rates (isolated on a random ROS domain, localhost):
 
@@ -61,7 +61,7 @@ def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float
 
 
 def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
-    from ..ros.bringup import find_executable
+    from .runtime import find_executable
     ns = "/cvt"
     procs = []
     prog = tmp / "progress.json"
@@ -96,7 +96,7 @@ def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cvt_sim.telemetry.logger_bench", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m cvt_sim.ros.logger_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds per run")
     ap.add_argument("--mode", default="realtime", choices=("realtime", "fast"))
     a = ap.parse_args(argv)
@@ -115,8 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     lg = logged.get("logger") or {}
     if lg:
         per = lg["per_topic"]
-        rates = {"status": 1000.0, "pulleys/joint_states": 1000.0, "/clock": 1000.0, "ratio": 1000.0,
-                 "chain/elements": 200.0, "chain/poses": 200.0}
+        from .plant.settings import specs
+        d = {s.name: s.default for s in specs()}          # the plant runs at its default rates here
+        rates = {"status": d["rate_status"], "pulleys/joint_states": d["rate_joint_states"],
+                 "/clock": 1.0 / d["control_period"], "ratio": d["rate_ratio"],
+                 "chain/elements": d["rate_chain"], "chain/poses": d["rate_chain"]}
         span = lg["sim_time_s"]
         published = sum(rates[k] * span for k in rates)
         received = sum(per[k]["received"] for k in rates)
