@@ -27,7 +27,8 @@ SETTLING_LINE = "wrapping and settling"
 
 
 def _start(cmd: list[str], env: dict, log: Path) -> subprocess.Popen:
-    return subprocess.Popen(cmd, env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+    with open(log, "w") as f:          # the child has its own descriptor
+        return subprocess.Popen(cmd, env=env, stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def _wait_for_line(proc: subprocess.Popen, log: Path, text: str) -> None:
@@ -122,8 +123,9 @@ def test_every_node_of_the_launch_file_shuts_the_launch_down_and_gets_its_params
 def _ros_up(args: list[str], env: dict, log: Path) -> int:
     import sys
     cli = str(Path(sys.executable).parent / "cvt-sim")
-    r = subprocess.run([cli, "ros", "up", *args], env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT,
-                       timeout=WALL_TIMEOUT_S, start_new_session=True)
+    with open(log, "w") as f:
+        r = subprocess.run([cli, "ros", "up", *args], env=env, stdout=f, stderr=subprocess.STDOUT,
+                           timeout=WALL_TIMEOUT_S, start_new_session=True)
     return r.returncode
 
 

@@ -179,7 +179,9 @@ def read_launch(path: str | Path, overrides: dict[str, str] | None = None) -> tu
                         raise BringupError(f"{where}: parameter file {f} does not exist")
                     spec.param_files.append(f)
                 else:
-                    spec.params[child.get("name")] = _substitute(child.get("value", ""), args, where)
+                    # (a file of the share, e.g. params_file, maps onto an editable source tree like <param from>)
+                    spec.params[child.get("name")] = _SourceShare.resolve(_substitute(child.get("value", ""), args,
+                                                                                      where))
             nodes.append(spec)
         else:
             raise BringupError(f"{w}: <{el.tag}> not supported by cvt-sim ros up")
