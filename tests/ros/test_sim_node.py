@@ -38,6 +38,7 @@ DIAG_PERIOD_S = 0.2
 # /clock (test_lockstep checks it, where the plant waits for its reader).
 # (rate_joint_states is given as an integer on purpose: a double parameter takes one, as a user means it)
 TEST_RATES = {"rate_status": 200.0, "rate_joint_states": 200, "rate_ratio": 100.0, "rate_chain": 50.0}
+DIAG_PRINT_REL = 1e-5               # diagnostics print 6 significant digits
 JOINT_POSITION_AT_RESET_RAD = 0.0   # the settled state's pulley angles start at 0 (bookkeeping, no force uses them)
 
 
@@ -508,7 +509,7 @@ def test_the_values_in_use_are_in_diagnostics(plant):
     assert set(T.DIAG_KEYS) <= set(d)                      # one definition of the keys: the contract's
     assert d["method"] in INTEGRATORS
     assert 0.3 < float(d["ratio_initial"]) < 3.0
-    assert float(d["dt_s"]) * int(d["steps_per_period"]) == pytest.approx(1e-3, rel=1e-12)
+    assert float(d["dt_s"]) * int(d["steps_per_period"]) == pytest.approx(1e-3, rel=DIAG_PRINT_REL)
     assert float(d["rate_status_hz"]) == 200.0 and float(d["rate_chain_hz"]) == 50.0
 
 
@@ -526,21 +527,22 @@ def test_no_stale_warning_before_any_command_and_joint_positions_from_zero_after
 SLOW_DT_S = 1e-6        # 1000 steps a 1 ms period: far slower than real time on any machine (tens of ms a period)
 
 
-def test_realtime_diagnostics_warn_behind_real_time_and_error_when_it_reanchors(tmp_path):
+def test_realtime_diagnostics_go_error_when_the_plant_reanchors(tmp_path):
+    """Far behind real time, the plant re-anchors: ERROR (the WARN below 0.98 without a re-anchor needs a plant
+    just short of real time, which a test cannot set on a shared machine: tests/unit/test_plant_rules.py)."""
     proc = NodeProcess("sim_node", {"mode": "realtime", "dt": SLOW_DT_S, "diagnostics_period": DIAG_PERIOD_S,
                                     "rate_chain": 0.0}, log=tmp_path / "sim_node.log")
     client = Client("rtf_observer")
     col = Collector(client)
-    seen: dict[int, dict] = {}
     try:
-        def both():
-            d = col.diag
-            if d is not None:
-                seen.setdefault(int(d["level"]), d)
-            return 1 in seen and 2 in seen
-        client.spin_until(both, what="a WARN and an ERROR record from a plant behind real time", proc=proc)
-        assert "behind real time" in seen[1]["message"] and float(seen[1]["real_time_factor"]) < 0.98
-        assert "re-anchored" in seen[2]["message"] and int(seen[2]["reanchors"]) >= 1
+        client.spin_until(lambda: col.diag is not None and col.diag["level"] == 2, what="an ERROR record", proc=proc)
+        d = col.diag
+        assert "re-anchored" in d["message"] and int(d["reanchors"]) >= 1 and float(d["real_time_factor"]) < 0.98
+        n = col.diag_count
+        levels = []
+        client.spin_until(lambda: (levels.append(col.diag["level"]) or True) and col.diag_count >= n + 5,
+                          what="five more records", proc=proc)
+        assert 0 not in levels                    # never OK while it cannot keep up
     finally:
         client.close()
         rc = proc.stop(signal.SIGTERM)

@@ -66,6 +66,9 @@ def test_diagnostics_follow_the_real_time_factor_in_realtime_mode():
     assert _assess(mode="fast", rtf=0.35)[0] == D.OK            # fast and lockstep have no real-time promise
     assert _assess(mode="lockstep", rtf=0.01)[0] == D.OK
     assert _assess(rtf=0.0, paused=True)[0] == D.OK
+    assert D.assess("realtime", D.Window(0.0, 0, 0.01), **{k: v for k, v in dict(
+        stale=False, safe_action="zero_torque", waiting_s=None, ready_timeout=1.0, t=1.0, wrong_types=[], dt=1e-5,
+        dt_limit=2e-5, publish_errors=[], paused=False, fault=None).items()})[0] == D.OK     # too short to judge
 
 
 def test_diagnostics_warn_on_stale_commands_and_a_silent_lockstep_controller_and_error_on_a_fault():

@@ -23,7 +23,7 @@ from .runtime import early_stop_flag, report_startup_error, run_interruptible, s
 PROG = "sim_node"
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
-PROGRESS_LOG_S = 2.0           # start-up: a progress line at most this often while building the simulator
+PROGRESS_LOG_S = 3.0           # start-up: a progress line at most this often while building the simulator
 COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque": "std_msgs/msg/Float64",
                  "cmd/primary_pressure": "sensor_msgs/msg/FluidPressure",
                  "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header"}
@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
             def on_wait(elapsed: float) -> None:
                 if elapsed >= progress["next"]:
                     progress["next"] += PROGRESS_LOG_S
-                    what = "compiling the kernel" if progress["frac"] is None else \
+                    what = "compiling or loading the kernel, step limit" if progress["frac"] is None else \
                         f"settling {100 * progress['frac']:.0f} %"
                     log.info(f"starting: {elapsed:.0f} s ({what})")
             built = run_interruptible(lambda: build(params, log, lambda f: progress.__setitem__("frac", f)), stop,

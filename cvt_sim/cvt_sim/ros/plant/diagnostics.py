@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 OK, WARN, ERROR = 0, 1, 2      # DiagnosticStatus levels (bytes on the wire)
 RTF_WARN = 0.98                # realtime below this fraction of real time over a diagnostics window: WARN
+RTF_MIN_WINDOW_S = 0.1         # a shorter window (the first record after a start, pause or reset) is not judged
 
 
 @dataclass
@@ -54,7 +55,7 @@ def assess(mode: str, win: Window, *, stale: bool, safe_action: str, waiting_s: 
     if running_realtime and win.reanchors > 0:
         errors.append(f"realtime lost: re-anchored {win.reanchors} time(s) in the last {win.wall_s:.1f} s "
                       f"(real-time factor {win.rtf:.3f})")
-    elif running_realtime and win.rtf < RTF_WARN:
+    elif running_realtime and win.rtf < RTF_WARN and win.wall_s >= RTF_MIN_WINDOW_S:
         warn.append(f"behind real time: real-time factor {win.rtf:.3f} (< {RTF_WARN:g})")
     if fault:
         return ERROR, f"fault: {fault}; stepping stopped, call ~/reset"
