@@ -19,6 +19,7 @@ pytestmark = pytest.mark.ros
 PERIOD_NS = 1_000_000
 N_PERIODS = 150                 # 0.15 s of simulated time per run
 READY_TIMEOUT_S = 0.5           # wall: the plant warns after this long without cmd/ready
+CHAIN_HZ = 200.0                # chain frames every 5th period (the default 50 Hz: too few in 150 periods)
 SILENCE_WALL_S = 2.0            # how long the controller stays silent (4 ready timeouts)
 
 
@@ -114,7 +115,7 @@ class Controller:
 
 def _plant(publisher: str, log):
     return NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S, "diagnostics_period": 0.2,
-                                    "command_timeout": 0.0, "publisher": publisher}, log=log)
+                                    "command_timeout": 0.0, "publisher": publisher, "rate_chain": CHAIN_HZ}, log=log)
 
 
 @pytest.fixture(scope="module", params=["inline", "process"])
@@ -154,7 +155,7 @@ def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
     ks = sorted(a["status"])
     assert ks == [k * PERIOD_NS for k in range(N_PERIODS + 1)]          # one status per period, on the grid
     assert sorted(a["joints"]) == ks
-    assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 20)]  # 50 Hz (rate_chain)
+    assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 5)]   # CHAIN_HZ
     for key in ("status", "joints", "elements"):
         assert sorted(a[key]) == sorted(b[key])
         for t in a[key]:
