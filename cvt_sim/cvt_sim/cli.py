@@ -306,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .telemetry import session
     session.add_parser(sub)
+    from .telemetry import repair as rrd_cli          # `cvt-sim rrd repair`
+    rrd_cli.add_parser(sub)
     try:
         from .static import cli as static_cli
         static_cli.add_parser(sub)

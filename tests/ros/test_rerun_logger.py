@@ -68,7 +68,7 @@ def _verify(env, path) -> tuple[int, str]:
 class Player:
     """The plant's and the controller's topics, with values that tell every message apart."""
 
-    def __init__(self, env):
+    def __init__(self, env, tap: bool = False):
         import rclpy
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from geometry_msgs.msg import PoseArray
@@ -87,11 +87,37 @@ class Player:
                      T.TCU_STATUS: mk(PointCloud2, T.TCU_STATUS, qos), T.RATIO: mk(Float64, T.RATIO, qos)}
         self.rng = np.random.default_rng(7)
         self.sent: dict[str, list] = {k: [] for k in self.pubs}
+        self.t_first_ns = None                     # wall clock at the first publication
+        # tap: raw subscriptions of our own, over DDS like the logger's, so the bytes on the wire are known
+        # (rclpy's serialize_message leaves CDR padding uninitialised: not a reference for bit-equality)
+        self.tap: dict[str, list[bytes]] = {k: [] for k in self.pubs}
+        self.tap_subs = []
+        if tap:
+            from rclpy.executors import SingleThreadedExecutor
+            tqos = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+            self.tap_subs = [self.node.create_subscription(
+                p.msg_type, k, (lambda raw, k=k: self.tap[k].append(raw)), tqos,
+                raw=True) for k, p in self.pubs.items()]
+            self.ex = SingleThreadedExecutor(context=self.ctx)
+            self.ex.add_node(self.node)
+
+    def _publish(self, topic: str, msg) -> None:
+        self.t_first_ns = self.t_first_ns or time.time_ns()
+        self.pubs[topic].publish(msg)
+
+    def drain_tap(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while any(len(self.tap[k]) < len(self.sent_of(k)) for k in self.pubs):
+            assert time.monotonic() < deadline, {k: (len(self.tap[k]), len(self.sent_of(k))) for k in self.pubs}
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def sent_of(self, topic: str) -> list:
+        return self.sent[T.STATUS] if topic == T.CLOCK else self.sent[topic]     # one /clock a period
 
     def wait_matched(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+            if all(p.get_subscription_count() > (1 if self.tap_subs else 0) for p in self.pubs.values()):
                 return
             time.sleep(0.1)
         raise AssertionError("rerun_logger never subscribed")
@@ -103,17 +129,17 @@ class Player:
         status.update(contact_radius_primary_m=0.05 + 0.01 * r.random(), contact_radius_secondary_m=0.05,
                       pins_stick=float(r.integers(0, 40)), pins_slip=float(r.integers(0, 10)),
                       pins_in_contact=40.0)
-        self.pubs[T.STATUS].publish(C.status_to_msg(C.Record(t, status)))
+        self._publish(T.STATUS, C.status_to_msg(C.Record(t, status)))
         self.sent[T.STATUS].append((t, status))
         ps = C.PulleyStates(t, r.normal(size=2), r.normal(size=2), r.normal(size=2))
-        self.pubs[T.PULLEY_JOINT_STATES].publish(C.joint_states_to_msg(ps))
+        self._publish(T.PULLEY_JOINT_STATES, C.joint_states_to_msg(ps))
         self.sent[T.PULLEY_JOINT_STATES].append((t, ps))
         tcu = {f: float(r.normal()) for f in C.TCU_STATUS_FIELDS}
-        self.pubs[T.TCU_STATUS].publish(C.tcu_status_to_msg(C.Record(t, tcu)))
+        self._publish(T.TCU_STATUS, C.tcu_status_to_msg(C.Record(t, tcu)))
         self.sent[T.TCU_STATUS].append((t, tcu))
-        self.pubs[T.CLOCK].publish(C.clock_msg(t))
+        self._publish(T.CLOCK, C.clock_msg(t))
         ratio = float(r.normal())
-        self.pubs[T.RATIO].publish(C.float64_msg(ratio))
+        self._publish(T.RATIO, C.float64_msg(ratio))
         self.sent[T.RATIO].append((t, ratio))
         if k % CHAIN_EVERY == 0:
             el = C.ChainElements.empty(N, t)
@@ -124,10 +150,10 @@ class Player:
             el.points["y"] = 0.05 * np.sin(np.linspace(0, 2 * np.pi, N, endpoint=False))
             el.points["stick"] = r.integers(0, 3, size=N)
             el.points["pulley"] = r.integers(0, 3, size=N)
-            self.pubs[T.CHAIN_ELEMENTS].publish(C.elements_to_msg(el))
+            self._publish(T.CHAIN_ELEMENTS, C.elements_to_msg(el))
             self.sent[T.CHAIN_ELEMENTS].append((t, el.points.copy()))
             poses = np.column_stack([el.points["x"], el.points["y"], r.uniform(-3, 3, size=N)])
-            self.pubs[T.CHAIN_POSES].publish(C.poses_to_msg(poses, t))
+            self._publish(T.CHAIN_POSES, C.poses_to_msg(poses, t))
             self.sent[T.CHAIN_POSES].append((t, poses))
 
     def total(self) -> int:
@@ -327,3 +353,189 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
     assert len(load_run(second).t) == 40
     assert load_run(rrd).meta["closed_by"] == "reset"
     assert load_run(second).meta["counts"]["missed"] == 0
+
+
+# ---- the rosbag2 bag beside the recording ---------------------------------------------------------
+TYPES = {T.STATUS: "sensor_msgs/msg/PointCloud2", T.PULLEY_JOINT_STATES: "sensor_msgs/msg/JointState",
+         T.CHAIN_ELEMENTS: "sensor_msgs/msg/PointCloud2", T.CHAIN_POSES: "geometry_msgs/msg/PoseArray",
+         T.CLOCK: "rosgraph_msgs/msg/Clock", T.TCU_STATUS: "sensor_msgs/msg/PointCloud2",
+         T.RATIO: "std_msgs/msg/Float64"}
+
+
+# each topic reaches the logger on its own reader: the latest /clock when a ratio arrives can be a few
+# periods from the one it was sent with
+UNSTAMPED_SLACK_NS = 5 * 10**6
+
+
+def _padded(cdr: bytes) -> bytes:
+    """The CDR stream as a reader in another process gets it: Fast DDS pads the serialized payload with zeros
+    to a multiple of 4 bytes; a reader in the publishing process (the tap) gets it unpadded."""
+    return cdr + b"\0" * (-len(cdr) % 4)
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith("/") else f"/cvt/{name}"
+
+
+def test_bag_holds_every_message_bit_equal_with_its_times(tmp_path, ros_env):
+    """The bag beside the .rrd, read back with ``rosbags`` (an independent rosbag2/MCAP reader and CDR
+    decoder): every message the player sent, byte for byte, typed by the bag's own schemas; log time =
+    arrival (the .rrd's wall_time of the same message), publish time = the header stamp / the clock."""
+    from mcap.reader import make_reader
+    from rosbags.interfaces import QosReliability
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    rrd = tmp_path / "bagged.rrd"
+    proc, prog = _start_logger(ros_env, tmp_path, rrd)
+    player = Player(ros_env, tap=True)
+    try:
+        counts = _play(player, prog, range(PERIODS), 0.0005)
+        assert counts.get("received") == player.total(), counts
+        t_done = time.time_ns()
+        player.drain_tap(DRAIN_WAIT_S)
+    finally:
+        rc = _stop(proc, signal.SIGINT)
+        player.close()
+    log = (tmp_path / "logger.log").read_text()
+    assert rc == 0, log
+    bag = tmp_path / "bagged"
+    assert sorted(p.name for p in bag.iterdir()) == ["bagged_0.mcap", "metadata.yaml"], log
+    store = get_typestore(Stores.EMPTY)
+    with Reader(bag) as reader:
+        assert reader.message_count == player.total()
+        assert reader.ros_distro == "jazzy"
+        conns = {c.topic: c for c in reader.connections}
+        assert set(conns) == {_absolute(k) for k in TYPES}
+        for topic, typ in TYPES.items():
+            c = conns[_absolute(topic)]
+            assert c.msgtype == typ and c.msgcount == len(player.sent_of(topic)), topic
+            assert c.ext.serialization_format == "cdr"
+            # the publishers' QoS as discovered (DDS does not announce a writer's depth: rosbag2 records 0 too)
+            assert [q.reliability for q in c.ext.offered_qos_profiles] == [QosReliability.RELIABLE], topic
+            assert c.digest.startswith("RIHS01_"), topic
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        got: dict[str, list] = {k: [] for k in TYPES}
+        by_topic = {_absolute(k): k for k in TYPES}
+        last_log = 0
+        for c, log_ns, raw in reader.messages():
+            got[by_topic[c.topic]].append((log_ns, bytes(raw)))
+            assert log_ns >= last_log            # written in arrival order
+            last_log = log_ns
+    for topic in TYPES:
+        assert [r for _, r in got[topic]] == [_padded(bytes(b)) for b in player.tap[topic]] or \
+            [r for _, r in got[topic]] == [bytes(b) for b in player.tap[topic]], f"{topic}: payloads differ"
+        for log_ns, _ in got[topic]:
+            assert player.t_first_ns <= log_ns <= t_done, topic
+    # the bag's own schemas decode its payloads (rosbags' CDR decoder): stamps as sent
+    for k, (_, raw) in enumerate(got[T.STATUS]):
+        m = store.deserialize_cdr(raw, TYPES[T.STATUS])
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == C.stamp_to_ns(C.stamp(player.sent[T.STATUS][k][0]))
+        assert [f.name for f in m.fields] == list(C.STATUS_FIELDS)
+    # log time = arrival: the recording's wall_time of the same status messages
+    from rerun.chunk import RrdReader
+    wall = []
+    for ch in RrdReader(str(rrd)).stream().to_chunks():
+        if ch.entity_path == "/ratio/speed" and not ch.is_static:
+            b = ch.to_record_batch()
+            wall.append(b.column("wall_time").cast("int64").to_numpy())
+    assert np.array_equal(np.sort(np.concatenate(wall)), np.array([t for t, _ in got[T.STATUS]]))
+    # publish time = the simulated time the message shows: its stamp (and /clock its clock)
+    with open(bag / "bagged_0.mcap", "rb") as f:
+        pub: dict[str, list[int]] = {}
+        for _, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+            pub.setdefault(ch.topic, []).append(msg.publish_time)
+    for topic in (T.STATUS, T.PULLEY_JOINT_STATES, T.TCU_STATUS, T.CLOCK, T.CHAIN_ELEMENTS, T.CHAIN_POSES):
+        want = [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent.get(topic, [])] if topic != T.CLOCK else \
+            [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.STATUS]]
+        assert pub[_absolute(topic)] == want, topic
+    # unstamped (ratio): the latest /clock at arrival, never ahead of the period it was sent in
+    sent_ns = [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.RATIO]]
+    assert all(abs(s - p) <= UNSTAMPED_SLACK_NS for p, s in zip(pub[_absolute(T.RATIO)], sent_ns))
+
+
+# ---- kill -9: the loss is bounded by the flushes, and the file is repaired --------------------------
+KILL_AFTER_SIM_S = 2.0        # simulated seconds flushed before the kill (the 1 s rule, twice)
+
+
+def test_kill9_loses_at_most_the_last_flush_and_repairs(tmp_path, ros_env):
+    """With the wall-clock flush period out of reach (60 s), the recording is flushed every simulated
+    second; after ``kill -9`` the file has no footer (verify fails), ``cvt-sim rrd repair`` makes it
+    verify, and it holds every status record up to the last flush, as sent."""
+    from cvt_sim.telemetry.repair import repair
+    rrd = tmp_path / "killed.rrd"
+    prog = tmp_path / "progress.json"
+    log = open(tmp_path / "logger.log", "w")
+    proc = subprocess.Popen([str(LOGGER), "--save", str(rrd), "--no-bag", "--ros-args", "-r", "__ns:=/cvt",
+                             "-p", f"progress_file:={prog}", "-p", "flush_period:=60.0"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    player = Player(ros_env)
+    try:
+        player.wait_matched(START_WAIT_S)
+        time.sleep(0.5)
+        want = int(KILL_AFTER_SIM_S * 1000)
+        k, flushed = 0, {}
+        deadline = time.monotonic() + DRAIN_WAIT_S
+        while flushed.get(T.STATUS, 0) < want:
+            assert time.monotonic() < deadline, f"no flush of {want} status records: {flushed}"
+            player.period(k)
+            k += 1
+            time.sleep(0.0005)
+            if k % 50 == 0 and prog.exists():
+                try:
+                    flushed = json.loads(prog.read_text())["flushed"]
+                except (OSError, ValueError):
+                    pass
+        for j in range(k, k + 300):          # more after the flush: in flight or buffered when it dies
+            player.period(j)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        flushed = json.loads(prog.read_text())["flushed"]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        log.close()
+        player.close()
+    code, text = _verify(ros_env, rrd)
+    assert code != 0 and "footer" in text, text
+    fixed = tmp_path / "fixed.rrd"
+    r = repair(rrd, fixed)
+    assert not r.was_valid and r.path == fixed
+    code, text = _verify(ros_env, fixed)
+    assert code == 0, text
+    rec = load_run(fixed)
+    n = flushed[T.STATUS]
+    assert n >= KILL_AFTER_SIM_S * 1000
+    assert len(rec.t) >= n, f"{len(rec.t)} status records after repair, {n} were flushed"
+    sent = player.sent[T.STATUS][:len(rec.t)]
+    assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)
+    assert np.array_equal(rec.series["ratio_speed"], np.array([v["ratio_speed"] for _, v in sent]))
+
+
+def test_repair_cli_in_place_keeps_a_backup(tmp_path, rerun_env):
+    """``cvt-sim rrd repair FILE``: a recording cut mid-write verifies afterwards, the original kept."""
+    import rerun as rr
+    from cvt_sim.telemetry.recording import Recording
+    src = tmp_path / "cut.rrd"
+    with Recording(save=tmp_path / "whole.rrd") as rec:
+        for i in range(400):
+            rec.stream.set_time("sim_time", duration=np.timedelta64(i, "ms"))
+            rec.stream.log("/ratio/speed", rr.Scalars(float(i)))
+            if i == 199:
+                rec.stream.flush()
+                src.write_bytes((tmp_path / "whole.rrd").read_bytes())     # what a kill here leaves
+    cli = Path(sys.executable).with_name("cvt-sim")
+    p = subprocess.run([str(cli), "rrd", "repair", str(src)], env=rerun_env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "repaired" in p.stdout and (tmp_path / "cut.backup.rrd").exists()
+    assert _verify(rerun_env, src)[0] == 0
+    assert _verify(rerun_env, tmp_path / "cut.backup.rrd")[0] != 0
+    from rerun.chunk import RrdReader
+    vals = np.concatenate([ch.to_record_batch().column("Scalars:scalars").flatten().to_numpy()
+                           for ch in RrdReader(str(src)).stream().to_chunks()
+                           if ch.entity_path == "/ratio/speed" and not ch.is_static])
+    assert np.array_equal(np.sort(vals), np.arange(200.0))
+    bad = subprocess.run([str(cli), "rrd", "repair", str(tmp_path / "none.rrd")], env=rerun_env,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("cvt-sim: error:") and "no such file" in bad.stderr

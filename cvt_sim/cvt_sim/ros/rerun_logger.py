@@ -1,8 +1,15 @@
 """``rerun_logger``: every output topic of the contract into a Rerun recording or a live viewer.
 
     ros2 run cvt_sim rerun_logger --save out/run.rrd [--ros-args -r __ns:=/cvt -p rate_status:=1000.0]
+    ros2 run cvt_sim rerun_logger --ros-args -p record_dir:=/data/runs   # record_dir/cvt_sim_<UTC>.rrd
     rerun_logger --connect rerun+http://127.0.0.1:9876/proxy     # stream to a running viewer
     rerun_logger --spawn                                          # start a viewer (needs a display)
+
+Beside the recording ``DIR/NAME.rrd`` it writes a rosbag2 bag ``DIR/NAME/`` (MCAP storage,
+:mod:`cvt_sim.ros.bag`) of the same topics, the payloads as DDS delivered them (``bag:=false``:
+none).  With no ``save`` the files are named ``cvt_sim_<UTC date-time>`` in ``record_dir``
+(default ``$ROS_HOME/cvt_sim``, i.e. ``~/.ros/cvt_sim``: never the directory a launch happened
+to start in).
 
 Messages are buffered and written in blocks through :mod:`cvt_sim.telemetry.tree` (the entity
 tree and blueprint of the offline recordings), on the ``sim_time`` timeline from the message
@@ -12,8 +19,14 @@ stamps (unstamped topics -- ``ratio``, the commands -- take the latest ``/clock`
 missing from a stamped stream at its known publish rate (parameters ``rate_*``, the plant's
 defaults) is counted as missed, reported at exit, on ``/diagnostics`` and in the recording.
 A stamp that goes back (the plant's ``~/reset``) closes the recording, valid, and opens the
-next one (``NAME.1.rrd``, ...).  SIGINT / SIGTERM: the messages already queued are taken
-(until none arrives for ``DRAIN_IDLE_S``), then the recording is flushed and closed (exit 0).
+next one (``NAME.1.rrd``, ...); the bag goes on through resets (its log times never go back).
+SIGINT / SIGTERM: the messages already queued are taken (until none arrives for
+``DRAIN_IDLE_S``), then the recording is flushed and closed (exit 0).
+
+Every block write ends with a blocking flush of the Rerun stream, at least every
+``flush_period`` wall seconds and every ``FLUSH_SIM_PERIOD_S`` of simulated time, so a process
+killed without a chance to close (``kill -9``, a crash) loses at most that much; such a file has
+no footer, and ``cvt-sim rrd repair FILE.rrd`` rewrites what it holds so that it verifies.
 """
 from __future__ import annotations
 
@@ -37,11 +50,24 @@ DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
 DRAIN_IDLE_S = 0.5            # at a stop, keep taking queued messages until none came for this long
 DRAIN_MAX_S = 20.0            # ... or this long at most
 MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened), per topic
+FLUSH_SIM_PERIOD_S = 1.0      # flush at least this often in simulated time (a fast plant outruns the wall period)
+DEFAULT_RECORD_SUBDIR = "cvt_sim"   # under $ROS_HOME (default ~/.ros), beside ROS's own log/
+
+
+def default_record_dir() -> Path:
+    """``$ROS_HOME/cvt_sim`` (``~/.ros/cvt_sim``): per-user ROS data, like ROS's ``log/`` beside it."""
+    home = os.environ.get("ROS_HOME") or os.path.join(os.path.expanduser("~"), ".ros")
+    return Path(home) / DEFAULT_RECORD_SUBDIR
 
 
 def _specs() -> list[ParamSpec]:
     return [
-        ParamSpec("save", "", "recording file (.rrd); '' = cvt_sim_<UTC date-time>.rrd here unless connect/spawn"),
+        ParamSpec("save", "", "recording file (.rrd); '' = record_dir/cvt_sim_<UTC date-time>.rrd unless "
+                              "connect/spawn"),
+        ParamSpec("record_dir", "", "directory of the recordings named by date ('' = $ROS_HOME/cvt_sim, "
+                                    "i.e. ~/.ros/cvt_sim)"),
+        ParamSpec("bag", True, "also write a rosbag2 bag (MCAP) of the same topics beside the recording"),
+        ParamSpec("bag_path", "", "bag directory ('' = beside the recording: DIR/NAME.rrd -> DIR/NAME/)"),
         ParamSpec("connect", "", "gRPC address of a Rerun viewer to stream to ('' = none)"),
         ParamSpec("spawn", False, "start a Rerun viewer and stream to it (needs a display)"),
         ParamSpec("config", "physical_involute", "the plant's configuration (pulley geometry of the chain view)"),
@@ -102,7 +128,8 @@ class _Stream:
 
 
 class RerunLogger:
-    def __init__(self, node, params: dict, stop: StopFlag, *, save: str | None, connect: str | None, spawn: bool):
+    def __init__(self, node, params: dict, stop: StopFlag, *, save: str | None, connect: str | None, spawn: bool,
+                 bag: str | None = None):
         from cvt_msgs_py import topics as T
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseArray
@@ -130,6 +157,14 @@ class RerunLogger:
         else:
             self.save_path = None
         self.connect, self.spawn = connect, spawn
+        self.bag = None
+        if bag:
+            from .bag import BagError, BagWriter
+            try:
+                self.bag = BagWriter(bag)
+            except BagError as exc:
+                raise StartupError(str(exc)) from None
+        self._bag_topics: dict[str, str] = {}        # relative name -> resolved name, once registered
         self._Recording = Recording
         self.segment = 0
         self.lock = threading.RLock()       # a reset seen in a callback flushes under the same lock
@@ -164,6 +199,7 @@ class RerunLogger:
         # of every stamp the new segment has seen (legitimate ones advance by a publish period at a time)
         self._late_slack_ns = 2 * max(s.period_ns or 0 for s in self.streams.values())
         self.rec = None
+        self.flushed: dict[str, int] = {}          # messages per topic in the recording at the last flush
         self._open()
         qos = QoSProfile(depth=LOGGER_QOS_DEPTH, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE)
@@ -172,10 +208,14 @@ class RerunLogger:
                  T.DIAGNOSTICS: DiagnosticArray, T.CMD_PRIMARY_TORQUE: Float64, T.CMD_LOAD_TORQUE: Float64,
                  T.CMD_PRIMARY_PRESSURE: FluidPressure, T.CMD_SECONDARY_PRESSURE: FluidPressure,
                  T.CMD_RATIO: Float64, T.CMD_TORQUE_DEMAND: Float64}
-        self.subs = [node.create_subscription(types[name], name, self._callback(name), qos) for name in types]
+        self.types = types
+        # serialized (raw) messages: the bag takes them as they came, the recording deserializes them
+        self.subs = {name: node.create_subscription(types[name], name, self._callback(name), qos, raw=True)
+                     for name in types}
         self.diag_pub = node.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         self.last_flush = time.monotonic()
         self.last_diag = time.monotonic()
+        self._flushed_sim_ns: int | None = None     # newest stamp at the last flush (None: none in this segment)
 
     # ---- recording segments ----------------------------------------------------------------
     def _segment_path(self) -> Path | None:
@@ -199,17 +239,21 @@ class RerunLogger:
         self._pre_reset_last = {n: s.last for n, s in self.streams.items()}
         for s in self.streams.values():
             s.last = s.first = s.latest = None
+        self._flushed_sim_ns = None
         self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
         self._open()
 
     # ---- callbacks: cheap, under the lock ----------------------------------------------------
     def _callback(self, name: str):
+        from rclpy.serialization import deserialize_message
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
         stamped = {T.STATUS, T.PULLEY_JOINT_STATES, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.TCU_STATUS}
+        msg_type = self.types[name]
 
-        def cb(msg) -> None:
+        def cb(raw: bytes) -> None:
             wall = time.time_ns()
+            msg = deserialize_message(raw, msg_type)
             if name == T.CLOCK:
                 t_ns = C.stamp_to_ns(msg.clock)
                 self.clock_ns = t_ns
@@ -223,6 +267,8 @@ class RerunLogger:
                 t_ns = self.clock_ns
                 payload = msg
             with self.lock:
+                if self.bag is not None:
+                    self._bag_write(name, raw, wall, t_ns)
                 st = self.streams[name]
                 if self._late_from_before_reset(name, t_ns):
                     st.received += 1                      # received, but it belongs to the closed recording
@@ -234,6 +280,22 @@ class RerunLogger:
                     st.add(t_ns, wall, payload)
                 self._segment_max_ns = max(self._segment_max_ns, t_ns)
         return cb
+
+    def _bag_write(self, name: str, raw: bytes, wall_ns: int, t_ns: int) -> None:
+        """Into the bag as received: log time = arrival, publish time = the simulated time it shows."""
+        topic = self._bag_topics.get(name)
+        if topic is None:
+            from .bag import qos_dict
+            topic = self.subs[name].topic_name
+            cls = self.types[name]
+            type_name = f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+            try:
+                qos = [qos_dict(i.qos_profile) for i in self.node.get_publishers_info_by_topic(topic)]
+            except Exception:                              # graph query failed: the QoS stays unknown
+                qos = []
+            self.bag.add_topic(topic, type_name, qos)
+            self._bag_topics[name] = topic
+        self.bag.write(topic, raw, wall_ns, t_ns)
 
     def _late_from_before_reset(self, name: str, t_ns: int) -> bool:
         """A message stamped before the last reset that arrives after it (see ``_late_slack_ns``)."""
@@ -274,6 +336,8 @@ class RerunLogger:
         T = self.T
         with self.lock:
             taken = {name: s.take() for name, s in self.streams.items()}
+            taken_counts = {name: s.received for name, s in self.streams.items()}
+            taken_sim_ns = self._segment_max_ns
         stream = self.rec.stream
         el_t, el_w, el_msgs = taken[T.CHAIN_ELEMENTS]
         el_pts = [C.elements_from_msg(m).points for m in el_msgs]
@@ -362,7 +426,12 @@ class RerunLogger:
         rec_t = np.array([time.time_ns()], dtype=np.int64)
         stream.send_columns(f"{schema.LOGGER_ENTITY}/missed", indexes=[tree.wall_time(rec_t)],
                             columns=rr.Scalars.columns(scalars=np.array([float(self.missed)])))
+        # on disk now (the OS has it): a kill -9 after this point loses nothing written so far
+        stream.flush()
         self.last_flush = time.monotonic()
+        with self.lock:
+            self._flushed_sim_ns = taken_sim_ns
+            self.flushed = taken_counts
         self._progress()
 
     @property
@@ -380,7 +449,20 @@ class RerunLogger:
                                   "gaps": s.gaps} for n, s in self.streams.items()},
                 "sim_time_s": max((s.last or 0) for s in self.streams.values()) * 1e-9,
                 "real_time_factor": self._rtf(),
-                "recording": str(self._segment_path()) if self.save_path else None}
+                "flushed": dict(self.flushed),
+                "recording": str(self._segment_path()) if self.save_path else None,
+                "bag": str(self.bag.dir) if self.bag is not None else None,
+                "bag_messages": self.bag.message_count if self.bag is not None else 0}
+
+    def _sim_since_flush_s(self) -> float:
+        """Simulated time received since the last flush (of this segment)."""
+        with self.lock:
+            if self._flushed_sim_ns is None:
+                first = [s.first[0] for s in self.streams.values() if s.first is not None]
+                if not first:
+                    return 0.0
+                return (self._segment_max_ns - min(first)) * 1e-9
+            return (self._segment_max_ns - self._flushed_sim_ns) * 1e-9
 
     def _rtf(self) -> float | None:
         """Simulated over wall time between the first and the latest status of this recording."""
@@ -411,7 +493,7 @@ class RerunLogger:
 
     def tick(self) -> None:
         now = time.monotonic()
-        if now - self.last_flush >= self.p["flush_period"]:
+        if now - self.last_flush >= self.p["flush_period"] or self._sim_since_flush_s() >= FLUSH_SIM_PERIOD_S:
             self.flush()
         if now - self.last_diag >= 1.0:
             self.diagnostics()
@@ -436,6 +518,8 @@ class RerunLogger:
         self.flush()
         c = self.counts()
         self._close_recording()
+        if self.bag is not None:
+            self.bag.close()
         sf = self.p["summary_file"]
         if sf:
             Path(sf).write_text(json.dumps(c, indent=2))
@@ -447,6 +531,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--save", help="recording file (.rrd), written as the messages arrive")
     ap.add_argument("--connect", help="stream to a Rerun viewer at this gRPC address")
     ap.add_argument("--spawn", action="store_true", help="start a Rerun viewer (needs a display)")
+    ap.add_argument("--bag", help="rosbag2 bag directory (default: beside the recording, DIR/NAME.rrd -> DIR/NAME/)")
+    ap.add_argument("--no-bag", action="store_true", help="no rosbag2 bag")
     return ap.parse_args(argv)
 
 
@@ -467,13 +553,20 @@ def main(argv: list[str] | None = None) -> int:
             save = ours.save or params["save"] or None
             connect = ours.connect or params["connect"] or None
             spawn = ours.spawn or params["spawn"]
-            if not (save or connect or spawn):          # ros2 run / a launch file with no path: a dated file here
-                save = time.strftime("cvt_sim_%Y%m%d-%H%M%S.rrd", time.gmtime())
-            logger = RerunLogger(node, params, stop, save=save, connect=connect, spawn=spawn)
+            record_dir = Path(params["record_dir"]).expanduser() if params["record_dir"] else default_record_dir()
+            stem = time.strftime("cvt_sim_%Y%m%d-%H%M%S", time.gmtime())
+            if not (save or connect or spawn):          # ros2 run / a launch file with no path: a dated file
+                save = str(record_dir / f"{stem}.rrd")
+            bag = None
+            if params["bag"] and not ours.no_bag:
+                from .bag import bag_path_for
+                bag = (ours.bag or params["bag_path"] or
+                       str(bag_path_for(Path(save)) if save else record_dir / stem))
+            logger = RerunLogger(node, params, stop, save=save, connect=connect, spawn=spawn, bag=bag)
         except (StartupError, ValueError) as exc:
             return report_startup_error(PROG, str(exc))
-        print(f"{PROG}: recording to {logger.save_path or connect or 'a spawned viewer'}", file=sys.stderr,
-              flush=True)
+        print(f"{PROG}: recording to {logger.save_path or connect or 'a spawned viewer'}"
+              + (f", bag {logger.bag.dir}" if logger.bag is not None else ""), file=sys.stderr, flush=True)
         executor = _executor(SingleThreadedExecutor)
         executor.add_node(node)
         while not stop:
@@ -494,7 +587,8 @@ def main(argv: list[str] | None = None) -> int:
         if logger is not None:
             c = logger.close()
             print(f"{PROG}: {c['received']} messages received, {c['missed']} missed, {c['resets']} resets; "
-                  f"recording {c['recording']}", file=sys.stderr, flush=True)
+                  f"recording {c['recording']}" + (f"; bag {c['bag']} ({c['bag_messages']} messages)"
+                                                   if c["bag"] else ""), file=sys.stderr, flush=True)
         shutdown_ros(executor, node)
 
 
