@@ -29,13 +29,15 @@ from cvt_msgs_py import topics as T  # noqa: E402
 
 from cvt_sim.telemetry import load_run  # noqa: E402
 from cvt_sim.telemetry.reader import _rows, read_chunks  # noqa: E402
-from cvt_sim.telemetry.schema import STATUS_EXTRA, STATUS_SERIES, TCU_PREFIX  # noqa: E402
+from cvt_sim.telemetry.schema import (MIN_INPUT_ENERGY_J, MIN_INPUT_POWER_W, STATUS_EXTRA,  # noqa: E402
+                                      STATUS_SERIES, TCU_PREFIX)
 
 pytestmark = pytest.mark.ros
 
 N = 75
 PERIODS = 300                 # 0.3 s of simulated time at 1 kHz
 CHAIN_EVERY = 5               # 200 Hz
+LOW_POWER_PERIODS = 100      # status input power ~0 W for the first 0.1 s (efficiency shown as NaN)
 START_WAIT_S = 90.0           # logger start-up (imports, DDS discovery) on a loaded machine
 DRAIN_WAIT_S = 60.0
 LOGGER = Path(sys.executable).with_name("rerun_logger")
@@ -126,6 +128,8 @@ class Player:
         t = k * 1e-3
         r = self.rng
         status = {f: float(r.normal()) for f in C.STATUS_FIELDS}
+        # input power near zero for the first LOW_POWER_PERIODS (a start-up), then about 1 kW
+        status["power_in_W"] = float(r.normal()) if k < LOW_POWER_PERIODS else 1000.0 + 50.0 * float(r.normal())
         status.update(contact_radius_primary_m=0.05 + 0.01 * r.random(), contact_radius_secondary_m=0.05,
                       pins_stick=float(r.integers(0, 40)), pins_slip=float(r.integers(0, 10)),
                       pins_in_contact=40.0)
@@ -227,12 +231,23 @@ def test_every_received_message_reads_back_equal(tmp_path, ros_env):
     # status -> the offline series names, value by value
     sent = player.sent[T.STATUS]
     assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)
+    # efficiency: NaN while the input energy (trapezoids of power_in_W) is under MIN_INPUT_ENERGY_J, and the
+    # instantaneous one while power_in_W is under MIN_INPUT_POWER_W; every other value as sent
+    p_in = np.array([v["power_in_W"] for _, v in sent])
+    e_in = np.concatenate([[0.0], np.cumsum(0.5 * (p_in[1:] + p_in[:-1]) * 1e-3)])
+    shown = {"efficiency": np.where(e_in >= MIN_INPUT_ENERGY_J, [v["efficiency"] for _, v in sent], np.nan),
+             "efficiency_instant": np.where(p_in >= MIN_INPUT_POWER_W, [v["efficiency_instant"] for _, v in sent],
+                                            np.nan)}
+    first_shown = int(np.argmax(e_in >= MIN_INPUT_ENERGY_J))
+    assert LOW_POWER_PERIODS < first_shown < LOW_POWER_PERIODS + 20       # ~10 ms of 1 kW
+    assert np.isnan(rec.series["efficiency"][:first_shown]).all()
     for name, fields in STATUS_SERIES.items():
-        want = np.array([[v[f] for f in fields] for _, v in sent])
+        want = np.array([[v[f] for f in fields] for _, v in sent]) if name not in shown else shown[name][:, None]
         got = rec.series[name].reshape(len(sent), len(fields))
-        assert np.array_equal(got, want), name
+        assert np.array_equal(got, want, equal_nan=True), name
     for field, s in STATUS_EXTRA.items():
-        assert np.array_equal(rec.series[s.name], np.array([v[field] for _, v in sent])), field
+        want = shown.get(field, np.array([v[field] for _, v in sent]))
+        assert np.array_equal(rec.series[s.name], want, equal_nan=True), field
     js = player.sent[T.PULLEY_JOINT_STATES]
     assert np.array_equal(rec.series["pulley_angle_rad"], np.array([p.position for _, p in js]))
     assert np.array_equal(rec.series["joint_effort_Nm"], np.array([p.effort for _, p in js]))

@@ -216,6 +216,7 @@ class RerunLogger:
         self.last_flush = time.monotonic()
         self.last_diag = time.monotonic()
         self._flushed_sim_ns: int | None = None     # newest stamp at the last flush (None: none in this segment)
+        self._e_in_state = None                     # (t_ns, P_in, E_in) of the last status: input energy of the segment
 
     # ---- recording segments ----------------------------------------------------------------
     def _segment_path(self) -> Path | None:
@@ -240,6 +241,7 @@ class RerunLogger:
         for s in self.streams.values():
             s.last = s.first = s.latest = None
         self._flushed_sim_ns = None
+        self._e_in_state = None
         self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
         self._open()
 
@@ -353,9 +355,14 @@ class RerunLogger:
             recs = [C.status_from_msg(m).values for m in msgs]
             cols = {name: np.array([[r[f] for f in fields] for r in recs])
                     for name, fields in schema.STATUS_SERIES.items()}
+            extra = {k: np.array([r[k] for r in recs]) for k in schema.STATUS_EXTRA}
+            # efficiency: NaN over (near) no input (schema.MIN_INPUT_ENERGY_J / MIN_INPUT_POWER_W)
+            p_in = np.array([r["power_in_W"] for r in recs])
+            e_in, self._e_in_state = tree.input_energy(t, p_in, self._e_in_state)
+            cols["efficiency"] = tree.shown_efficiency(cols["efficiency"][:, 0], e_in)
+            extra["efficiency_instant"] = tree.shown_instant_efficiency(extra["efficiency_instant"], p_in)
             tree.log_scalar_block(stream, t, cols, wall_ns=w)
-            tree.log_scalar_block(stream, t, {k: np.array([r[k] for r in recs]) for k in schema.STATUS_EXTRA},
-                                  wall_ns=w, series=tuple(schema.STATUS_EXTRA.values()))
+            tree.log_scalar_block(stream, t, extra, wall_ns=w, series=tuple(schema.STATUS_EXTRA.values()))
             cr = cols["contact_radius_m"]
             self.contact_radius = cr[-1]
             status_t, status_cr = t, cr

@@ -80,6 +80,16 @@ STATUS_EXTRA: dict[str, ScalarSeries] = {
     "efficiency_instant": ScalarSeries("/efficiency_instant", "efficiency_instant", ("instant",), "-"),
     "chain_slip_m_per_s": ScalarSeries("/chain/slip", "chain_slip_m_per_s", ("mean pin slip",), "m/s"),
 }
+# Efficiency as the ROS recordings show it (rerun_logger; the plant's status sends E_out / E_in and P_out / P_in
+# as they are).  A ratio over (near) nothing reads garbage: at start-up the plant's cumulative input energy is
+# a few mJ and E_out / E_in ran to ~200 in the default blueprint's Efficiency panel.  Below these the value
+# is recorded as NaN (a gap in the plot):
+# - cumulative: the chain exchanges ~0.2 J with its elastic and kinetic store over one polygonal half-cycle
+#   (the power ripple is +-100 W at ~2.5 ms; physical_involute at 20 N m, 40 rad/s: P_in 767..983 W), so
+#   from 10 J of input on that exchange moves E_out / E_in by 2 % at most;
+# - instantaneous: below 100 W of input the same +-100 W ripple is the whole of P_out / P_in.
+MIN_INPUT_ENERGY_J = 10.0
+MIN_INPUT_POWER_W = 100.0
 JOINT_STATE_SERIES = (
     ScalarSeries("/pulleys/angle", "pulley_angle_rad", PAIR, "rad"),                  # position
     ScalarSeries("/pulleys/joint_states/velocity", "joint_velocity_rad_per_s", PAIR, "rad/s"),

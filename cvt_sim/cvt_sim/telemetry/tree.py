@@ -148,6 +148,39 @@ def circle(centre, radius: float) -> np.ndarray:
 
 
 # ---- scalar blocks ---------------------------------------------------------------
+def shown_efficiency(efficiency: np.ndarray, e_in_J: np.ndarray) -> np.ndarray:
+    """Cumulative efficiency as recorded: NaN while the input energy is below ``MIN_INPUT_ENERGY_J``."""
+    from .schema import MIN_INPUT_ENERGY_J
+    e = np.asarray(efficiency, dtype=np.float64)
+    return np.where(np.asarray(e_in_J) >= MIN_INPUT_ENERGY_J, e, np.nan)
+
+
+def shown_instant_efficiency(efficiency: np.ndarray, p_in_W: np.ndarray) -> np.ndarray:
+    """P_out / P_in as recorded: NaN while the input power is below ``MIN_INPUT_POWER_W``."""
+    from .schema import MIN_INPUT_POWER_W
+    e = np.asarray(efficiency, dtype=np.float64)
+    return np.where(np.asarray(p_in_W) >= MIN_INPUT_POWER_W, e, np.nan)
+
+
+def input_energy(t_ns: np.ndarray, p_in_W: np.ndarray, start: tuple[int, float, float] | None
+                 ) -> tuple[np.ndarray, tuple[int, float, float] | None]:
+    """Input energy [J] at each record from the input power (trapezoids), continuing from ``start``
+    = (t_ns, P_in, E_in) of the last record before; returns the energies and the new ``start``."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    p = np.asarray(p_in_W, dtype=np.float64)
+    if len(t) == 0:
+        return np.zeros(0), start
+    if start is None:
+        t0, p0, e0 = int(t[0]), float(p[0]), 0.0
+    else:
+        t0, p0, e0 = start
+    tt = np.concatenate([[t0], t])
+    pp = np.concatenate([[p0], p])
+    pp = np.where(np.isfinite(pp), pp, 0.0)
+    e = e0 + np.cumsum(0.5 * (pp[1:] + pp[:-1]) * (np.diff(tt) * 1e-9))
+    return e, (int(t[-1]), float(pp[-1]), float(e[-1]))
+
+
 def log_scalar_block(rec: rr.RecordingStream, t_ns: np.ndarray, cols: dict[str, np.ndarray], *,
                      steps: np.ndarray | None = None, energy: dict[str, np.ndarray] | None = None,
                      wall_ns: np.ndarray | None = None, series: tuple[ScalarSeries, ...] = SCALARS) -> None:
