@@ -13,6 +13,9 @@
   <arg name="scenario" default="default"
        description="scenario tcu_node plays (shipped name or YAML file; empty: follow cmd/ratio and cmd/torque_demand)"/>
   <arg name="logger" default="false" description="also start rerun_logger (Rerun recordings)"/>
+  <arg name="record_dir" default=""
+       description="directory of the logger's recordings (cvt_sim_UTC.rrd and its rosbag2 bag cvt_sim_UTC/); empty: $ROS_HOME/cvt_sim, i.e. ~/.ros/cvt_sim"/>
+  <arg name="bag" default="true" description="the logger also writes a rosbag2 bag (MCAP) beside the recording"/>
 
   <!-- With the logger, the plant's output writers keep 2000 samples (2 s at 1 kHz) instead of the contract's
        10, so a reliable reader that lags (a loaded machine) catches up and loses nothing. -->
@@ -37,5 +40,7 @@
   <node pkg="cvt_sim" exec="rerun_logger" name="rerun_logger" namespace="$(var namespace)" output="screen"
         if="$(var logger)">
     <param from="$(var params)"/>
+    <param name="record_dir" value="$(var record_dir)"/>
+    <param name="bag" value="$(var bag)"/>
   </node>
 </launch>

@@ -144,11 +144,18 @@ class BagWriter:
         from mcap.writer import CompressionType, Writer
         from .. import __version__
         self.dir = Path(directory)
-        if self.dir.exists() and any(self.dir.iterdir()):
-            raise BagError(f"bag {self.dir}: exists and is not empty (rosbag2 does not overwrite a bag)")
+        self.file = self.dir / f"{self.dir.name}_0.mcap"
+        ours = {self.file.name, "metadata.yaml"}
+        if self.dir.is_dir():
+            # a bag written here before is replaced, as the recording beside it is; anything else is kept
+            others = sorted(p.name for p in self.dir.iterdir() if p.name not in ours)
+            if others:
+                raise BagError(f"bag {self.dir}: the directory exists and holds other files ({', '.join(others[:3])})")
+        elif self.dir.exists():
+            raise BagError(f"bag {self.dir}: exists and is not a directory")
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
-            self.file = self.dir / f"{self.dir.name}_0.mcap"
+            (self.dir / "metadata.yaml").unlink(missing_ok=True)
             self._fh = open(self.file, "wb")
         except OSError as exc:
             raise BagError(f"bag {self.dir}: cannot write: {exc.strerror or exc}") from None

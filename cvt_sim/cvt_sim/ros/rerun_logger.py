@@ -140,6 +140,7 @@ class RerunLogger:
 
         from ..params import load_config
         from ..telemetry.recording import Recording, check_writable
+        from ..telemetry.schema import MIN_INPUT_ENERGY_J, MIN_INPUT_POWER_W
         self.node, self.p, self.stop, self.T = node, params, stop, T
         self.log = node.get_logger()
         try:
@@ -172,7 +173,8 @@ class RerunLogger:
         self.meta = {"source": PROG, "namespace": node.get_namespace(), "config": cfg.name,
                      "config_file": cfg.source_file,
                      "rates_Hz": {k: params[k] for k in ("rate_joint_states", "rate_status", "rate_chain")},
-                     "control_period_s": params["control_period"]}
+                     "control_period_s": params["control_period"],
+                     "efficiency_nan_below": {"input_energy_J": MIN_INPUT_ENERGY_J, "input_power_W": MIN_INPUT_POWER_W}}
         self.scales = None
         self.contact_radius = np.full(2, np.nan)
         self.n_elements = None

@@ -1,0 +1,109 @@
+"""The rosbag2 bag writer on its own: bounded memory over a 60 s run, schemas, metadata, replacing a bag.
+
+(The bag written over real DDS and read back with ``rosbags`` is in test_rerun_logger.py.)
+"""
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from cvt_sim.ros.runtime import quiet_rosidl_import  # noqa: E402
+
+quiet_rosidl_import()
+
+from cvt_msgs_py import convert as C  # noqa: E402
+from cvt_msgs_py import topics as T  # noqa: E402
+
+from cvt_sim.ros import bag as B  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+RUN_S = 60.0
+# the plant's default publish rates [Hz sim time] (ros-interface.md) and the controller's at the control rate
+RATES = {T.STATUS: 1000, T.PULLEY_JOINT_STATES: 1000, T.CLOCK: 1000, T.TCU_STATUS: 1000, T.RATIO: 100,
+         T.CHAIN_ELEMENTS: 50, T.CHAIN_POSES: 50}
+# what the writer may hold at once: the open chunk (CHUNK_SIZE of messages), its compressed copy while it is
+# written, the per-chunk message indexes; the summary adds ~100 bytes per chunk (~150 chunks in 60 s)
+MEMORY_BOUND_B = 4 * B.CHUNK_SIZE
+GROWTH_BOUND_B = 256 * 1024   # from 10-20 s to 50-60 s: the summary's per-chunk records only
+
+
+def _payloads() -> dict[str, tuple[str, bytes]]:
+    from rclpy.serialization import serialize_message
+    el = C.ChainElements.empty(75, 0.0)
+    msgs = {T.STATUS: C.status_to_msg(C.Record(0.0, {f: 1.0 for f in C.STATUS_FIELDS})),
+            T.PULLEY_JOINT_STATES: C.joint_states_to_msg(C.PulleyStates(0.0, np.ones(2), np.ones(2), np.ones(2))),
+            T.CLOCK: C.clock_msg(0.0),
+            T.TCU_STATUS: C.tcu_status_to_msg(C.Record(0.0, {f: 1.0 for f in C.TCU_STATUS_FIELDS})),
+            T.RATIO: C.float64_msg(1.0), T.CHAIN_ELEMENTS: C.elements_to_msg(el),
+            T.CHAIN_POSES: C.poses_to_msg(np.zeros((75, 3)), 0.0)}
+    out = {}
+    for k, m in msgs.items():
+        cls = type(m)
+        out[k] = (f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}", serialize_message(m))
+    return out
+
+
+def test_memory_stays_bounded_over_a_60_s_run(tmp_path):
+    """60 s of simulated time at the default rates (~4,100 messages, ~2.7 MB a second): the writer's Python
+    memory peaks under MEMORY_BOUND_B and does not grow with the run."""
+    payloads = _payloads()
+    w = B.BagWriter(tmp_path / "long")
+    for k, (typ, _) in payloads.items():
+        w.add_topic(f"/cvt/{k}", typ, [])
+    period_ns = 1_000_000
+    every = {k: 1000 // hz for k, hz in RATES.items()}
+    rate_bytes = sum(len(payloads[k][1]) * hz for k, hz in RATES.items())
+    tracemalloc.start()
+    try:
+        held = []                                              # (sim s, memory held) every 0.1 s
+        for i in range(int(RUN_S * 1000)):
+            t = i * period_ns
+            for k, n in every.items():
+                if i % n == 0:
+                    w.write(f"/cvt/{k}", payloads[k][1], 1_700_000_000_000_000_000 + t, t)
+            if i % 100 == 0:
+                held.append((i * 1e-3, tracemalloc.get_traced_memory()[0]))
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    w.close()
+    total = rate_bytes * RUN_S
+    assert total > 100 * B.CHUNK_SIZE, total                  # the run is far larger than the bound
+    assert peak < MEMORY_BOUND_B, f"peak {peak / 1e6:.1f} MB for {total / 1e6:.0f} MB of messages"
+    # the open chunk fills and empties every ~0.4 s: compare the highs of 10 s windows, early and late
+    early = max(m for ts, m in held if 10 <= ts < 20)
+    late = max(m for ts, m in held if 50 <= ts < 60)
+    assert late - early < GROWTH_BOUND_B, (early, late)
+    assert w.message_count == sum(int(RUN_S * hz) for hz in RATES.values())
+    size = w.file.stat().st_size
+    assert size < total                                        # chunks compressed (zstd)
+
+
+def test_schema_text_is_rosbag2s_concatenation_of_the_installed_definitions():
+    text = B.message_definition("sensor_msgs/msg/PointCloud2")
+    sections = [ln for ln in text.splitlines() if ln.startswith("MSG: ")]
+    assert sections == ["MSG: sensor_msgs/PointField", "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
+    assert text.count(B.DELIMITER) == 3
+    head = text.split(B.DELIMITER)[0]
+    assert "PointField[] fields" in head and "uint8[] data" in head
+    assert B.type_hash("sensor_msgs/msg/PointCloud2").startswith("RIHS01_")
+    with pytest.raises(B.BagError, match="no message definition"):
+        B.message_definition("sensor_msgs/msg/NoSuchType")
+
+
+def test_a_bag_is_replaced_but_a_foreign_directory_refused(tmp_path):
+    w = B.BagWriter(tmp_path / "run")
+    w.add_topic("/cvt/ratio", "std_msgs/msg/Float64", [])
+    w.write("/cvt/ratio", b"\0\1\0\0" + bytes(8), 1, 1)
+    w.close()
+    meta = (tmp_path / "run" / "metadata.yaml").read_text()
+    assert "version: 9" in meta and "storage_identifier: mcap" in meta and "ros_distro: jazzy" in meta
+    B.BagWriter(tmp_path / "run").close()                    # again: replaced
+    (tmp_path / "run" / "notes.txt").write_text("mine")
+    with pytest.raises(B.BagError, match="holds other files"):
+        B.BagWriter(tmp_path / "run")
