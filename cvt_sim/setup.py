@@ -12,13 +12,17 @@ setup(
     package_data={PACKAGE: ["configs/*.yaml", "configs/scenarios/*.yaml", "configs/ros/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
-        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}", ["package.xml", "rosdep.yaml"]),
         (f"share/{PACKAGE}/configs", glob("cvt_sim/configs/*.yaml")),
         (f"share/{PACKAGE}/configs/ros", glob("cvt_sim/configs/ros/*.yaml")),
         (f"share/{PACKAGE}/configs/scenarios", glob("cvt_sim/configs/scenarios/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.xml")),
     ],
-    install_requires=["numpy", "numba", "scipy", "pyyaml", "tqdm", "matplotlib"],
+    # every third-party import of the package (checked by tests/unit/test_declared_dependencies.py); the
+    # versions tested together are pinned in requirements.txt; ROS 2 (rclpy, the message packages) comes from
+    # the ROS installation or the ros-jazzy-* wheels
+    install_requires=["numpy", "numba", "scipy", "pyyaml", "tqdm", "matplotlib", "rerun-sdk", "pyarrow",
+                      "pandas", "dask", "distributed", "threadpoolctl", "mcap"],
     zip_safe=False,
     maintainer="cvt_sim developers",
     description="Discrete-element multibody simulator of a chain-type CVT",
