@@ -315,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .ros import status_view               # `cvt-sim ros status` (its own module: one line to move)
+    status_view.register(sub)
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli
