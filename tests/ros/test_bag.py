@@ -23,9 +23,10 @@ from cvt_sim.ros import bag as B  # noqa: E402
 pytestmark = pytest.mark.ros
 
 RUN_S = 60.0
-# the plant's default publish rates [Hz sim time] (ros-interface.md) and the controller's at the control rate
-RATES = {T.STATUS: 1000, T.PULLEY_JOINT_STATES: 1000, T.CLOCK: 1000, T.TCU_STATUS: 1000, T.RATIO: 100,
-         T.CHAIN_ELEMENTS: 50, T.CHAIN_POSES: 50}
+# sim_node's default publish rates [Hz sim time] (configs/ros/default.yaml: the contract's revision lowers
+# ratio to 100 Hz and chain/* to 50 Hz; the higher ones are the harder case) and the controller's at 1 kHz
+RATES = {T.STATUS: 1000, T.PULLEY_JOINT_STATES: 1000, T.CLOCK: 1000, T.TCU_STATUS: 1000, T.RATIO: 1000,
+         T.CHAIN_ELEMENTS: 200, T.CHAIN_POSES: 200}
 # what the writer may hold at once: the open chunk (CHUNK_SIZE of messages), its compressed copy while it is
 # written, the per-chunk message indexes; the summary adds ~100 bytes per chunk (~150 chunks in 60 s)
 MEMORY_BOUND_B = 4 * B.CHUNK_SIZE
@@ -49,7 +50,7 @@ def _payloads() -> dict[str, tuple[str, bytes]]:
 
 
 def test_memory_stays_bounded_over_a_60_s_run(tmp_path):
-    """60 s of simulated time at the default rates (~4,100 messages, ~2.7 MB a second): the writer's Python
+    """60 s of simulated time at the default rates (5,400 messages, ~5 MB a second): the writer's Python
     memory peaks under MEMORY_BOUND_B and does not grow with the run."""
     payloads = _payloads()
     w = B.BagWriter(tmp_path / "long")
@@ -58,6 +59,7 @@ def test_memory_stays_bounded_over_a_60_s_run(tmp_path):
     period_ns = 1_000_000
     every = {k: 1000 // hz for k, hz in RATES.items()}
     rate_bytes = sum(len(payloads[k][1]) * hz for k, hz in RATES.items())
+    print(f"bag writer: {sum(RATES.values())} messages, {rate_bytes / 1e6:.2f} MB per simulated second")
     tracemalloc.start()
     try:
         held = []                                              # (sim s, memory held) every 0.1 s
@@ -81,6 +83,8 @@ def test_memory_stays_bounded_over_a_60_s_run(tmp_path):
     assert late - early < GROWTH_BOUND_B, (early, late)
     assert w.message_count == sum(int(RUN_S * hz) for hz in RATES.values())
     size = w.file.stat().st_size
+    print(f"bag writer, {RUN_S:g} s: {total / 1e6:.0f} MB of messages -> {size / 1e6:.1f} MB file; Python memory "
+          f"peak {peak / 1e6:.2f} MB, highs {early / 1e6:.2f} MB (10-20 s) and {late / 1e6:.2f} MB (50-60 s)")
     assert size < total                                        # chunks compressed (zstd)
 
 

@@ -4,9 +4,11 @@ Two runs of ``sim_node`` at its default publish rates (isolated on a random ROS 
 
 1. alone: the plant's real-time factor from its own ``/diagnostics`` (this process subscribes to
    nothing else);
-2. with ``rerun_logger`` saving a recording: the plant's real-time factor again, and the logger's
-   messages received per second of wall time against those published (the stamped streams' slots
-   at their rates over the simulated span), and its missed count.
+2. with ``rerun_logger`` saving a recording (and its rosbag2 bag): the plant's real-time factor
+   again, and the logger's messages received per second of wall time against those published (the
+   stamped streams' slots at their rates over the simulated span), its missed count, its peak
+   resident memory (``VmHWM``) and the sizes of the recording and the bag;
+3. with ``--compare-bag``: the same without the bag (``--no-bag``), to show what the bag costs.
 
 Printed with the load average: on a shared machine the figures are noisy.
 """
@@ -60,13 +62,36 @@ def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float
     return float(a["sim_time_s"]), float(b["sim_time_s"]), float(b.get("real_time_factor", "nan"))
 
 
-def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
+def _peak_rss_mb(pid: int) -> float | None:
+    try:
+        for ln in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if ln.startswith("VmHWM:"):
+                return int(ln.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def _size_mb(path: Path) -> float:
+    if path.is_dir():
+        return sum(f.stat().st_size for f in path.iterdir()) / 1e6
+    return path.stat().st_size / 1e6 if path.exists() else 0.0
+
+
+def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool, bag: bool = True) -> dict:
     from ..ros.bringup import find_executable
     ns = "/cvt"
     procs = []
     prog = tmp / "progress.json"
     if with_logger:
+        for old in (tmp / "b.rrd", tmp / "b"):
+            if old.is_dir():
+                for f in old.iterdir():
+                    f.unlink()
+            elif old.exists():
+                old.unlink()
         procs.append(subprocess.Popen([find_executable("cvt_sim", "rerun_logger"), "--save", str(tmp / "b.rrd"),
+                                       *([] if bag else ["--no-bag"]),
                                        "--ros-args", "-r", f"__ns:={ns}", "-p", f"progress_file:={prog}"],
                                       env=env, start_new_session=True, stdout=open(tmp / "logger.log", "w"),
                                       stderr=subprocess.STDOUT))
@@ -78,6 +103,7 @@ def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
         t_start = time.monotonic()
         res = _diag_rtf(env, seconds, lambda: plant.poll() is not None)
         wall = time.monotonic() - t_start
+        peak = _peak_rss_mb(procs[0].pid) if with_logger else None
     finally:
         for p in reversed(procs):
             if p.poll() is None:
@@ -86,12 +112,15 @@ def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool) -> dict:
                     p.wait(60)
                 except subprocess.TimeoutExpired:
                     os.killpg(p.pid, signal.SIGKILL)
-    out = {"with_logger": with_logger, "wall_s": wall}
+    out = {"with_logger": with_logger, "bag": with_logger and bag, "wall_s": wall}
     if res is not None:
         s0, s1, rtf = res
         out.update(sim_window_s=s1 - s0, plant_rtf_window=(s1 - s0) / seconds, plant_rtf_diag=rtf)
     if with_logger:
         out["logger"] = json.loads(prog.read_text()) if prog.exists() else None
+        out["logger_peak_rss_mb"] = peak
+        out["rrd_mb"] = _size_mb(tmp / "b.rrd")
+        out["bag_mb"] = _size_mb(tmp / "b") if bag else 0.0
     return out
 
 
@@ -99,20 +128,31 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m cvt_sim.telemetry.logger_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds per run")
     ap.add_argument("--mode", default="realtime", choices=("realtime", "fast"))
+    ap.add_argument("--compare-bag", action="store_true", help="a third run: the logger without its rosbag2 bag")
     a = ap.parse_args(argv)
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     with tempfile.TemporaryDirectory() as tmp:
         env["ROS_LOG_DIR"] = str(Path(tmp) / "roslog")
         alone = _run(env, Path(tmp), a.seconds, a.mode, False)
-        logged = _run(env, Path(tmp), a.seconds, a.mode, True)
+        logged = [_run(env, Path(tmp), a.seconds, a.mode, True)]
+        if a.compare_bag:
+            logged.append(_run(env, Path(tmp), a.seconds, a.mode, True, bag=False))
     load = os.getloadavg()
     print(f"rerun_logger benchmark: sim_node {a.mode}, default publish rates, {a.seconds:g} s windows "
           f"(load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f})")
-    for r in (alone, logged):
-        print(f"  plant {'with' if r['with_logger'] else 'without'} the logger: real-time factor "
+    for r in (alone, *logged):
+        what = "with the logger" + (" and its bag" if r["bag"] else " (no bag)") if r["with_logger"] else \
+            "without the logger"
+        print(f"  plant {what}: real-time factor "
               f"{r.get('plant_rtf_window', float('nan')):.3f} over the window (diagnostics: "
               f"{r.get('plant_rtf_diag', float('nan')):.3f})")
-    lg = logged.get("logger") or {}
+    for r in logged:
+        _report_logger(r)
+    return 0
+
+
+def _report_logger(r: dict) -> None:
+    lg = r.get("logger") or {}
     if lg:
         per = lg["per_topic"]
         rates = {"status": 1000.0, "pulleys/joint_states": 1000.0, "/clock": 1000.0, "ratio": 1000.0,
@@ -120,10 +160,11 @@ def main(argv: list[str] | None = None) -> int:
         span = lg["sim_time_s"]
         published = sum(rates[k] * span for k in rates)
         received = sum(per[k]["received"] for k in rates)
-        print(f"  logger: {received} of about {published:.0f} plant messages over {span:.2f} s simulated "
-              f"({received / max(published, 1):.3f}), missed {lg['missed']}, real-time factor while logging "
-              f"{lg.get('real_time_factor') or float('nan'):.3f}")
-    return 0
+        print(f"  logger{' + bag' if r['bag'] else ' (no bag)'}: {received} of about {published:.0f} plant "
+              f"messages over {span:.2f} s simulated ({received / max(published, 1):.3f}), missed {lg['missed']}, "
+              f"real-time factor while logging {lg.get('real_time_factor') or float('nan'):.3f}; peak resident "
+              f"memory {r.get('logger_peak_rss_mb') or float('nan'):.0f} MB; recording {r['rrd_mb']:.1f} MB"
+              + (f", bag {r['bag_mb']:.1f} MB ({lg.get('bag_messages', 0)} messages)" if r["bag"] else ""))
 
 
 if __name__ == "__main__":
