@@ -317,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
     ros_cli.add_parser(sub)
     from .ros import status_view               # `cvt-sim ros status` (its own module: one line to move)
     status_view.register(sub)
+    from .ros import bag as bag_cli            # `cvt-sim bag repair` (no ROS import: mcap and yaml)
+    bag_cli.add_parser(sub)
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli

@@ -111,3 +111,37 @@ def test_a_bag_is_replaced_but_a_foreign_directory_refused(tmp_path):
     (tmp_path / "run" / "notes.txt").write_text("mine")
     with pytest.raises(B.BagError, match="holds other files"):
         B.BagWriter(tmp_path / "run")
+
+
+def test_repair_of_a_killed_writers_bag(tmp_path):
+    """A bag cut inside a chunk (what kill -9 leaves: no summary, no metadata.yaml): ``cvt-sim bag repair``
+    keeps every complete chunk, and rosbags reads the result with its schemas, QoS and type hash."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    from rosbags.rosbag2 import Reader
+    src = B.BagWriter(tmp_path / "run", chunk_size=4096)
+    qos = [B.qos_dict(T.OUTPUT_QOS)]
+    src.add_topic("/cvt/ratio", "std_msgs/msg/Float64", qos)
+    payloads = [b"\0\1\0\0" + np.float64(i).tobytes() for i in range(3000)]
+    for i, d in enumerate(payloads):
+        src.write("/cvt/ratio", d, 1_700_000_000_000_000_000 + i * 1000, i * 1_000_000)
+    src._fh.close()                                         # killed: no finish(), no summary
+    whole = src.file.read_bytes()
+    src.file.write_bytes(whole[: len(whole) * 2 // 3])      # killed: a torn chunk, no summary
+    assert not (tmp_path / "run" / "metadata.yaml").exists()
+    cli = Path(sys.executable).with_name("cvt-sim")
+    p = subprocess.run([str(cli), "bag", "repair", str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "killed writer" in p.stdout and (tmp_path / "run" / "run_0.mcap.torn").exists()
+    with Reader(tmp_path / "run") as reader:
+        (c,) = reader.connections
+        assert c.msgtype == "std_msgs/msg/Float64" and c.digest.startswith("RIHS01_")
+        assert c.ext.offered_qos_profiles[0].depth == T.OUTPUT_QOS.depth
+        got = [(t, bytes(raw)) for _, t, raw in reader.messages()]
+    n = len(got)
+    assert 1000 < n < 3000                                  # the complete chunks, not the torn one
+    assert got == [(1_700_000_000_000_000_000 + i * 1000, payloads[i]) for i in range(n)]
+    bad = subprocess.run([str(cli), "bag", "repair", str(tmp_path / "nothing")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("cvt-sim: error: bag") and "Traceback" not in bad.stderr

@@ -368,6 +368,13 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
     assert len(load_run(second).t) == 40
     assert load_run(rrd).meta["closed_by"] == "reset"
     assert load_run(second).meta["counts"]["missed"] == 0
+    # the bag goes on through the reset, one bag of everything received (late messages included), in arrival order
+    from rosbags.rosbag2 import Reader
+    counts = json.loads((tmp_path / "counts.json").read_text())
+    with Reader(tmp_path / "reset") as reader:
+        assert reader.message_count == counts["received"] == counts["bag_messages"]
+        logs = [t for _, t, _ in reader.messages()]
+    assert logs == sorted(logs)
 
 
 # ---- the rosbag2 bag beside the recording ---------------------------------------------------------
@@ -480,7 +487,7 @@ def test_kill9_loses_at_most_the_last_flush_and_repairs(tmp_path, ros_env):
     rrd = tmp_path / "killed.rrd"
     prog = tmp_path / "progress.json"
     log = open(tmp_path / "logger.log", "w")
-    proc = subprocess.Popen([str(LOGGER), "--save", str(rrd), "--no-bag", "--ros-args", "-r", "__ns:=/cvt",
+    proc = subprocess.Popen([str(LOGGER), "--save", str(rrd), "--ros-args", "-r", "__ns:=/cvt",
                              "-p", f"progress_file:={prog}", "-p", "flush_period:=60.0"],
                             env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     player = Player(ros_env)
@@ -525,6 +532,20 @@ def test_kill9_loses_at_most_the_last_flush_and_repairs(tmp_path, ros_env):
     sent = player.sent[T.STATUS][:len(rec.t)]
     assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)
     assert np.array_equal(rec.series["ratio_speed"], np.array([v["ratio_speed"] for _, v in sent]))
+    # the bag beside it: no summary, no metadata.yaml; cvt-sim bag repair keeps its complete chunks, in order
+    from cvt_sim.ros.bag import repair_bag
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    assert not (tmp_path / "killed" / "metadata.yaml").exists()
+    rb = repair_bag(tmp_path / "killed")
+    assert rb.torn or rb.messages > 0
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / "killed") as reader:
+        conns = [c for c in reader.connections if c.topic == "/cvt/status"]
+        stamps = [store.deserialize_cdr(raw, c.msgtype).header.stamp for c, _, raw in reader.messages(conns)]
+    got = [s_.sec * 10**9 + s_.nanosec for s_ in stamps]
+    assert len(got) > 0
+    assert got == [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.STATUS][:len(got)]]
 
 
 def test_repair_cli_in_place_keeps_a_backup(tmp_path, rerun_env):

@@ -23,7 +23,8 @@ Memory stays bounded: messages go into a chunk of at most ``CHUNK_SIZE`` bytes (
 compressed when it closes) that is written out as soon as it is full; what stays in memory
 for the summary is a few records per chunk and per channel.  A process killed before
 :meth:`BagWriter.close` leaves every complete chunk on disk, without summary and without
-``metadata.yaml``: ``ros2 bag reindex NAME`` (or ``mcap recover``) rebuilds them.
+``metadata.yaml``: ``cvt-sim bag repair NAME`` (:func:`repair_bag`) rewrites what it holds into a
+complete bag (``ros2 bag reindex`` or ``mcap recover`` do the same where they are installed).
 """
 from __future__ import annotations
 
@@ -140,11 +141,12 @@ def bag_path_for(rrd: Path) -> Path:
 class BagWriter:
     """One rosbag2 bag directory in MCAP storage; :meth:`write` takes serialized messages."""
 
-    def __init__(self, directory: str | os.PathLike, *, chunk_size: int = CHUNK_SIZE, compression: str = "zstd"):
+    def __init__(self, directory: str | os.PathLike, *, chunk_size: int = CHUNK_SIZE, compression: str = "zstd",
+                 file_name: str | None = None):
         from mcap.writer import CompressionType, Writer
         from .. import __version__
         self.dir = Path(directory)
-        self.file = self.dir / f"{self.dir.name}_0.mcap"
+        self.file = self.dir / (file_name or f"{self.dir.name}_0.mcap")
         ours = {self.file.name, "metadata.yaml"}
         if self.dir.is_dir():
             # a bag written here before is replaced, as the recording beside it is; anything else is kept
@@ -169,18 +171,20 @@ class BagWriter:
         self.last_ns: int | None = None
         self.closed = False
 
-    def add_topic(self, name: str, type_name: str, qos: list[dict] | None = None) -> None:
-        """Register ``name`` (absolute) with its type (``pkg/msg/Type``) and the publishers' offered QoS."""
+    def add_topic(self, name: str, type_name: str, qos: list[dict] | None = None, *,
+                  definition: str | None = None, type_hash_: str | None = None) -> None:
+        """Register ``name`` (absolute) with its type (``pkg/msg/Type``) and the publishers' offered QoS
+        (``definition`` / ``type_hash_``: given, e.g. from a bag being repaired, instead of looked up)."""
         import yaml
         if name in self.topics:
             return
         sid = self._schemas.get(type_name)
         if sid is None:
-            sid = self._w.register_schema(name=type_name, encoding="ros2msg",
-                                          data=message_definition(type_name).encode())
+            text = definition if definition is not None else message_definition(type_name)
+            sid = self._w.register_schema(name=type_name, encoding="ros2msg", data=text.encode())
             self._schemas[type_name] = sid
         qos = list(qos or [])
-        h = type_hash(type_name)
+        h = type_hash_ if type_hash_ is not None else type_hash(type_name)
         meta = {"offered_qos_profiles": yaml.safe_dump(qos, sort_keys=False).strip() if qos else "",
                 "topic_type_hash": h}
         cid = self._w.register_channel(topic=name, message_encoding="cdr", schema_id=sid, metadata=meta)
@@ -229,3 +233,94 @@ class BagWriter:
         tmp = self.dir / "metadata.yaml.tmp"
         tmp.write_text(yaml.safe_dump(self.metadata(), sort_keys=False, default_flow_style=False))
         os.replace(tmp, self.dir / "metadata.yaml")
+
+
+# ---- repair: a bag whose writer was killed -------------------------------------------------------
+@dataclass
+class RepairedBag:
+    path: Path
+    messages: int
+    torn: bool              # the file ended inside a record (what a kill leaves); the rest was read
+    kept: Path | None       # the original file, kept beside (in-place repair)
+
+
+def repair_bag(src: str | os.PathLike, dst: str | os.PathLike | None = None) -> RepairedBag:
+    """Read every complete record of the bag's MCAP file (a killed writer leaves no summary, a torn last
+    chunk and no metadata.yaml) and write them as a complete bag: in place (the original file kept as
+    ``NAME_0.mcap.torn``, which rosbag2 ignores) or into ``dst``."""
+    import shutil
+    import yaml
+    from mcap import records as R
+    from mcap.stream_reader import StreamReader
+    src = Path(src)
+    files = sorted(src.glob("*.mcap")) if src.is_dir() else []
+    if len(files) != 1:
+        raise BagError(f"bag {src}: expected a directory with one .mcap file, found "
+                       f"{len(files) if src.is_dir() else 'no directory'}")
+    original = files[0]
+    out_dir = Path(dst) if dst is not None else src.with_name(f".{src.name}.repair")
+    if dst is None and out_dir.exists():
+        shutil.rmtree(out_dir)
+    w = BagWriter(out_dir, file_name=original.name if dst is None else None)
+    schemas: dict[int, object] = {}
+    channels: dict[int, object] = {}
+    torn = False
+    try:
+        with open(original, "rb") as f:
+            records = iter(StreamReader(f).records)
+            while True:
+                try:
+                    r = next(records)
+                except StopIteration:
+                    break
+                except Exception:                 # the torn end a kill left (EndOfFile, a short chunk, ...)
+                    torn = True
+                    break
+                if isinstance(r, R.Schema):
+                    schemas[r.id] = r
+                elif isinstance(r, R.Channel):
+                    channels[r.id] = r
+                elif isinstance(r, R.Message):
+                    ch = channels[r.channel_id]
+                    if ch.topic not in w.topics:
+                        sc = schemas[ch.schema_id]
+                        q = ch.metadata.get("offered_qos_profiles") or ""
+                        w.add_topic(ch.topic, sc.name, yaml.safe_load(q) if q else [],
+                                    definition=sc.data.decode(), type_hash_=ch.metadata.get("topic_type_hash", ""))
+                    w.write(ch.topic, r.data, r.log_time, r.publish_time)
+    finally:
+        w.close()
+    if dst is not None:
+        return RepairedBag(out_dir, w.message_count, torn, None)
+    kept = original.with_name(original.name + ".torn")
+    os.replace(original, kept)
+    for f in out_dir.iterdir():
+        os.replace(f, src / f.name)
+    out_dir.rmdir()
+    return RepairedBag(src, w.message_count, torn, kept)
+
+
+def cmd_bag_repair(a) -> int:
+    import sys
+    try:
+        r = repair_bag(a.input, a.output)
+    except BagError as exc:
+        print(f"cvt-sim: error: {exc}", file=sys.stderr)
+        return 2
+    state = "ended inside a record (a killed writer); every complete record kept" if r.torn else "read whole"
+    kept = f"; original kept as {r.kept}" if r.kept else ""
+    print(f"{r.path}: {r.messages} messages, {state}; summary and metadata.yaml written{kept}")
+    return 0
+
+
+def add_parser(sub) -> None:
+    """``cvt-sim bag repair`` (registered by cli.build_parser)."""
+    b = sub.add_parser("bag", help="rosbag2 bags of rerun_logger: repair one whose writer was killed")
+    bs = b.add_subparsers(dest="bag_command", required=True, metavar="BAG_COMMAND")
+    p = bs.add_parser("repair", help="rewrite what a bag holds into a complete bag (summary, metadata.yaml)",
+                      description="Read every complete record of a bag (MCAP storage) whose writer was killed and "
+                                  "write a complete bag: in place, the original file kept as NAME_0.mcap.torn, "
+                                  "or into OUTPUT.")
+    p.add_argument("input", help="the bag directory")
+    p.add_argument("output", nargs="?", help="a new bag directory (default: in place)")
+    p.set_defaults(func=cmd_bag_repair)
