@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import jsonsafe
 from .params import load_config, parse_set_args
 
 BENCH_REPEATS = 3      # the median of three timed runs: a shared VM's neighbours make single runs noisy
@@ -73,8 +74,8 @@ def _cpu_name() -> str:
 # ---- speed -------------------------------------------------------------------------------------------
 def bench_one(cfg, method: str, seconds: float, settled=None) -> dict:
     """Speed of one integrator at its limit; ``settled = (state, inputs, report)`` reuses one settling."""
-    from .simulate import Simulator, settle_with_report
-    state, inputs, report = settled if settled is not None else settle_with_report(cfg)
+    from .simulate import Simulator, settle
+    state, inputs, report = settled if settled is not None else settle(cfg)
     sim = Simulator.from_config(cfg, method=method, settled=state, inputs=inputs)
     sim.settle_report = report
     start = sim.state.copy()
@@ -155,8 +156,8 @@ def _methods(a, cfg) -> list[str]:
 
 def cmd_speed(a, cfg) -> int:
     methods = _methods(a, cfg)
-    from .simulate import settle_with_report
-    settled = settle_with_report(cfg)           # one settled state for every integrator
+    from .simulate import settle
+    settled = settle(cfg)           # one settled state for every integrator
     rows = [bench_one(cfg, m, a.seconds, settled) for m in methods]
     scaling = []
     if not a.no_scaling:
@@ -167,7 +168,7 @@ def cmd_speed(a, cfg) -> int:
             scaling.append(r)
     machine = _machine()
     if a.json:
-        print(json.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
+        print(jsonsafe.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
         return 0
     print(f"cvt-sim bench: {cfg.name}, {cfg.chain.n_elements} elements, {cfg.contact.law} contact, "
           f"{cfg.friction.law} friction, sheaves {cfg.sheaves.mode}; one core of {machine['cpu']}, "
@@ -190,7 +191,7 @@ def cmd_speed(a, cfg) -> int:
 # ---- accuracy ----------------------------------------------------------------------------------------
 def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACCURACY_RECORD_DT_S) -> dict:
     """Time averages of one run over ``[burn_in, burn_in + window]`` and the wall time of its stepping."""
-    from .analysis import order_amplitude, span_force_spectrum
+    from .spectra import order_amplitude, span_force_spectrum
     from .kernel import layout as L
     from .simulate import Result, span_tensions
     every = max(1, int(round(record_dt_s / sim.dt)))
@@ -286,11 +287,11 @@ def accuracy(cfg, runs: list[tuple[str, float | None]], burn_in_s: float = ACCUR
              window_s: float = ACCURACY_WINDOW_S, reference_cache: str | None = None,
              progress=None) -> dict:
     """Accuracy bench: ``runs`` are ``(integrator, fraction of its limit or None = its default step)``."""
-    from .simulate import Simulator, settle_with_report
+    from .simulate import Simulator, settle
     from .steplimit import step_limit
     from .model import ChainModel
     t0 = time.perf_counter()
-    state, inputs, rep = settle_with_report(cfg)
+    state, inputs, rep = settle(cfg)
     limit = step_limit(ChainModel.from_config(cfg), state, inputs)
     t_settle = time.perf_counter() - t0
 
@@ -345,7 +346,7 @@ def cmd_accuracy(a, cfg) -> int:
     doc = accuracy(cfg, runs, a.burn_in, a.window, a.reference_cache,
                    progress=None if quiet else (lambda s: print(f"  running {s} ...", flush=True)))
     if a.json:
-        print(json.dumps(doc, indent=2, default=float))
+        print(jsonsafe.dumps(doc, indent=2, default=float))
         return 0
     ref = doc["reference"]
     print(f"cvt-sim bench --accuracy: {cfg.name}; {doc['settle']['time_s']:.3f} s settling "
