@@ -145,3 +145,39 @@ def test_repair_of_a_killed_writers_bag(tmp_path):
     bad = subprocess.run([str(cli), "bag", "repair", str(tmp_path / "nothing")], capture_output=True, text=True,
                          timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("cvt-sim: error: bag") and "Traceback" not in bad.stderr
+
+
+def test_rerun_reads_the_bag(tmp_path):
+    """Rerun's own MCAP support (``rerun mcap check`` / ``convert``, its ROS 2 decoders) takes the bag: a third
+    implementation of the format, the schemas and CDR, beside mcap and rosbags."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    from rerun.chunk import RrdReader
+    w = B.BagWriter(tmp_path / "b")
+    names = {}
+    for k, (typ, data) in _payloads().items():
+        names[k] = k if k.startswith("/") else f"/cvt/{k}"
+        w.add_topic(names[k], typ, [B.qos_dict(T.OUTPUT_QOS)])
+        for i in range(5):
+            w.write(names[k], data, 1_700_000_000_000_000_000 + i * 10**6, i * 10**6)
+    w.close()
+    rr = Path(sys.executable).with_name("rerun")
+    env = {"XDG_CONFIG_HOME": str(tmp_path / "xdg"), "PATH": "/usr/bin:/bin"}
+    subprocess.run([str(rr), "analytics", "disable"], env=env, capture_output=True, timeout=60)
+    chk = subprocess.run([str(rr), "mcap", "check", str(w.file)], env=env, capture_output=True, text=True, timeout=120)
+    assert chk.returncode == 0, chk.stdout + chk.stderr
+    for name in names.values():
+        assert any(ln.split()[:1] == ["ok"] and name in ln for ln in chk.stdout.splitlines()), (name, chk.stdout)
+    out = tmp_path / "b.rrd"
+    cv = subprocess.run([str(rr), "mcap", "convert", str(w.file), "-o", str(out)], env=env, capture_output=True,
+                        text=True, timeout=120)
+    assert cv.returncode == 0, cv.stderr
+    rows: dict[str, int] = {}
+    for ch in RrdReader(str(out)).stream().to_chunks():
+        if not ch.is_static:
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    # decoded, not only carried: JointState into its position / velocity / effort series
+    for leaf in ("position", "velocity", "effort"):
+        assert rows.get(f"/cvt/pulleys/joint_states/{leaf}") == 5, rows
+    assert all(rows.get(n, 0) >= 5 for n in names.values()), rows
