@@ -228,6 +228,10 @@ def test_every_received_message_reads_back_equal(tmp_path, ros_env):
     assert _verify(ros_env, rrd)[0] == 0
     rec = load_run(rrd)
     assert rec.meta["counts"]["missed"] == 0
+    # the fixed-layout topics were read from their bytes (raw_decode), all but a first message or so
+    dec = json.loads((tmp_path / "counts.json").read_text())["raw_decode"]
+    for topic in (T.STATUS, T.TCU_STATUS, T.PULLEY_JOINT_STATES, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.CLOCK):
+        assert dec[topic]["fast"] >= 0.9 * (dec[topic]["fast"] + dec[topic]["slow"]), (topic, dec[topic])
     # status -> the offline series names, value by value
     sent = player.sent[T.STATUS]
     assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)

@@ -211,6 +211,8 @@ class RerunLogger:
                  T.CMD_PRIMARY_PRESSURE: FluidPressure, T.CMD_SECONDARY_PRESSURE: FluidPressure,
                  T.CMD_RATIO: Float64, T.CMD_TORQUE_DEMAND: Float64}
         self.types = types
+        from .raw_decode import decoders
+        self.decoders = decoders()
         # serialized (raw) messages: the bag takes them as they came, the recording deserializes them
         self.subs = {name: node.create_subscription(types[name], name, self._callback(name), qos, raw=True)
                      for name in types}
@@ -250,26 +252,22 @@ class RerunLogger:
     # ---- callbacks: cheap, under the lock ----------------------------------------------------
     def _callback(self, name: str):
         from rclpy.serialization import deserialize_message
-        from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
-        stamped = {T.STATUS, T.PULLEY_JOINT_STATES, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.TCU_STATUS}
         msg_type = self.types[name]
+        decode = self.decoders.get(name)          # fixed-layout topics: read from the bytes (raw_decode)
 
         def cb(raw: bytes) -> None:
             wall = time.time_ns()
-            msg = deserialize_message(raw, msg_type)
-            if name == T.CLOCK:
-                t_ns = C.stamp_to_ns(msg.clock)
-                self.clock_ns = t_ns
-                payload = None
-            elif name == T.DIAGNOSTICS and msg.status and all(st.name == DIAGNOSTIC_NAME for st in msg.status):
-                return                                    # our own diagnostics
-            elif name in stamped:
-                t_ns = C.stamp_to_ns(msg.header.stamp)
-                payload = msg
+            if decode is not None:
+                t_ns, payload = decode(raw)       # status, tcu/status: values; joint states; element points; poses
+                if name == T.CLOCK:
+                    self.clock_ns = t_ns
             else:
-                t_ns = self.clock_ns
-                payload = msg
+                payload = deserialize_message(raw, msg_type)
+                if name == T.DIAGNOSTICS and payload.status and \
+                        all(st.name == DIAGNOSTIC_NAME for st in payload.status):
+                    return                                # our own diagnostics
+                t_ns = self.clock_ns                      # unstamped: the latest /clock
             with self.lock:
                 if self.bag is not None:
                     self._bag_write(name, raw, wall, t_ns)
@@ -343,18 +341,16 @@ class RerunLogger:
             taken_counts = {name: s.received for name, s in self.streams.items()}
             taken_sim_ns = self._segment_max_ns
         stream = self.rec.stream
-        el_t, el_w, el_msgs = taken[T.CHAIN_ELEMENTS]
-        el_pts = [C.elements_from_msg(m).points for m in el_msgs]
+        el_t, el_w, el_pts = taken[T.CHAIN_ELEMENTS]            # element points (raw_decode payloads)
         if not self.static_done and el_pts:          # geometry and scales from the first chain frame
-            st_msgs = taken[T.STATUS][2]
-            if st_msgs:
-                v = C.status_from_msg(st_msgs[0]).values
+            st_recs = taken[T.STATUS][2]
+            if st_recs:
+                v = st_recs[0]
                 self.contact_radius = np.array([v["contact_radius_primary_m"], v["contact_radius_secondary_m"]])
             self._static(el_pts[0])
         # status -> the offline series of the same quantities, plus its own extras
-        t, w, msgs = taken[T.STATUS]
+        t, w, recs = taken[T.STATUS]                           # status values by field
         if len(t):
-            recs = [C.status_from_msg(m).values for m in msgs]
             cols = {name: np.array([[r[f] for f in fields] for r in recs])
                     for name, fields in schema.STATUS_SERIES.items()}
             extra = {k: np.array([r[k] for r in recs]) for k in schema.STATUS_EXTRA}
@@ -370,9 +366,8 @@ class RerunLogger:
             status_t, status_cr = t, cr
         else:
             status_t, status_cr = None, None
-        t, w, msgs = taken[T.PULLEY_JOINT_STATES]
+        t, w, ps = taken[T.PULLEY_JOINT_STATES]                # PulleyStates
         if len(t):
-            ps = [C.joint_states_from_msg(m) for m in msgs]
             cols = {"pulley_angle_rad": np.array([p.position for p in ps]),
                     "joint_velocity_rad_per_s": np.array([p.velocity for p in ps]),
                     "joint_effort_Nm": np.array([p.effort for p in ps])}
@@ -381,9 +376,8 @@ class RerunLogger:
         if len(t):
             tree.log_scalar_block(stream, t, {"ratio_topic": np.array([m.data for m in msgs])}, wall_ns=w,
                                   series=(schema.RATIO_TOPIC,))
-        t, w, msgs = taken[T.TCU_STATUS]
+        t, w, recs = taken[T.TCU_STATUS]                       # tcu/status values by field
         if len(t):
-            recs = [C.tcu_status_from_msg(m).values for m in msgs]
             tree.log_scalar_block(stream, t, {"ratio_setpoint": np.array([r["ratio_setpoint"] for r in recs])},
                                   wall_ns=w, series=(schema.SETPOINT,))
             idx = [tree.sim_time(t), tree.wall_time(w)]
@@ -412,9 +406,9 @@ class RerunLogger:
                     continue
                 if math.isfinite(x):
                     stream.log(f"{schema.DIAGNOSTICS_PREFIX}/{k}", rr.Scalars(x))
-        t, w, msgs = taken[T.CHAIN_POSES]
+        t, w, pose_list = taken[T.CHAIN_POSES]                 # (N, 3) x, y, yaw
         if len(t):
-            poses = np.array([C.poses_from_msg(m) for m in msgs])
+            poses = np.array(pose_list)
             n = poses.shape[1]
             import pyarrow as pa
             stream.send_columns(schema.POSES_ENTITY, indexes=[tree.sim_time(t), tree.wall_time(w)],
@@ -461,7 +455,9 @@ class RerunLogger:
                 "flushed": dict(self.flushed),
                 "recording": str(self._segment_path()) if self.save_path else None,
                 "bag": str(self.bag.dir) if self.bag is not None else None,
-                "bag_messages": self.bag.message_count if self.bag is not None else 0}
+                "bag_messages": self.bag.message_count if self.bag is not None else 0,
+                # messages read from their bytes (a template of the layout) / decoded by rclpy (raw_decode)
+                "raw_decode": {n: {"fast": d.fast, "slow": d.slow} for n, d in self.decoders.items()}}
 
     def _sim_since_flush_s(self) -> float:
         """Simulated time received since the last flush (of this segment)."""
