@@ -579,3 +579,48 @@ def test_repair_cli_in_place_keeps_a_backup(tmp_path, rerun_env):
     bad = subprocess.run([str(cli), "rrd", "repair", str(tmp_path / "none.rrd")], env=rerun_env,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.startswith("cvt-sim: error:") and "no such file" in bad.stderr
+
+
+# ---- where the recordings go -----------------------------------------------------------------------
+def test_record_dir_names_the_files_by_date_there(tmp_path, ros_env):
+    """No --save: cvt_sim_<UTC>.rrd and its bag cvt_sim_<UTC>/ in record_dir (created), nothing in the CWD."""
+    rd = tmp_path / "runs" / "today"
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    log = open(tmp_path / "logger.log", "w")
+    proc = subprocess.Popen([str(LOGGER), "--ros-args", "-r", "__ns:=/cvt", "-p", f"record_dir:={rd}"], env=ros_env,
+                            cwd=cwd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc.log_file = log
+    deadline = time.monotonic() + START_WAIT_S
+    while "recording to" not in (tmp_path / "logger.log").read_text():
+        assert proc.poll() is None and time.monotonic() < deadline, (tmp_path / "logger.log").read_text()
+        time.sleep(0.2)
+    assert _stop(proc, signal.SIGINT) == 0
+    rrds = list(rd.glob("cvt_sim_*.rrd"))
+    assert len(rrds) == 1 and rrds[0].stem[len("cvt_sim_"):].replace("-", "").isdigit(), list(rd.iterdir())
+    bag = rd / rrds[0].stem
+    assert (bag / "metadata.yaml").exists() and (bag / f"{bag.name}_0.mcap").exists()
+    assert _verify(ros_env, rrds[0])[0] == 0
+    assert list(cwd.iterdir()) == []
+
+
+def test_default_record_dir_is_under_ros_home(monkeypatch, tmp_path):
+    from cvt_sim.ros.rerun_logger import default_record_dir
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "rh"))
+    assert default_record_dir() == tmp_path / "rh" / "cvt_sim"
+    monkeypatch.delenv("ROS_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert default_record_dir() == tmp_path / "home" / ".ros" / "cvt_sim"
+
+
+def test_launch_passes_record_dir_and_bag_to_the_logger(tmp_path):
+    """The launch file's record_dir / bag arguments reach the logger's parameters (read by cvt-sim ros up)."""
+    cli = Path(sys.executable).with_name("cvt-sim")
+    p = subprocess.run([str(cli), "ros", "up", "--logger", "--arg", f"record_dir:={tmp_path}", "--arg", "bag:=false",
+                        "--print"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    (line,) = [ln for ln in p.stdout.splitlines() if "rerun_logger" in ln.split()[0]]
+    assert f"record_dir:={tmp_path}" in line and "bag:=false" in line
+    p = subprocess.run([str(cli), "ros", "up", "--logger", "--print"], capture_output=True, text=True, timeout=120)
+    (line,) = [ln for ln in p.stdout.splitlines() if "rerun_logger" in ln.split()[0]]
+    assert "record_dir:=" in line and "bag:=true" in line      # empty: the logger's default ($ROS_HOME/cvt_sim)

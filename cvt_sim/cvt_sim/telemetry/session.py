@@ -64,6 +64,7 @@ def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
     counts = r.meta.get("counts", {})
     out["messages_received"] = counts.get("received")
     out["messages_lost"] = counts.get("missed")
+    out["bag"] = counts.get("bag")                 # the rosbag2 bag beside the recording (None: --no-bag)
     out["real_time_factor"] = counts.get("real_time_factor")
     if "ratio_setpoint" in s and "ratio_geometric" in s and len(t):
         ts = s.get("ratio_setpoint_t", t)
@@ -106,6 +107,8 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
           f"slipping on average, mean pin slip speed {f('chain_slip_mean_m_per_s', '.3g')} m/s", file=out)
     print(f"  messages: {sm.get('messages_received')} received, lost: {sm.get('messages_lost')}", file=out)
     print(f"  recording: {sm['recording']}  (open it with: rerun {sm['recording']})", file=out)
+    if sm.get("bag"):
+        print(f"  rosbag2 bag: {sm['bag']}  (ros2 bag info / play, Foxglove, PlotJuggler)", file=out)
 
 
 def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str | None = None,
