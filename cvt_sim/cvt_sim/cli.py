@@ -306,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .ros import session
     session.add_parser(sub)
+    from .telemetry import repair as rrd_cli          # `cvt-sim rrd repair`
+    rrd_cli.add_parser(sub)
     try:
         from .static import cli as static_cli
         static_cli.add_parser(sub)
@@ -313,6 +315,10 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import cli as ros_cli          # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .ros import status_view               # `cvt-sim ros status` (its own module: one line to move)
+    status_view.register(sub)
+    from .ros import bag as bag_cli            # `cvt-sim bag repair` (no ROS import: mcap and yaml)
+    bag_cli.add_parser(sub)
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli

@@ -31,13 +31,15 @@ from cvt_msgs_py import topics as T  # noqa: E402
 
 from cvt_sim.telemetry import load_run  # noqa: E402
 from cvt_sim.telemetry.reader import _rows, read_chunks  # noqa: E402
-from cvt_sim.telemetry.schema import STATUS_EXTRA, STATUS_SERIES, TCU_PREFIX  # noqa: E402
+from cvt_sim.telemetry.schema import (MIN_INPUT_ENERGY_J, MIN_INPUT_POWER_W, STATUS_EXTRA,  # noqa: E402
+                                      STATUS_SERIES, TCU_PREFIX)
 
 pytestmark = pytest.mark.ros
 
 N = 75
 PERIODS = 300                 # 0.3 s of simulated time at 1 kHz
 CHAIN_EVERY = 5               # 200 Hz
+LOW_POWER_PERIODS = 100      # status input power ~0 W for the first 0.1 s (efficiency shown as NaN)
 START_WAIT_S = 90.0           # logger start-up (imports, DDS discovery) on a loaded machine
 DRAIN_WAIT_S = 60.0
 LOGGER = Path(sys.executable).with_name("rerun_logger")
@@ -70,7 +72,7 @@ def _verify(env, path) -> tuple[int, str]:
 class Player:
     """The plant's and the controller's topics, with values that tell every message apart."""
 
-    def __init__(self, env):
+    def __init__(self, env, tap: bool = False):
         import rclpy
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from geometry_msgs.msg import PoseArray
@@ -89,11 +91,37 @@ class Player:
                      T.TCU_STATUS: mk(PointCloud2, T.TCU_STATUS, qos), T.RATIO: mk(Float64, T.RATIO, qos)}
         self.rng = np.random.default_rng(7)
         self.sent: dict[str, list] = {k: [] for k in self.pubs}
+        self.t_first_ns = None                     # wall clock at the first publication
+        # tap: raw subscriptions of our own, over DDS like the logger's, so the bytes on the wire are known
+        # (rclpy's serialize_message leaves CDR padding uninitialised: not a reference for bit-equality)
+        self.tap: dict[str, list[bytes]] = {k: [] for k in self.pubs}
+        self.tap_subs = []
+        if tap:
+            from rclpy.executors import SingleThreadedExecutor
+            tqos = QoSProfile(depth=5000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+            self.tap_subs = [self.node.create_subscription(
+                p.msg_type, k, (lambda raw, k=k: self.tap[k].append(raw)), tqos,
+                raw=True) for k, p in self.pubs.items()]
+            self.ex = SingleThreadedExecutor(context=self.ctx)
+            self.ex.add_node(self.node)
+
+    def _publish(self, topic: str, msg) -> None:
+        self.t_first_ns = self.t_first_ns or time.time_ns()
+        self.pubs[topic].publish(msg)
+
+    def drain_tap(self, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while any(len(self.tap[k]) < len(self.sent_of(k)) for k in self.pubs):
+            assert time.monotonic() < deadline, {k: (len(self.tap[k]), len(self.sent_of(k))) for k in self.pubs}
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def sent_of(self, topic: str) -> list:
+        return self.sent[T.STATUS] if topic == T.CLOCK else self.sent[topic]     # one /clock a period
 
     def wait_matched(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in self.pubs.values()):
+            if all(p.get_subscription_count() > (1 if self.tap_subs else 0) for p in self.pubs.values()):
                 return
             time.sleep(0.1)
         raise AssertionError("rerun_logger never subscribed")
@@ -102,20 +130,22 @@ class Player:
         t = k * 1e-3
         r = self.rng
         status = {f: float(r.normal()) for f in C.STATUS_FIELDS}
+        # input power near zero for the first LOW_POWER_PERIODS (a start-up), then about 1 kW
+        status["power_in_W"] = float(r.normal()) if k < LOW_POWER_PERIODS else 1000.0 + 50.0 * float(r.normal())
         status.update(contact_radius_primary_m=0.05 + 0.01 * r.random(), contact_radius_secondary_m=0.05,
                       pins_stick=float(r.integers(0, 40)), pins_slip=float(r.integers(0, 10)),
                       pins_in_contact=40.0)
-        self.pubs[T.STATUS].publish(C.status_to_msg(C.Record(t, status)))
+        self._publish(T.STATUS, C.status_to_msg(C.Record(t, status)))
         self.sent[T.STATUS].append((t, status))
         ps = C.PulleyStates(t, r.normal(size=2), r.normal(size=2), r.normal(size=2))
-        self.pubs[T.PULLEY_JOINT_STATES].publish(C.joint_states_to_msg(ps))
+        self._publish(T.PULLEY_JOINT_STATES, C.joint_states_to_msg(ps))
         self.sent[T.PULLEY_JOINT_STATES].append((t, ps))
         tcu = {f: float(r.normal()) for f in C.TCU_STATUS_FIELDS}
-        self.pubs[T.TCU_STATUS].publish(C.tcu_status_to_msg(C.Record(t, tcu)))
+        self._publish(T.TCU_STATUS, C.tcu_status_to_msg(C.Record(t, tcu)))
         self.sent[T.TCU_STATUS].append((t, tcu))
-        self.pubs[T.CLOCK].publish(C.clock_msg(t))
+        self._publish(T.CLOCK, C.clock_msg(t))
         ratio = float(r.normal())
-        self.pubs[T.RATIO].publish(C.float64_msg(ratio))
+        self._publish(T.RATIO, C.float64_msg(ratio))
         self.sent[T.RATIO].append((t, ratio))
         if k % CHAIN_EVERY == 0:
             el = C.ChainElements.empty(N, t)
@@ -126,10 +156,10 @@ class Player:
             el.points["y"] = 0.05 * np.sin(np.linspace(0, 2 * np.pi, N, endpoint=False))
             el.points["stick"] = r.integers(0, 3, size=N)
             el.points["pulley"] = r.integers(0, 3, size=N)
-            self.pubs[T.CHAIN_ELEMENTS].publish(C.elements_to_msg(el))
+            self._publish(T.CHAIN_ELEMENTS, C.elements_to_msg(el))
             self.sent[T.CHAIN_ELEMENTS].append((t, el.points.copy()))
             poses = np.column_stack([el.points["x"], el.points["y"], r.uniform(-3, 3, size=N)])
-            self.pubs[T.CHAIN_POSES].publish(C.poses_to_msg(poses, t))
+            self._publish(T.CHAIN_POSES, C.poses_to_msg(poses, t))
             self.sent[T.CHAIN_POSES].append((t, poses))
 
     def total(self) -> int:
@@ -200,15 +230,30 @@ def test_every_received_message_reads_back_equal(tmp_path, ros_env):
     assert _verify(ros_env, rrd)[0] == 0
     rec = load_run(rrd)
     assert rec.meta["counts"]["missed"] == 0
+    # the fixed-layout topics were read from their bytes (raw_decode), all but a first message or so
+    dec = json.loads((tmp_path / "counts.json").read_text())["raw_decode"]
+    for topic in (T.STATUS, T.TCU_STATUS, T.PULLEY_JOINT_STATES, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.CLOCK):
+        assert dec[topic]["fast"] >= 0.9 * (dec[topic]["fast"] + dec[topic]["slow"]), (topic, dec[topic])
     # status -> the offline series names, value by value
     sent = player.sent[T.STATUS]
     assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)
+    # efficiency: NaN while the input energy (trapezoids of power_in_W) is under MIN_INPUT_ENERGY_J, and the
+    # instantaneous one while power_in_W is under MIN_INPUT_POWER_W; every other value as sent
+    p_in = np.array([v["power_in_W"] for _, v in sent])
+    e_in = np.concatenate([[0.0], np.cumsum(0.5 * (p_in[1:] + p_in[:-1]) * 1e-3)])
+    shown = {"efficiency": np.where(e_in >= MIN_INPUT_ENERGY_J, [v["efficiency"] for _, v in sent], np.nan),
+             "efficiency_instant": np.where(p_in >= MIN_INPUT_POWER_W, [v["efficiency_instant"] for _, v in sent],
+                                            np.nan)}
+    first_shown = int(np.argmax(e_in >= MIN_INPUT_ENERGY_J))
+    assert LOW_POWER_PERIODS < first_shown < LOW_POWER_PERIODS + 20       # ~10 ms of 1 kW
+    assert np.isnan(rec.series["efficiency"][:first_shown]).all()
     for name, fields in STATUS_SERIES.items():
-        want = np.array([[v[f] for f in fields] for _, v in sent])
+        want = np.array([[v[f] for f in fields] for _, v in sent]) if name not in shown else shown[name][:, None]
         got = rec.series[name].reshape(len(sent), len(fields))
-        assert np.array_equal(got, want), name
+        assert np.array_equal(got, want, equal_nan=True), name
     for field, s in STATUS_EXTRA.items():
-        assert np.array_equal(rec.series[s.name], np.array([v[field] for _, v in sent])), field
+        want = shown.get(field, np.array([v[field] for _, v in sent]))
+        assert np.array_equal(rec.series[s.name], want, equal_nan=True), field
     js = player.sent[T.PULLEY_JOINT_STATES]
     assert np.array_equal(rec.series["pulley_angle_rad"], np.array([p.position for _, p in js]))
     assert np.array_equal(rec.series["joint_effort_Nm"], np.array([p.effort for _, p in js]))
@@ -329,3 +374,255 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
     assert len(load_run(second).t) == 40
     assert load_run(rrd).meta["closed_by"] == "reset"
     assert load_run(second).meta["counts"]["missed"] == 0
+    # the bag goes on through the reset, one bag of everything received (late messages included), in arrival order
+    from rosbags.rosbag2 import Reader
+    counts = json.loads((tmp_path / "counts.json").read_text())
+    with Reader(tmp_path / "reset") as reader:
+        assert reader.message_count == counts["received"] == counts["bag_messages"]
+        logs = [t for _, t, _ in reader.messages()]
+    assert logs == sorted(logs)
+
+
+# ---- the rosbag2 bag beside the recording ---------------------------------------------------------
+TYPES = {T.STATUS: "sensor_msgs/msg/PointCloud2", T.PULLEY_JOINT_STATES: "sensor_msgs/msg/JointState",
+         T.CHAIN_ELEMENTS: "sensor_msgs/msg/PointCloud2", T.CHAIN_POSES: "geometry_msgs/msg/PoseArray",
+         T.CLOCK: "rosgraph_msgs/msg/Clock", T.TCU_STATUS: "sensor_msgs/msg/PointCloud2",
+         T.RATIO: "std_msgs/msg/Float64"}
+
+
+# each topic reaches the logger on its own reader: the latest /clock when a ratio arrives can be a few
+# periods from the one it was sent with
+UNSTAMPED_SLACK_NS = 5 * 10**6
+
+
+def _padded(cdr: bytes) -> bytes:
+    """The CDR stream as a reader in another process gets it: Fast DDS pads the serialized payload with zeros
+    to a multiple of 4 bytes; a reader in the publishing process (the tap) gets it unpadded."""
+    return cdr + b"\0" * (-len(cdr) % 4)
+
+
+def _absolute(name: str) -> str:
+    return name if name.startswith("/") else f"/cvt/{name}"
+
+
+def test_bag_holds_every_message_bit_equal_with_its_times(tmp_path, ros_env):
+    """The bag beside the .rrd, read back with ``rosbags`` (an independent rosbag2/MCAP reader and CDR
+    decoder): every message the player sent, byte for byte, typed by the bag's own schemas; log time =
+    arrival (the .rrd's wall_time of the same message), publish time = the header stamp / the clock."""
+    from mcap.reader import make_reader
+    from rosbags.interfaces import QosReliability
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    rrd = tmp_path / "bagged.rrd"
+    proc, prog = _start_logger(ros_env, tmp_path, rrd)
+    player = Player(ros_env, tap=True)
+    try:
+        counts = _play(player, prog, range(PERIODS), 0.0005)
+        assert counts.get("received") == player.total(), counts
+        t_done = time.time_ns()
+        player.drain_tap(DRAIN_WAIT_S)
+    finally:
+        rc = _stop(proc, signal.SIGINT)
+        player.close()
+    log = (tmp_path / "logger.log").read_text()
+    assert rc == 0, log
+    bag = tmp_path / "bagged"
+    assert sorted(p.name for p in bag.iterdir()) == ["bagged_0.mcap", "metadata.yaml"], log
+    store = get_typestore(Stores.EMPTY)
+    with Reader(bag) as reader:
+        assert reader.message_count == player.total()
+        assert reader.ros_distro == "jazzy"
+        conns = {c.topic: c for c in reader.connections}
+        assert set(conns) == {_absolute(k) for k in TYPES}
+        for topic, typ in TYPES.items():
+            c = conns[_absolute(topic)]
+            assert c.msgtype == typ and c.msgcount == len(player.sent_of(topic)), topic
+            assert c.ext.serialization_format == "cdr"
+            # the publishers' QoS as discovered (DDS does not announce a writer's depth: rosbag2 records 0 too)
+            assert [q.reliability for q in c.ext.offered_qos_profiles] == [QosReliability.RELIABLE], topic
+            assert c.digest.startswith("RIHS01_"), topic
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        got: dict[str, list] = {k: [] for k in TYPES}
+        by_topic = {_absolute(k): k for k in TYPES}
+        last_log = 0
+        for c, log_ns, raw in reader.messages():
+            got[by_topic[c.topic]].append((log_ns, bytes(raw)))
+            assert log_ns >= last_log            # written in arrival order
+            last_log = log_ns
+    for topic in TYPES:
+        assert [r for _, r in got[topic]] == [_padded(bytes(b)) for b in player.tap[topic]] or \
+            [r for _, r in got[topic]] == [bytes(b) for b in player.tap[topic]], f"{topic}: payloads differ"
+        for log_ns, _ in got[topic]:
+            assert player.t_first_ns <= log_ns <= t_done, topic
+    # the bag's own schemas decode its payloads (rosbags' CDR decoder): stamps as sent
+    for k, (_, raw) in enumerate(got[T.STATUS]):
+        m = store.deserialize_cdr(raw, TYPES[T.STATUS])
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == C.stamp_to_ns(C.stamp(player.sent[T.STATUS][k][0]))
+        assert [f.name for f in m.fields] == list(C.STATUS_FIELDS)
+    # log time = arrival: the recording's wall_time of the same status messages
+    from rerun.chunk import RrdReader
+    wall = []
+    for ch in RrdReader(str(rrd)).stream().to_chunks():
+        if ch.entity_path == "/ratio/speed" and not ch.is_static:
+            b = ch.to_record_batch()
+            wall.append(b.column("wall_time").cast("int64").to_numpy())
+    assert np.array_equal(np.sort(np.concatenate(wall)), np.array([t for t, _ in got[T.STATUS]]))
+    # publish time = the simulated time the message shows: its stamp (and /clock its clock)
+    with open(bag / "bagged_0.mcap", "rb") as f:
+        pub: dict[str, list[int]] = {}
+        for _, ch, msg in make_reader(f).iter_messages(log_time_order=False):
+            pub.setdefault(ch.topic, []).append(msg.publish_time)
+    for topic in (T.STATUS, T.PULLEY_JOINT_STATES, T.TCU_STATUS, T.CLOCK, T.CHAIN_ELEMENTS, T.CHAIN_POSES):
+        want = [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent.get(topic, [])] if topic != T.CLOCK else \
+            [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.STATUS]]
+        assert pub[_absolute(topic)] == want, topic
+    # unstamped (ratio): the latest /clock at arrival, never ahead of the period it was sent in
+    sent_ns = [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.RATIO]]
+    assert all(abs(s - p) <= UNSTAMPED_SLACK_NS for p, s in zip(pub[_absolute(T.RATIO)], sent_ns))
+
+
+# ---- kill -9: the loss is bounded by the flushes, and the file is repaired --------------------------
+KILL_AFTER_SIM_S = 2.0        # simulated seconds flushed before the kill (the 1 s rule, twice)
+
+
+def test_kill9_loses_at_most_the_last_flush_and_repairs(tmp_path, ros_env):
+    """With the wall-clock flush period out of reach (60 s), the recording is flushed every simulated
+    second; after ``kill -9`` the file has no footer (verify fails), ``cvt-sim rrd repair`` makes it
+    verify, and it holds every status record up to the last flush, as sent."""
+    from cvt_sim.telemetry.repair import repair
+    rrd = tmp_path / "killed.rrd"
+    prog = tmp_path / "progress.json"
+    log = open(tmp_path / "logger.log", "w")
+    proc = subprocess.Popen([str(LOGGER), "--save", str(rrd), "--ros-args", "-r", "__ns:=/cvt",
+                             "-p", f"progress_file:={prog}", "-p", "flush_period:=60.0"],
+                            env=ros_env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    player = Player(ros_env)
+    try:
+        player.wait_matched(START_WAIT_S)
+        time.sleep(0.5)
+        want = int(KILL_AFTER_SIM_S * 1000)
+        k, flushed = 0, {}
+        deadline = time.monotonic() + DRAIN_WAIT_S
+        while flushed.get(T.STATUS, 0) < want:
+            assert time.monotonic() < deadline, f"no flush of {want} status records: {flushed}"
+            player.period(k)
+            k += 1
+            time.sleep(0.0005)
+            if k % 50 == 0 and prog.exists():
+                try:
+                    flushed = json.loads(prog.read_text())["flushed"]
+                except (OSError, ValueError):
+                    pass
+        for j in range(k, k + 300):          # more after the flush: in flight or buffered when it dies
+            player.period(j)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        flushed = json.loads(prog.read_text())["flushed"]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        log.close()
+        player.close()
+    code, text = _verify(ros_env, rrd)
+    assert code != 0 and "footer" in text, text
+    fixed = tmp_path / "fixed.rrd"
+    r = repair(rrd, fixed)
+    assert not r.was_valid and r.path == fixed
+    code, text = _verify(ros_env, fixed)
+    assert code == 0, text
+    rec = load_run(fixed)
+    n = flushed[T.STATUS]
+    assert n >= KILL_AFTER_SIM_S * 1000
+    assert len(rec.t) >= n, f"{len(rec.t)} status records after repair, {n} were flushed"
+    sent = player.sent[T.STATUS][:len(rec.t)]
+    assert np.array_equal(rec.t, np.array([C.stamp_to_ns(C.stamp(t)) for t, _ in sent]) * 1e-9)
+    assert np.array_equal(rec.series["ratio_speed"], np.array([v["ratio_speed"] for _, v in sent]))
+    # the bag beside it: no summary, no metadata.yaml; cvt-sim bag repair keeps its complete chunks, in order
+    from cvt_sim.ros.bag import repair_bag
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    assert not (tmp_path / "killed" / "metadata.yaml").exists()
+    rb = repair_bag(tmp_path / "killed")
+    assert rb.torn or rb.messages > 0
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(tmp_path / "killed") as reader:
+        conns = [c for c in reader.connections if c.topic == "/cvt/status"]
+        stamps = [store.deserialize_cdr(raw, c.msgtype).header.stamp for c, _, raw in reader.messages(conns)]
+    got = [s_.sec * 10**9 + s_.nanosec for s_ in stamps]
+    assert len(got) > 0
+    assert got == [C.stamp_to_ns(C.stamp(t)) for t, _ in player.sent[T.STATUS][:len(got)]]
+
+
+def test_repair_cli_in_place_keeps_a_backup(tmp_path, rerun_env):
+    """``cvt-sim rrd repair FILE``: a recording cut mid-write verifies afterwards, the original kept."""
+    import rerun as rr
+    from cvt_sim.telemetry.recording import Recording
+    src = tmp_path / "cut.rrd"
+    with Recording(save=tmp_path / "whole.rrd") as rec:
+        for i in range(400):
+            rec.stream.set_time("sim_time", duration=np.timedelta64(i, "ms"))
+            rec.stream.log("/ratio/speed", rr.Scalars(float(i)))
+            if i == 199:
+                rec.stream.flush()
+                src.write_bytes((tmp_path / "whole.rrd").read_bytes())     # what a kill here leaves
+    cli = Path(sys.executable).with_name("cvt-sim")
+    p = subprocess.run([str(cli), "rrd", "repair", str(src)], env=rerun_env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "repaired" in p.stdout and (tmp_path / "cut.backup.rrd").exists()
+    assert _verify(rerun_env, src)[0] == 0
+    assert _verify(rerun_env, tmp_path / "cut.backup.rrd")[0] != 0
+    from rerun.chunk import RrdReader
+    vals = np.concatenate([ch.to_record_batch().column("Scalars:scalars").flatten().to_numpy()
+                           for ch in RrdReader(str(src)).stream().to_chunks()
+                           if ch.entity_path == "/ratio/speed" and not ch.is_static])
+    assert np.array_equal(np.sort(vals), np.arange(200.0))
+    bad = subprocess.run([str(cli), "rrd", "repair", str(tmp_path / "none.rrd")], env=rerun_env,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("cvt-sim: error:") and "no such file" in bad.stderr
+
+
+# ---- where the recordings go -----------------------------------------------------------------------
+def test_record_dir_names_the_files_by_date_there(tmp_path, ros_env):
+    """No --save: cvt_sim_<UTC>.rrd and its bag cvt_sim_<UTC>/ in record_dir (created), nothing in the CWD."""
+    rd = tmp_path / "runs" / "today"
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    log = open(tmp_path / "logger.log", "w")
+    proc = subprocess.Popen([str(LOGGER), "--ros-args", "-r", "__ns:=/cvt", "-p", f"record_dir:={rd}"], env=ros_env,
+                            cwd=cwd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc.log_file = log
+    deadline = time.monotonic() + START_WAIT_S
+    while "recording to" not in (tmp_path / "logger.log").read_text():
+        assert proc.poll() is None and time.monotonic() < deadline, (tmp_path / "logger.log").read_text()
+        time.sleep(0.2)
+    assert _stop(proc, signal.SIGINT) == 0
+    rrds = list(rd.glob("cvt_sim_*.rrd"))
+    assert len(rrds) == 1 and rrds[0].stem[len("cvt_sim_"):].replace("-", "").isdigit(), list(rd.iterdir())
+    bag = rd / rrds[0].stem
+    assert (bag / "metadata.yaml").exists() and (bag / f"{bag.name}_0.mcap").exists()
+    assert _verify(ros_env, rrds[0])[0] == 0
+    assert list(cwd.iterdir()) == []
+
+
+def test_default_record_dir_is_under_ros_home(monkeypatch, tmp_path):
+    from cvt_sim.ros.rerun_logger import default_record_dir
+    monkeypatch.setenv("ROS_HOME", str(tmp_path / "rh"))
+    assert default_record_dir() == tmp_path / "rh" / "cvt_sim"
+    monkeypatch.delenv("ROS_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert default_record_dir() == tmp_path / "home" / ".ros" / "cvt_sim"
+
+
+def test_launch_passes_record_dir_and_bag_to_the_logger(tmp_path):
+    """The launch file's record_dir / bag arguments reach the logger's parameters (read by cvt-sim ros up)."""
+    cli = Path(sys.executable).with_name("cvt-sim")
+    p = subprocess.run([str(cli), "ros", "up", "--logger", "--arg", f"record_dir:={tmp_path}", "--arg", "bag:=false",
+                        "--print"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    (line,) = [ln for ln in p.stdout.splitlines() if "rerun_logger" in ln.split()[0]]
+    assert f"record_dir:={tmp_path}" in line and "bag:=false" in line
+    p = subprocess.run([str(cli), "ros", "up", "--logger", "--print"], capture_output=True, text=True, timeout=120)
+    (line,) = [ln for ln in p.stdout.splitlines() if "rerun_logger" in ln.split()[0]]
+    assert "record_dir:=" in line and "bag:=true" in line      # empty: the logger's default ($ROS_HOME/cvt_sim)
