@@ -7,11 +7,17 @@ The kernel sees a model as a few flat arrays (numba-friendly, no objects):
 * ``free`` int64[N]    1 = element integrates, 0 = element is held fixed (validation cases);
 * ``ext`` float64[N,3] constant external force/moment per element (gravity in V5/V6), z-up.
 
-The state is one float64 vector ``y`` (offsets from :func:`state_offsets`) plus
-an int64 ``mode[N]`` (friction mode per contact) -- see ``model.ChainState``.
+The state is one float64 vector ``y`` plus an int64 ``mode[N]`` (friction mode per
+contact) -- see ``model.ChainState``.  Its layout is defined here and nowhere else:
+six per-element blocks of ``N`` (``B_*``: element ``i``'s value of block ``b`` at
+``b * N + i``), the global block at ``6 N`` (``S_*`` offsets within it), the friction
+anchors (2 per element) and the energy accumulators; the compiled code takes its
+offsets from the ``o_*`` helpers, Python from :func:`state_offsets`.
 Inputs ``u`` float64[NU] may change between any two steps.
 """
 from __future__ import annotations
+
+from numba import njit
 
 # ---- float parameters -------------------------------------------------------
 (P_M, P_I, P_AX, P_AY, P_BX, P_BY, P_CX, P_CY, P_RB, P_K, P_C,
@@ -37,7 +43,19 @@ SHEAVE_CODES = {"fixed": SHEAVE_FIXED, "pressure": SHEAVE_PRESSURE}
 # friction / contact mode per element (also the published "stick" field)
 MODE_FREE, MODE_SLIP, MODE_STICK, MODE_TRANSITION = 0, 1, 2, 3
 
-NWS = 14     # columns of the kernel workspace ``ws`` (see assembly.deriv)
+# ---- kernel workspace ``ws`` float64[N, NWS], one row per element (written by the force stages) --------
+# cos/sin of the element angle; force accumulators (x, y, moment z); lever arms of the element's front
+# joint ``R_i b`` and ``R_{i+1} a`` (read by the linearly implicit step); for the stick laws the pin point's
+# relative acceleration under the non-friction forces (circumferential, generatrix) and its effective
+# inverse mass ``G`` (g11, g12, g22)
+(W_COS, W_SIN, W_FX, W_FY, W_TZ, W_BWX, W_BWY, W_AWX, W_AWY, W_AC, W_AG, W_G11, W_G12, W_G22,
+ NWS) = range(15)
+
+# ---- state vector ``y`` ---------------------------------------------------------------------------------
+B_X, B_Y, B_TH, B_VX, B_VY, B_OM, NB = range(7)     # per-element blocks (offset b * N)
+# global block at 6 N: two of each (primary, secondary)
+S_PULLEY_ANGLE, S_PULLEY_RATE, S_SHEAVE, S_SHEAVE_RATE, S_PI_INT, NS = 0, 2, 4, 6, 8, 10
+NANCHOR = 2     # friction anchor (spring extension) per element: circumferential, generatrix
 
 # ---- inputs -----------------------------------------------------------------
 (U_T_IN, U_T_LOAD, U_P_PRIMARY, U_P_SECONDARY, U_W_PRIMARY, U_W_SECONDARY,
@@ -63,15 +81,33 @@ ACC_NAMES = ("E_in", "E_out", "E_pressure", "E_friction", "E_damp_joint", "E_dam
 NACC = len(ACC_NAMES)
 
 
+@njit(cache=True, inline="always")
+def o_glob(n):
+    """Offset of the global block (pulleys, sheaves, speed-loop integrals) in ``y``."""
+    return NB * n
+
+
+@njit(cache=True, inline="always")
+def o_anchor(n):
+    """Offset of the friction anchors: element ``i``'s at ``o_anchor(n) + 2 i`` (+1 generatrix)."""
+    return NB * n + NS
+
+
+@njit(cache=True, inline="always")
+def o_acc(n):
+    """Offset of the energy accumulators (``ACC_NAMES`` order)."""
+    return NB * n + NS + NANCHOR * n
+
+
 def state_offsets(n: int) -> dict[str, int]:
     """Offsets of each block in the state vector ``y`` for ``n`` elements."""
-    o = {"x": 0, "y": n, "th": 2 * n, "vx": 3 * n, "vy": 4 * n, "om": 5 * n}
-    b = 6 * n
-    o.update(pulley_angle=b, pulley_rate=b + 2, sheave=b + 4, sheave_rate=b + 6, pi_int=b + 8,
-             anchor=b + 10, acc=b + 10 + 2 * n)
+    o = {"x": B_X * n, "y": B_Y * n, "th": B_TH * n, "vx": B_VX * n, "vy": B_VY * n, "om": B_OM * n}
+    b = NB * n
+    o.update(pulley_angle=b + S_PULLEY_ANGLE, pulley_rate=b + S_PULLEY_RATE, sheave=b + S_SHEAVE,
+             sheave_rate=b + S_SHEAVE_RATE, pi_int=b + S_PI_INT, anchor=b + NS, acc=b + NS + NANCHOR * n)
     o["size"] = o["acc"] + NACC
     return o
 
 
 def state_size(n: int) -> int:
-    return 8 * n + 10 + NACC
+    return (NB + NANCHOR) * n + NS + NACC
