@@ -305,15 +305,21 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser("configs", help="list the shipped parameter sets")
     c.set_defaults(func=cmd_configs)
 
-    from .telemetry import session
+    from .ros import session
     session.add_parser(sub)
+    from .telemetry import repair as rrd_cli          # `cvt-sim rrd repair`
+    rrd_cli.add_parser(sub)
     try:
         from .static import cli as static_cli
         static_cli.add_parser(sub)
     except ImportError:      # static models not installed in this build
         pass
-    from .ros import bringup as ros_cli      # `cvt-sim ros up | bench` (ROS imported only when run)
+    from .ros import cli as ros_cli          # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
+    from .ros import status_view               # `cvt-sim ros status` (its own module: one line to move)
+    status_view.register(sub)
+    from .ros import bag as bag_cli            # `cvt-sim bag repair` (no ROS import: mcap and yaml)
+    bag_cli.add_parser(sub)
     from .fmu import cli as fmu_cli          # `cvt-sim fmu export | bench` (pythonfmu3 / fmpy imported only when run)
     fmu_cli.add_parser(sub)
     from .analysis import cli as analysis_cli
