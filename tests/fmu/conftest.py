@@ -23,8 +23,23 @@ EXPORT_CONFIG = "physical_involute"
 DEFAULT_STOP_S = 0.01          # the default experiment: ten 1 ms communication steps
 
 
+@pytest.fixture(scope="session", autouse=True)
+def settled_cache(tmp_path_factory):
+    """A private, empty settled-state cache (cvt_sim.cache) for the session: the tier settles what it needs once
+    and never touches the user's cache."""
+    import os
+    d = tmp_path_factory.mktemp("settled_cache")
+    saved = os.environ.get("CVT_SIM_CACHE_DIR")
+    os.environ["CVT_SIM_CACHE_DIR"] = str(d)
+    yield d
+    if saved is None:
+        os.environ.pop("CVT_SIM_CACHE_DIR", None)
+    else:
+        os.environ["CVT_SIM_CACHE_DIR"] = saved
+
+
 @pytest.fixture(scope="session")
-def plant_fmu(tmp_path_factory) -> Path:
+def plant_fmu(tmp_path_factory, settled_cache) -> Path:
     from cvt_sim.cli import main
     out = tmp_path_factory.mktemp("fmu") / "cvt_plant.fmu"
     args = ["fmu", "export", "--config", EXPORT_CONFIG, "--out", str(out), "--stop-time", str(DEFAULT_STOP_S),

@@ -43,8 +43,9 @@ def test_c_host_runs_the_fmu(plant_fmu, tmp_path):
     binary = unzip / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
     env = {"PATH": "/usr/bin:/bin", "LC_ALL": "C.UTF-8", "LD_PRELOAD": str(lib), "PYTHONHOME": sys.base_prefix,
            "PYTHONPATH": os.pathsep.join([*site.getsitepackages(), str(Path(cvt_sim.__file__).resolve().parents[1])])}
-    if "NUMBA_CACHE_DIR" in os.environ:
-        env["NUMBA_CACHE_DIR"] = os.environ["NUMBA_CACHE_DIR"]
+    for k in ("NUMBA_CACHE_DIR", "CVT_SIM_CACHE_DIR"):
+        if k in os.environ:
+            env[k] = os.environ[k]
     p = subprocess.run([str(exe), str(binary), str(unzip / "resources") + os.sep, md.guid, str(vr)], env=env,
                        capture_output=True, text=True, timeout=HOST_TIMEOUT_S, start_new_session=True)
     assert p.returncode == 0, f"C host failed ({p.returncode}): {(p.stdout + p.stderr)[-2000:]}"

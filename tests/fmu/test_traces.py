@@ -109,12 +109,19 @@ def test_integrator_change_keeps_the_stored_settled_state(master, fmu_data, fmu_
     assert math.isclose(m.get(["plant_step_s"])[0], fmu_meta["step_limit"]["dt_limit_s"]["rk4"], rel_tol=LIMIT_REL)
 
 
-def test_a_changed_physical_parameter_settles_anew(master, fmu_meta):
-    m = master("damped")
-    vr = m.vr["chain.joint_damping_Ns_per_m"]
-    base = m.fmu.getFloat64([vr])[0]
-    m.fmu.setFloat64([vr], [2.0 * base + 1.0])
-    m.init()
-    assert "settling the plant" in m.messages(), m.messages()
-    m.fmu.doStep(0.0, H)
-    assert math.isfinite(m.get(["pulley_speed_primary_rad_per_s"])[0])
+def test_a_changed_physical_parameter_settles_anew_then_comes_from_the_cache(master, settled_cache):
+    def start(name):
+        m = master(name)
+        vr = m.vr["chain.joint_damping_Ns_per_m"]
+        m.fmu.setFloat64([vr], [2.0 * m.fmu.getFloat64([vr])[0] + 1.0])
+        m.init()
+        return m
+    first = start("damped")
+    assert "primary sheave held" in first.messages(), f"no settling report: {first.messages()}"
+    assert list(settled_cache.glob("settled_*.npz")), "the settled state was not stored in the cache"
+    second = start("damped_again")
+    assert "settled state from the cache" in second.messages(), second.messages()
+    names = list(SCALAR_RECORD_FIELDS)
+    assert np.array(first.get(names)).tobytes() == np.array(second.get(names)).tobytes()
+    second.fmu.doStep(0.0, H)
+    assert math.isfinite(second.get(["pulley_speed_primary_rad_per_s"])[0])

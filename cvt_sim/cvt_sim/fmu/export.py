@@ -1,9 +1,10 @@
 """``cvt-sim fmu export``: build the plant FMU (FMI 3.0 co-simulation, pythonfmu3).
 
-The export settles the plant once (or takes a settled state, ``--load-state``) and stores in the FMU's
+The export takes the settled plant from the settled-state cache the ROS node shares (:mod:`cvt_sim.cache`),
+else settles it once and stores it there (or takes a settled state, ``--load-state``), and stores in the FMU's
 resources: the configuration file, the ``--set`` overrides, the settled state and the inputs it was balanced
 with.  An instance whose parameters are left as exported starts from that state in ``exitInitializationMode``
-(the step-limit check only, about a second); one with other parameters settles anew.
+(with the step limit stored beside it: milliseconds); one with other parameters looks in the cache, else settles.
 
 pythonfmu3 0.3.4 writes a model description that needs two repairs, done here on the XML inside the zip:
 ``CoSimulation/@canHandleVariableCommunicationStepSize`` takes the value of the last common option instead of
@@ -26,7 +27,7 @@ from .. import __version__
 from ..model import ChainModel, ChainState
 from ..params import Config, ConfigError, load_config
 from ..simulate import Simulator
-from .plant import CONFIG_FILE, DATA_DIR, META_FILE, STATE_FILE
+from .plant import CONFIG_FILE, DATA_DIR, META_FILE, STATE_FILE, settled_simulator
 
 MODEL_IDENTIFIER = "cvt_plant"        # the slave class in cvt_plant.py: the binaries' and the model's name
 DEFAULT_STEP_S = 1e-3                 # default experiment's communication step: the ROS node's control period
@@ -64,14 +65,13 @@ def export_fmu(config: str | Path, out: str | Path, *, overrides: dict[str, str]
             raise ValueError(f"{name} must be a positive number, got {v}")
     overrides = dict(overrides or {})
     cfg = load_config(config, overrides)
-    sim = _settled(cfg, load_state, progress)
+    sim, settle = _settled(cfg, load_state, progress)
     with tempfile.TemporaryDirectory(prefix="cvt_fmu_") as tmp:
         tmp = Path(tmp)
         data = tmp / DATA_DIR
         data.mkdir()
         shutil.copyfile(cfg.source_file, data / CONFIG_FILE)
         sim.state.save(data / STATE_FILE, sim.model, sim.inputs)
-        settle = sim.settle_report.summary() if sim.settle_report else f"settled state from {load_state}"
         meta = {"cvt_sim_version": __version__, "config": cfg.name, "config_file": Path(cfg.source_file).name,
                 "overrides": overrides, "settled_inputs": sim.inputs.u.tolist(), "model_digest": sim.model.digest(),
                 "settle": settle, "step_limit": sim.limit.as_dict() if sim.limit else None,
@@ -96,9 +96,9 @@ def export_fmu(config: str | Path, out: str | Path, *, overrides: dict[str, str]
     return ExportReport(out, cfg.name, settle, counts["input"], counts["output"], counts["parameter"], problems)
 
 
-def _settled(cfg: Config, load_state, progress) -> Simulator:
+def _settled(cfg: Config, load_state, progress) -> tuple[Simulator, str]:
     if load_state is None:
-        return Simulator.from_config(cfg, progress=progress)
+        return settled_simulator(cfg, progress)
     model = ChainModel.from_config(cfg)
     try:
         state = ChainState.load(load_state, model)
@@ -108,7 +108,7 @@ def _settled(cfg: Config, load_state, progress) -> Simulator:
     if inputs is None:
         raise ConfigError(f"--load-state {load_state}: saved without its inputs; save it with cvt-sim run "
                           "--save-state (which stores the balanced pressures)")
-    return Simulator.from_config(cfg, settled=state, inputs=inputs)
+    return Simulator.from_config(cfg, settled=state, inputs=inputs), f"settled state from {load_state}"
 
 
 def _model_description(fmu: Path) -> ET.Element:

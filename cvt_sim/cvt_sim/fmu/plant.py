@@ -6,8 +6,9 @@ Life cycle (FMI 3.0 co-simulation):
   resources and declares the variables (:mod:`cvt_sim.fmu.variables`);
 * parameters may be set until ``exitInitializationMode``;
 * ``exitInitializationMode`` starts the plant settled: with the parameters as exported (or changed only in
-  ``integrator.method`` / ``integrator.dt_s``) from the settled state stored in the FMU at export; with other
-  parameters it wraps and settles anew (``Simulator.from_config``: tens of seconds of CPU);
+  ``integrator.method`` / ``integrator.dt_s``) from the settled state and step limit stored in the FMU at export
+  (milliseconds); with other parameters from the settled-state cache the ROS node shares
+  (:mod:`cvt_sim.cache`), else it wraps and settles anew (tens of seconds of CPU) and stores the result there;
 * ``doStep(t, h)``: the first communication step fixes the plant's step, the largest ``h / n`` within the
   step the core chose (the configuration's ``integrator.dt`` or the settled state's stability limit); every
   later step must be a whole multiple of it (``h`` constant, as the FMU declares), else it is refused with
@@ -31,10 +32,11 @@ from pythonfmu3.fmi3slave import Fmi3StepResult
 from pythonfmu3.unit import Unit
 from pythonfmu3.variables import Dimension, Float64, Int64, String
 
-from .. import __version__
+from .. import __version__, cache
 from ..model import ChainModel, ChainState, Inputs
 from ..params import ConfigError, load_config, read_yaml_mapping
 from ..simulate import SCALAR_RECORD_FIELDS, SimulationDiverged, Simulator
+from ..steplimit import StepLimit
 from . import variables as V
 
 DATA_DIR = "cvt_plant_data"        # folder of the FMU's resources with the export's data
@@ -44,6 +46,21 @@ STATE_FILE = "settled.npz"         # the settled state (ChainState.save)
 STEP_MATCH_REL = 1e-9              # a communication step within this fraction of k plant steps is k steps
                                    # (masters add up times in floating point; 1e-9 of 1 ms is 1 ps)
 PLANT_STEP_OUTPUT = "plant_step_s"
+
+
+def settled_simulator(cfg, progress=None) -> tuple[Simulator, str]:
+    """The settled plant of ``cfg`` from the settled-state cache the ROS node uses (:mod:`cvt_sim.cache`), else
+    wrapped and settled and stored there as the node stores it (pulley angles from 0); and how it was got."""
+    key = cache.settled_key(cfg)
+    hit = cache.load_settled(key)
+    if hit is not None:
+        state, inputs, limit = hit
+        return (Simulator.from_config(cfg, settled=state, inputs=inputs, limit=limit),
+                f"settled state from the cache ({key})")
+    sim = Simulator.from_config(cfg, progress=progress)
+    sim.state.pulley_angle_rad[:] = 0.0          # bookkeeping only: no force depends on them
+    cache.store_settled(key, sim.state, sim.inputs, sim.limit)
+    return sim, sim.settle_report.summary() if sim.settle_report else "settled"
 
 
 class _F64(Float64):
@@ -194,14 +211,17 @@ class CvtPlantSlave(Fmi3Slave):
             if math.isfinite(x):
                 setattr(inputs, name, x)
         if state is not None:
-            sim = Simulator.from_config(cfg, settled=state, inputs=inputs)
+            # the step limit stored at export belongs to this state (every integrator's): no eigenvalue solve
+            limit = StepLimit(**self._meta["step_limit"]) if self._meta.get("step_limit") else None
+            sim = Simulator.from_config(cfg, settled=state, inputs=inputs, limit=limit)
         else:
-            self.log(f"parameters changed from the export ({', '.join(sorted(changed)) or 'none'}): wrapping and "
-                     "settling the plant (the exported settled state does not apply)", Fmi3Status.ok)
-            sim = Simulator.from_config(cfg, inputs=inputs)
-            if sim.settle_report is not None:
-                self.log(sim.settle_report.summary(), Fmi3Status.ok if sim.settle_report.stationary
-                         else Fmi3Status.warning)
+            self.log(f"parameters changed from the export ({', '.join(sorted(changed)) or 'none'}): the exported "
+                     "settled state does not apply; from the settled-state cache, else settling the plant",
+                     Fmi3Status.ok)
+            base, how = settled_simulator(cfg)
+            self.log(how, Fmi3Status.ok if base.settle_report is None or base.settle_report.stationary
+                     else Fmi3Status.warning)
+            sim = Simulator.from_config(cfg, settled=base.state, inputs=inputs, limit=base.limit)
         self.sim = sim
         self._dt_max = sim.dt
         self._dt = None
