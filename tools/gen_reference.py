@@ -35,7 +35,8 @@ HELP_COLUMNS = "100"
 
 # where each node's parameter declarations may live (the ROS package may be restructured: first hit wins)
 NODE_SPEC_SOURCES: dict[str, tuple[tuple[str, str], ...]] = {
-    "sim_node": (("cvt_sim.ros.sim_node", "_specs"), ("cvt_sim.ros.sim_node", "specs"),
+    "sim_node": (("cvt_sim.ros.plant.settings", "specs"),
+                 ("cvt_sim.ros.sim_node", "_specs"), ("cvt_sim.ros.sim_node", "specs"),
                  ("cvt_sim.ros.sim_node.params", "specs"), ("cvt_sim.ros.sim_node.params", "_specs"),
                  ("cvt_sim.ros.sim_params", "specs"), ("cvt_sim.ros.params", "sim_node_specs")),
     "tcu_node": (("cvt_sim.ros.tcu_node", "_specs"), ("cvt_sim.ros.tcu_node", "specs"),
