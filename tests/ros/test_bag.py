@@ -30,7 +30,9 @@ RATES = {T.STATUS: 1000, T.PULLEY_JOINT_STATES: 1000, T.CLOCK: 1000, T.TCU_STATU
 # what the writer may hold at once: the open chunk (CHUNK_SIZE of messages), its compressed copy while it is
 # written, the per-chunk message indexes; the summary adds ~100 bytes per chunk (~150 chunks in 60 s)
 MEMORY_BOUND_B = 4 * B.CHUNK_SIZE
-GROWTH_BOUND_B = 256 * 1024   # from 10-20 s to 50-60 s: the summary's per-chunk records only
+# what may grow: the summary's records of each chunk written (chunk index, its per-channel message-index
+# offsets, ~1.2 kB measured); everything else is freed when a chunk is written out
+SUMMARY_PER_CHUNK_B = 2048
 
 
 def _payloads() -> dict[str, tuple[str, bytes]]:
@@ -80,7 +82,8 @@ def test_memory_stays_bounded_over_a_60_s_run(tmp_path):
     # the open chunk fills and empties every ~0.4 s: compare the highs of 10 s windows, early and late
     early = max(m for ts, m in held if 10 <= ts < 20)
     late = max(m for ts, m in held if 50 <= ts < 60)
-    assert late - early < GROWTH_BOUND_B, (early, late)
+    chunks_between = 40.0 * rate_bytes / B.CHUNK_SIZE + 1       # from the 10-20 s highs to the 50-60 s ones
+    assert late - early < chunks_between * SUMMARY_PER_CHUNK_B, (early, late, chunks_between)
     assert w.message_count == sum(int(RUN_S * hz) for hz in RATES.values())
     size = w.file.stat().st_size
     print(f"bag writer, {RUN_S:g} s: {total / 1e6:.0f} MB of messages -> {size / 1e6:.1f} MB file; Python memory "
