@@ -36,6 +36,8 @@
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-threadpoolctl-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-pythonfmu3-pip</exec_depend>
+  <exec_depend>python3-fmpy-pip</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -46,3 +46,17 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
+python3-pythonfmu3-pip:
+  debian:
+    pip:
+      packages: [pythonfmu3]
+  ubuntu:
+    pip:
+      packages: [pythonfmu3]
+python3-fmpy-pip:
+  debian:
+    pip:
+      packages: [fmpy]
+  ubuntu:
+    pip:
+      packages: [fmpy]

@@ -22,7 +22,7 @@ setup(
     # versions tested together are pinned in requirements.txt; ROS 2 (rclpy, the message packages) comes from
     # the ROS installation or the ros-jazzy-* wheels
     install_requires=["numpy", "numba", "scipy", "pyyaml", "tqdm", "matplotlib", "rerun-sdk", "pyarrow",
-                      "pandas", "dask", "distributed", "threadpoolctl", "mcap"],
+                      "pandas", "dask", "distributed", "threadpoolctl", "mcap", "pythonfmu3", "fmpy"],
     zip_safe=False,
     maintainer="cvt_sim developers",
     description="Discrete-element multibody simulator of a chain-type CVT",
