@@ -38,7 +38,7 @@ pytestmark = pytest.mark.ros
 
 N = 75
 PERIODS = 300                 # 0.3 s of simulated time at 1 kHz
-CHAIN_EVERY = 5               # 200 Hz
+CHAIN_EVERY = 20              # 50 Hz: the plant's default rate of chain/*, which the logger counts gaps against
 LOW_POWER_PERIODS = 100      # status input power ~0 W for the first 0.1 s (efficiency shown as NaN)
 START_WAIT_S = 90.0           # logger start-up (imports, DDS discovery) on a loaded machine
 DRAIN_WAIT_S = 60.0

@@ -61,6 +61,9 @@ def default_record_dir() -> Path:
 
 
 def _specs() -> list[ParamSpec]:
+    # the publish rates a gap is counted against: the plant's own defaults (one source, so they cannot drift)
+    from .plant.settings import specs as plant_specs
+    plant = {sp.name: sp.default for sp in plant_specs()}
     return [
         ParamSpec("save", "", "recording file (.rrd); '' = record_dir/cvt_sim_<UTC date-time>.rrd unless "
                               "connect/spawn"),
@@ -72,10 +75,14 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("spawn", False, "start a Rerun viewer and stream to it (needs a display)"),
         ParamSpec("config", "physical_involute", "the plant's configuration (pulley geometry of the chain view)"),
         ParamSpec("flush_period", 0.2, "wall seconds between block writes", positive),
-        ParamSpec("rate_joint_states", 1000.0, "publish rate of pulleys/joint_states [Hz sim time]", positive),
-        ParamSpec("rate_status", 1000.0, "publish rate of status [Hz sim time]", positive),
-        ParamSpec("rate_chain", 200.0, "publish rate of chain/poses and chain/elements [Hz sim time]", positive),
-        ParamSpec("control_period", 0.001, "period of /clock and tcu/status [s sim time]", positive),
+        ParamSpec("rate_joint_states", float(plant["rate_joint_states"]),
+                  "publish rate of pulleys/joint_states [Hz sim time] (default: sim_node's)", positive),
+        ParamSpec("rate_status", float(plant["rate_status"]), "publish rate of status [Hz sim time] "
+                                                              "(default: sim_node's)", positive),
+        ParamSpec("rate_chain", float(plant["rate_chain"]), "publish rate of chain/poses and chain/elements "
+                                                            "[Hz sim time] (default: sim_node's)", positive),
+        ParamSpec("control_period", float(plant["control_period"]), "period of /clock and tcu/status "
+                                                                     "[s sim time] (default: sim_node's)", positive),
         ParamSpec("progress_file", "", "write {sim_time_s, received, missed} here at every flush (JSON)"),
         ParamSpec("summary_file", "", "write the final counts here at exit (JSON)"),
     ]
