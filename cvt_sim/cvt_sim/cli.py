@@ -316,8 +316,6 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     from .ros import cli as ros_cli          # `cvt-sim ros up | bench` (ROS imported only when run)
     ros_cli.add_parser(sub)
-    from .ros import status_view               # `cvt-sim ros status` (its own module: one line to move)
-    status_view.register(sub)
     from .ros import bag as bag_cli            # `cvt-sim bag repair` (no ROS import: mcap and yaml)
     bag_cli.add_parser(sub)
     from .fmu import cli as fmu_cli          # `cvt-sim fmu export | bench` (pythonfmu3 / fmpy imported only when run)

@@ -25,6 +25,7 @@ PYTHON_DEPS = {
     "rerun": ("python3-rerun-sdk-pip", "rerun-sdk"), "pyarrow": ("python3-pyarrow-pip", "pyarrow"),
     "dask": ("python3-dask-pip", "dask"), "distributed": ("python3-distributed-pip", "distributed"),
     "threadpoolctl": ("python3-threadpoolctl-pip", "threadpoolctl"), "mcap": ("python3-mcap-pip", "mcap"),
+    "pythonfmu3": ("python3-pythonfmu3-pip", "pythonfmu3"), "fmpy": ("python3-fmpy-pip", "fmpy"),
 }
 # imports that come with ROS 2 (a ROS installation, or the ros-jazzy-* wheels): declared by package name
 ROS_PACKAGES = {"rclpy", "ament_index_python", "builtin_interfaces", "rcl_interfaces", "std_msgs", "sensor_msgs",

@@ -1,4 +1,4 @@
-"""``cvt-sim ros up | bench``: the ROS 2 command line (registered by :func:`cvt_sim.cli.build_parser`).
+"""``cvt-sim ros up | bench | status``: the ROS 2 command line (registered by :func:`cvt_sim.cli.build_parser`).
 
 One module for the whole ``cvt-sim ros`` group: :mod:`.bringup` (the launch file's processes) and
 :mod:`.bench` (the speed benchmark) know nothing of argparse and nothing of each other.
@@ -81,3 +81,6 @@ def add_parser(sub) -> None:
                    help="the subscriber builds every message as a Python object (default: counts raw messages)")
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bench)
+
+    from . import status_view                     # `cvt-sim ros status` (the human-readable view of the records)
+    status_view.add_parser(rs)

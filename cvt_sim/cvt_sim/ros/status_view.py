@@ -177,10 +177,3 @@ def add_parser(ros_sub) -> None:
                                                                    f"(default {REFRESH_S:g})")
     p.set_defaults(func=cmd_status)
 
-
-def register(sub) -> None:
-    """Add ``status`` to the ``cvt-sim ros`` parser that :mod:`.bringup` registered on ``sub``."""
-    import argparse
-    ros = sub.choices["ros"]
-    action = next(a for a in ros._actions if isinstance(a, argparse._SubParsersAction))
-    add_parser(action)
