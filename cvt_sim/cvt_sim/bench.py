@@ -4,6 +4,14 @@ Speed (default): each integrator at its computed step limit from the settled sta
 median of three timed runs; the secondary chain torque is a time average over a fixed
 simulated window (not a snapshot after a machine-dependent number of steps).
 
+Stages (default, ``--no-stages`` skips them): µs per step of the first integrator by stage --
+force evaluation, implicit assembly, ring solve, integration (synchronised rates, update, kick,
+drift, post-step) -- from its running state (500 steps after settling).  Each compiled stage is
+called 20000 times in a compiled loop on copies of the simulator's arrays, the CPU time per call
+is the median of five such loops, and the loop overhead (an empty loop) and the restores a stage
+needs (the ring solve overwrites its right-hand side, the update moves the state: timed alone) are
+subtracted (``cvt_sim.kernel.profile``).  The measured step is printed beside their sum.
+
 Accuracy (``--accuracy``): from ONE settled state and the inputs it was balanced with, each
 integrator at its default step (its limit) and at any steps given with ``--fractions``
 runs a burn-in and then a measurement window; the time averages over the window are
@@ -142,6 +150,77 @@ def _scaled(cfg, n: int):
                                "sheaves.travel_max_m": cfg.sheaves.travel_max_m * s})
 
 
+STAGE_CALLS = 20000          # calls per timed stage loop (about 0.1 s for the force evaluation)
+STAGE_REPEATS = 5            # median of five loops
+STAGE_WARMUP_STEPS = 500     # steps from the settled state before the stages are timed: a running chain
+
+
+def bench_stages(cfg, method: str, settled, n_calls: int = STAGE_CALLS) -> dict:
+    """µs per step by stage of one integrator (``kernel.profile.stage_costs``) beside the measured step.
+
+    The step is timed in the same process right before and after the stages (median of
+    ``BENCH_REPEATS`` runs of ``n_calls / 4`` steps each, restarted from the same state), so that the
+    stage figures and the step they add up to see the same machine load.  All figures are CPU time of
+    the stepping thread (``time.thread_time``): on a shared machine less disturbed than wall time.
+    """
+    from .kernel.profile import stage_costs
+    from .simulate import Simulator
+    state, inputs, _ = settled
+    sim = Simulator.from_config(cfg, method=method, settled=state, inputs=inputs)
+    sim.advance(STAGE_WARMUP_STEPS)
+    start = sim.state.copy()
+    n_steps = max(1, min(n_calls // 4, int(BENCH_MAX_SIM_S / sim.dt)))
+
+    def step_us() -> float:
+        walls = []
+        for _ in range(BENCH_REPEATS):
+            sim.reset(start)
+            sim.advance(min(200, n_steps))
+            t0 = time.thread_time()
+            sim.advance(n_steps)
+            walls.append(time.thread_time() - t0)
+        sim.reset(start)
+        sim.advance(1)
+        return 1e6 * float(np.median(walls)) / n_steps
+
+    before = step_us()
+    us = stage_costs(sim, n_calls, STAGE_REPEATS)
+    after = step_us()
+    steps_per_deriv = 4 if method == "rk4" else 1
+    groups = {"force evaluation": steps_per_deriv * us["deriv"],
+              "implicit assembly": us.get("assemble", 0.0), "ring solve": us.get("solve", 0.0),
+              "integration": us.get("synced", 0.0) + us.get("update", 0.0)}
+    return {"integrator": method, "n_elements": cfg.chain.n_elements, "calls_per_stage": n_calls,
+            "stages_us": us, "groups_us": groups, "sum_us": float(sum(groups.values())),
+            "step_us": 0.5 * (before + after), "step_us_before_after": [before, after],
+            "how": "each compiled stage called in a compiled loop on the running state (500 steps after "
+                      "settling), CPU time per call, median of 5 loops, loop overhead and input restores "
+                      "subtracted (cvt_sim.kernel.profile)"}
+
+
+def _print_stages(r: dict) -> None:
+    us, g = r["stages_us"], r["groups_us"]
+    print(f"  stages of one {r['integrator']} step, N = {r['n_elements']} (us CPU time; each compiled stage timed alone in "
+          f"a loop of {r['calls_per_stage']} calls on the running state, median of {STAGE_REPEATS}, loop overhead "
+          "subtracted):")
+    parts = ", ".join(f"{k} {us[k]:.2f}" for k in ("kinematics", "joints", "contact", "friction", "bodies_to_energy"))
+    print(f"    force evaluation   {g['force evaluation']:6.2f}   (deriv: {parts})")
+    if "assemble" in us:
+        print(f"    implicit assembly  {g['implicit assembly']:6.2f}")
+        print(f"    ring solve         {g['ring solve']:6.2f}")
+        print(f"    integration        {g['integration']:6.2f}   (synced rates {us.get('synced', 0.0):.2f}, "
+              f"update/kick/drift/post-step {us['update']:.2f})")
+    if "solve_element_space" in us:
+        print(f"    for comparison, same state: element-space assembly {us['assemble_element_space']:.2f} and 3x3-block "
+              f"ring solve {us['solve_element_space']:.2f} (replaced by the joint-space solve above)")
+    if "kinematics_with_trig" in us:
+        print(f"    for comparison: kinematics computing the rotations itself {us['kinematics_with_trig']:.2f} "
+              "(the exact anchor drift leaves them in the workspace)")
+    print(f"    sum {r['sum_us']:.2f} us of a measured step of {r['step_us']:.2f} us "
+          f"({r['step_us_before_after'][0]:.2f} before, {r['step_us_before_after'][1]:.2f} after the stages; the rest: "
+          "calls between the stages, the divergence check, data that a full step no longer finds in cache)")
+
+
 SPEED_ORDER = ("linear_implicit", "semi_implicit", "rk4", "linear_implicit_stick", "linear_implicit_synced",
                "linear_implicit_2", "linear_implicit_2d")
 
@@ -158,6 +237,7 @@ def cmd_speed(a, cfg) -> int:
     from .simulate import settle_with_report
     settled = settle_with_report(cfg)           # one settled state for every integrator
     rows = [bench_one(cfg, m, a.seconds, settled) for m in methods]
+    stages = None if a.no_stages else bench_stages(cfg, methods[0], settled)
     scaling = []
     if not a.no_scaling:
         base = rows[0]["us_per_step"]
@@ -167,7 +247,7 @@ def cmd_speed(a, cfg) -> int:
             scaling.append(r)
     machine = _machine()
     if a.json:
-        print(json.dumps({"machine": machine, "integrators": rows, "scaling": scaling}, indent=2))
+        print(json.dumps({"machine": machine, "integrators": rows, "stages": stages, "scaling": scaling}, indent=2))
         return 0
     print(f"cvt-sim bench: {cfg.name}, {cfg.chain.n_elements} elements, {cfg.contact.law} contact, "
           f"{cfg.friction.law} friction, sheaves {cfg.sheaves.mode}; one core of {machine['cpu']}, "
@@ -178,6 +258,8 @@ def cmd_speed(a, cfg) -> int:
               f"[{r['real_time_factor_min']:.3f}..{r['real_time_factor_max']:.3f}], CPU time "
               f"{r['real_time_factor_cpu']:.3f}  (pins stick {r['pins_stick']:.1f}, slip {r['pins_slip']:.1f}; secondary torque "
               f"{r['chain_torque_Nm'][1]:.3f} N m, mean over {r['average_window_s']:.3g} s)")
+    if stages:
+        _print_stages(stages)
     if scaling:
         print(f"  element-count scaling ({rows[0]['integrator']}, centre distance, radii, Rb scaled with N/75):")
         for r in scaling:
@@ -385,6 +467,9 @@ def add_parser(sub) -> None:
                    help="integrator (repeatable; default: the config's, then the others)")
     b.add_argument("--seconds", type=float, default=3.0, help="wall time per speed measurement")
     b.add_argument("--no-scaling", action="store_true", help="skip the N = 25/75/150 scaling runs")
+    b.add_argument("--no-stages", action="store_true",
+                   help="skip the per-stage timing of the first integrator (force evaluation, implicit assembly, "
+                        "ring solve, integration)")
     b.add_argument("--accuracy", action="store_true",
                    help="time averages against RK4 at half its limit, errors and real-time factor")
     b.add_argument("--fractions", type=float, action="append", metavar="F",

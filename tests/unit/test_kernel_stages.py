@@ -260,3 +260,47 @@ def test_layout_offsets_are_one_definition():
         o = L.state_offsets(n)
         assert o["pulley_angle"] == L.o_glob(n) and o["anchor"] == L.o_anchor(n) and o["acc"] == L.o_acc(n)
         assert o["size"] == L.state_size(n) == L.o_acc(n) + L.NACC
+
+
+# The joint-space solve (Woodbury: 2 unknowns per joint) and the element-space one (3 per element)
+# solve the same linear system; they differ by round-off amplified by its condition number (~1e3).
+JOINT_SPACE_REL_TOL = 1e-10
+
+
+@pytest.mark.parametrize("variant", ["closed", "open", "held", "trap"])
+def test_joint_space_solve_equals_the_element_space_solve(settled_physical, physical, variant):
+    from cvt_sim.kernel import step as K
+    _, state = settled_physical
+    n = physical.n
+    kw = {}
+    if variant == "open":
+        kw = dict(open_chain=True)
+    elif variant == "held":
+        fr = np.ones(n, dtype=np.int64)
+        fr[[0, 5, 6, 40]] = 0
+        kw = dict(free=fr)
+    model = physical.fixture(**kw)
+    rho_inf = 0.5 if variant == "trap" else -1.0
+    y = state.y.copy()
+    y[3 * n:6 * n] += 1e-2 * np.cos(np.arange(3 * n))
+    u = np.zeros(L.NU)
+    dt = 2.4e-5
+    dy, el, gl, ws = _arrays(model)
+    wy = np.zeros((6, model.state_size))
+    deriv(model.p, model.ip, model.free, model.ext, y, state.mode.copy(), u, True, wy[0], el, gl, ws)
+    wy[4] = y
+    wy[4, 3 * n:6 * n] += 1e-3                     # synchronised rates differ from v_n (trap only)
+    wb_e, wr_e, wk = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4)), np.zeros((5, 3, 3))
+    K._implicit_assemble(model.p, model.ip, model.free, y, state.mode, dt, el, ws, wy, wb_e, wr_e, False, rho_inf)
+    K._solve_ring(wb_e[0], wb_e[1], wb_e[2], wb_e[3], wr_e, n, wk)
+    wb_j, wr_j = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4))
+    K._joint_assemble(model.p, model.ip, model.free, y, dt, ws, wy, wb_j, wr_j, rho_inf)
+    K._solve_joint_ring(wb_j, wr_j, K._n_joints(model.ip, n))
+    K._joint_rates(model.p, model.ip, model.free, dt, ws, wy, wb_j, wr_j)
+    want = wr_e[:, :, 0]
+    got = wr_j[:, :, 0]
+    for r in range(3):
+        scale = np.max(np.abs(want[:, r]))
+        np.testing.assert_allclose(got[:, r], want[:, r], rtol=0.0, atol=JOINT_SPACE_REL_TOL * scale)
+    if variant == "held":
+        assert np.all(got[[0, 5, 6, 40]] == 0.0)

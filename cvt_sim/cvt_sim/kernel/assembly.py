@@ -25,7 +25,7 @@ from .util import FASTMATH
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
+def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws, trig_ready=False):
     """Evaluate ``dy = f(y)`` and every per-step output.
 
     Parameters
@@ -37,9 +37,11 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
     ws : float64[N, NWS] workspace (columns ``layout.W_*``: cos, sin, force x, force y, moment z, the
          joint lever arms ``R_i b`` and ``R_{i+1} a`` of joint ``i`` -- used by the linearly implicit
          step -- and the stick laws' pin-point terms).
+    trig_ready : bool, ``ws[:, W_COS/W_SIN]`` already hold the rotations of ``y`` (the steppers' exact
+         anchor drift leaves them there); the default computes them.
     """
     mk = unpack_model(p, ip, free, ext)
-    kinematics(mk, y, ws, el)
+    kinematics(mk, y, ws, el, trig_ready)
     e_pot, p_damp_j = joints(mk, y, ws, el)
     om_p0, om_p1 = pulley_rates(mk, y)
     t_app0, e0, t_app1, e1 = pulley_drive(mk, y, u, om_p0, om_p1)

@@ -42,14 +42,17 @@ from .util import norm2 as _norm2
 
 # ---- kinematics ------------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def kinematics(mk, y, ws, el):
-    """Element rotations (``ws[:, W_COS/W_SIN]``), force accumulators set to the external loads, ``el`` cleared."""
+def kinematics(mk, y, ws, el, trig_ready=False):
+    """Element rotations (``ws[:, W_COS/W_SIN]``, kept if ``trig_ready``), force accumulators set to the
+    external loads, ``el`` cleared."""
     n = mk.n
     oth = B_TH * n
+    if not trig_ready:
+        for i in range(n):
+            th = y[oth + i]
+            ws[i, W_COS] = math.cos(th)
+            ws[i, W_SIN] = math.sin(th)
     for i in range(n):
-        th = y[oth + i]
-        ws[i, W_COS] = math.cos(th)
-        ws[i, W_SIN] = math.sin(th)
         ws[i, W_FX] = mk.ext[i, 0]
         ws[i, W_FY] = mk.ext[i, 1]
         ws[i, W_TZ] = mk.ext[i, 2]

@@ -1,6 +1,8 @@
 """Fixed-step integrators, compiled: classical RK4, semi-implicit (symplectic) Euler, semi-implicit
 Euler with linearly implicit joints (model-spec §7; the banded cyclic solve the issue allows), and
 its Newmark-family variants ``linear_implicit_2`` / ``_2d`` (see ``_linear_implicit_step``).
+A linear-implicit step is: forces (``deriv``, at synchronised rates for the second-order family),
+implicit assembly, ring solve, update (rates, kick, drift, anchors); ``kernel.profile`` times each.
 
 ``advance`` runs ``n_steps`` steps in compiled code with no allocation; the
 ``leine`` friction mode is decided once per step (first stage) and frozen
@@ -17,11 +19,14 @@ from numba import njit
 
 from .util import FASTMATH
 
-from .assembly import applied_pulley_torque, deriv
+from .assembly import deriv
 from .friction import elastoplastic_project
+from .stages import applied_pulley_torque
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
                      G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
-                     P_CD, P_CT, P_CX, P_CY, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+                     P_CD, P_CT, P_CX, P_CY, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE,
+                     B_OM, B_TH, B_VX, B_VY, S_PI_INT, S_PULLEY_ANGLE, S_PULLEY_RATE, S_SHEAVE, S_SHEAVE_RATE,
+                     o_acc, o_anchor, o_glob, W_AWX, W_AWY, W_BWX, W_BWY, W_COS, W_SIN)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
@@ -32,13 +37,14 @@ METHOD_LINEAR_IMPLICIT_2 = 5        # trapezoidal joints (rho_inf = 1) + synchro
 METHOD_LINEAR_IMPLICIT_2D = 6       # the same family with rho_inf = 0.5 (damps unresolved joint modes)
 LI2_RHO_INF = 1.0
 LI2D_RHO_INF = 0.5
+ATAN_SERIES_MAX = 0.1        # |t| below which the anchor drift's atan(t) is a series (t^14/15 < 1e-14 relative)
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _post_step(p, ip, y, mode, el, n):
     """Anchor bookkeeping after a step: reset free contacts, project elastoplastic anchors."""
-    oanc = 6 * n + 10
+    oanc = o_anchor(n)
     ep = ip[I_FRICTION] == FRICTION_ELASTOPLASTIC
     for i in range(n):
         if el[i, E_INC] == 0.0:
@@ -80,41 +86,41 @@ def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
 @njit(cache=True, fastmath=FASTMATH)
 def _kick_others(ip, y, k1, dt, n):
     """Kick of the pulley and sheave rates with the rates of ``q_n``."""
-    b = 6 * n
-    for a in range(b + 2, b + 4):
+    b = o_glob(n)
+    for a in range(b + S_PULLEY_RATE, b + S_PULLEY_RATE + 2):
         y[a] += dt * k1[a]
     if ip[I_SHEAVE] == SHEAVE_PRESSURE:
-        for a in range(b + 6, b + 8):
+        for a in range(b + S_SHEAVE_RATE, b + S_SHEAVE_RATE + 2):
             y[a] += dt * k1[a]
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
+def _drift(p, ip, free, y, k1, u, dt, el, ws, n, exact=False):
     """Drift: every coordinate (and the friction anchors) with the new rates."""
-    b = 6 * n
-    oanc = b + 10
-    oacc = oanc + 2 * n
+    b = o_glob(n)
+    oanc = o_anchor(n)
+    oacc = o_acc(n)
     pressure = ip[I_SHEAVE] == SHEAVE_PRESSURE
     for i in range(n):
         if free[i] != 0:
-            for blk in range(0, 3 * n, n):
-                y[blk + i] += dt * y[3 * n + blk + i]
-    y[b] += dt * y[b + 2]
-    y[b + 1] += dt * y[b + 3]
+            for blk in range(0, B_VX * n, n):      # x, y, theta with vx, vy, omega
+                y[blk + i] += dt * y[B_VX * n + blk + i]
+    y[b + S_PULLEY_ANGLE] += dt * y[b + S_PULLEY_RATE]
+    y[b + S_PULLEY_ANGLE + 1] += dt * y[b + S_PULLEY_RATE + 1]
     if pressure:
-        y[b + 4] += dt * y[b + 6]
-        y[b + 5] += dt * y[b + 7]
-    _, e0 = applied_pulley_torque(0, y[b + 2], y[b + 8], u, p[P_KW], p[P_KI])
-    _, e1 = applied_pulley_torque(1, y[b + 3], y[b + 9], u, p[P_KW], p[P_KI])
-    y[b + 8] += dt * e0
-    y[b + 9] += dt * e1
+        y[b + S_SHEAVE] += dt * y[b + S_SHEAVE_RATE]
+        y[b + S_SHEAVE + 1] += dt * y[b + S_SHEAVE_RATE + 1]
+    _, e0 = applied_pulley_torque(0, y[b + S_PULLEY_RATE], y[b + S_PI_INT], u, p[P_KW], p[P_KI])
+    _, e1 = applied_pulley_torque(1, y[b + S_PULLEY_RATE + 1], y[b + S_PI_INT + 1], u, p[P_KW], p[P_KI])
+    y[b + S_PI_INT] += dt * e0
+    y[b + S_PI_INT + 1] += dt * e1
     # anchors drift with the slip velocity of the new rates (contact frames of q_n):
     # updating them with the old rates would make the stick spring an explicit-Euler
     # oscillator, which gains energy every step.
     sin_b = math.sin(p[P_BETA])
     cos_b = math.cos(p[P_BETA])
     if exact:
-        _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b)
+        _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b)
     for i in range(n):
         if exact or el[i, E_INC] == 0.0:
             continue
@@ -122,12 +128,12 @@ def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
         ly = el[i, E_LY]
         etx = el[i, E_ETX]
         ety = el[i, E_ETY]
-        om = y[5 * n + i]
-        vpx = y[3 * n + i] - om * ly
-        vpy = y[4 * n + i] + om * lx
+        om = y[B_OM * n + i]
+        vpx = y[B_VX * n + i] - om * ly
+        vpy = y[B_VY * n + i] + om * lx
         k = int(el[i, E_PULLEY]) - 1
-        om_k = y[b + 2 + k]
-        z0d = 0.5 * y[b + 6 + k] if pressure else 0.0
+        om_k = y[b + S_PULLEY_RATE + k]
+        z0d = 0.5 * y[b + S_SHEAVE_RATE + k] if pressure else 0.0
         rho = el[i, E_RHO]
         uc = etx * vpx + ety * vpy - om_k * rho
         ug = (ety * vpx - etx * vpy) * cos_b - z0d * sin_b
@@ -138,7 +144,19 @@ def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b):
+def _small_angle(s, c):
+    """``atan2(s, c)``; for ``|s| < ATAN_SERIES_MAX c`` (a pin turns by ~1e-3 rad a step) the series of
+    ``atan(s / c)`` to ``t^13`` (truncation below ``ATAN_SERIES_MAX^14 / 15`` relative: round-off)."""
+    if c > 0.0 and abs(s) < ATAN_SERIES_MAX * c:
+        t = s / c
+        t2 = t * t
+        return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (1.0 / 5.0 - t2 * (1.0 / 7.0 - t2 * (
+            1.0 / 9.0 - t2 * (1.0 / 11.0 - t2 * (1.0 / 13.0)))))))
+    return math.atan2(s, c)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b):
     """Anchor drift from the pin point's motion over the step (``linear_implicit_2``).
 
     The slip integrates to ``int u_g dt = cos b (rho_{n+1} - rho_n) - sin b dz_0`` and
@@ -147,10 +165,18 @@ def _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b):
     the generatrix and second order in the circumference.  The frame-of-``q_n`` projection of the
     mid-step rates instead misses the frame's turn over half a step: a spurious generatrix slip
     ``~ v_t^2 h / (2 rho)`` per step (the centripetal term), first order.
+
+    The rotations of ``q_{n+1}`` are computed here for every element and left in ``ws[:, W_COS/W_SIN]``,
+    where the next step's force evaluation takes them (``deriv(..., trig_ready=True)``).
     """
     half_cd = 0.5 * p[P_CD]
     cx0 = p[P_CX]
     cy0 = p[P_CY]
+    oth = B_TH * n
+    for i in range(n):
+        th = y[oth + i]
+        ws[i, W_COS] = math.cos(th)
+        ws[i, W_SIN] = math.sin(th)
     for i in range(n):
         if el[i, E_INC] == 0.0:
             continue
@@ -158,9 +184,8 @@ def _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b):
         rho = el[i, E_RHO]
         erx = el[i, E_ETY]             # e_t = (-e_ry, e_rx)
         ery = -el[i, E_ETX]
-        th = y[2 * n + i]
-        c = math.cos(th)
-        s = math.sin(th)
+        c = ws[i, W_COS]
+        s = ws[i, W_SIN]
         px = y[i] + c * cx0 - s * cy0
         py = y[n + i] + s * cx0 + c * cy0
         dx = px - half_cd if k == 1 else px + half_cd
@@ -169,9 +194,9 @@ def _drift_anchors_exact(p, y, el, dt, n, b, oanc, pressure, sin_b, cos_b):
             continue
         fx = dx / rho1
         fy = py / rho1
-        dpsi = math.atan2(erx * fy - ery * fx, erx * fx + ery * fy)
-        z0d = 0.5 * y[b + 6 + k] if pressure else 0.0
-        y[oanc + 2 * i] += 0.5 * (rho + rho1) * (dpsi - dt * y[b + 2 + k])
+        dpsi = _small_angle(erx * fy - ery * fx, erx * fx + ery * fy)
+        z0d = 0.5 * y[b + S_SHEAVE_RATE + k] if pressure else 0.0
+        y[oanc + 2 * i] += 0.5 * (rho + rho1) * (dpsi - dt * y[b + S_PULLEY_RATE + k])
         y[oanc + 2 * i + 1] += cos_b * (rho1 - rho) - dt * z0d * sin_b
 
 
@@ -184,12 +209,12 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, n)
+    _drift(p, ip, free, y, k1, u, dt, el, ws, n)
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced,
-                         rho_inf=-1.0):
+                         rho_inf=-1.0, trig_ready=False):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
     With ``J_j`` the Jacobian of joint ``j``'s separation w.r.t. the element velocities
@@ -201,8 +226,11 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
 
     -- backward Euler for the joint stiffness (unconditionally stable, damping only the
     unresolved joint modes), semi-implicit Euler for everything else.  ``K`` is block
-    tridiagonal with two corner blocks (the ring); it is solved by block elimination
-    with the last element as a border (Schur complement), O(N).
+    tridiagonal with two corner blocks (the ring).  The system is solved in joint space
+    (``_joint_assemble``: 2 unknowns per joint, 2x2 blocks, ``M`` diagonal) -- or, with the
+    stick springs of ``linear_implicit_stick`` on the element blocks, in element space
+    (``_implicit_assemble``, 3x3 blocks) -- by block elimination with the last block as a
+    border (Schur complement), O(N).
 
     ``rho_inf >= 0`` selects the second-order family (``linear_implicit_2``): the rate-dependent
     explicit forces at synchronised rates (as ``synced``) and the joint stiffness evaluated at
@@ -216,9 +244,289 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     trap = rho_inf >= 0.0
     k1 = wy[0]
     if synced or trap:
-        _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n)
+        _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n, trig_ready)
     else:
         deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    if stick and ip[I_FRICTION] == FRICTION_ELASTOPLASTIC:
+        # stick springs make the element blocks full 3x3: the element-space ring solve
+        _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf)
+        _solve_ring(wb[0], wb[1], wb[2], wb[3], wr, n, wk)
+    else:
+        _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf)
+        if p[P_K] > 0.0 or p[P_C] > 0.0:
+            _solve_joint_ring(wb, wr, _n_joints(ip, n))
+        _joint_rates(p, ip, free, dt, ws, wy, wb, wr)
+    _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _n_joints(ip, n):
+    return n - 1 if ip[I_OPEN] != 0 else n
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _joint_coefficients(p, dt, rho_inf):
+    """``(alpha, hk, hc)``: ``A = M + alpha J^T J``; the joint rate term ``hk J v_n + hc J (v_n - v_sync)``."""
+    kj = p[P_K]
+    alpha = dt * p[P_C] + dt * dt * kj
+    hk = dt * dt * kj
+    hc = 0.0
+    if rho_inf >= 0.0:
+        bj = 1.0 / ((1.0 + rho_inf) * (1.0 + rho_inf))
+        alpha = 0.5 * dt * p[P_C] + bj * dt * dt * kj
+        hk = bj * (1.0 - rho_inf * rho_inf) * dt * dt * kj
+        hc = dt * p[P_C]
+    return alpha, hk, hc
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf):
+    """The implicit joint system in joint space (2 unknowns per joint instead of 3 per element).
+
+    ``(M + alpha J^T J) dv = h M a - J^T w`` (``a`` the explicit accelerations ``wy[0]``, ``w`` the
+    scaled joint rate term) is, with the joint impulses ``lambda = alpha J dv + w``,
+
+        (I / alpha + J M^-1 J^T) lambda = h J a + w / alpha,     dv = h a - M^-1 J^T lambda,
+
+    (Woodbury's identity; ``M`` is diagonal).  ``S = I / alpha + J M^-1 J^T`` is a ring of 2x2 blocks:
+    diagonal ``S_jj`` (symmetric, stored ``s00, s01, s11`` in ``wb[0]``) from the two elements of
+    joint ``j``, off-diagonal ``S_{j,j+1}`` (``wb[1]``) through the element they share; a held
+    element takes no part (its column of ``J`` is zero).  Right-hand side into ``wr[:, 0:2]``.
+    """
+    n = free.shape[0]
+    nj = _n_joints(ip, n)
+    trap = rho_inf >= 0.0
+    alpha, hk, hc = _joint_coefficients(p, dt, rho_inf)
+    k1 = wy[0]
+    yt = wy[4]
+    im = 1.0 / p[P_M]
+    ii = 1.0 / p[P_I]
+    ia = 1.0 / alpha if alpha > 0.0 else 0.0
+    sd = wb[0].reshape(n, 9)
+    se = wb[1].reshape(n, 9)
+    rr = wr.reshape(n, 12)
+    ovx = B_VX * n
+    ovy = B_VY * n
+    oom = B_OM * n
+    for j in range(nj):
+        i = j
+        l = j + 1 if j + 1 < n else 0
+        bwx = ws[j, W_BWX]
+        bwy = ws[j, W_BWY]
+        awx = ws[j, W_AWX]
+        awy = ws[j, W_AWY]
+        fi = free[i] != 0
+        fl = free[l] != 0
+        # J_i = -[[1, 0, -bwy], [0, 1, bwx]],  J_l = [[1, 0, -awy], [0, 1, awx]]
+        s00 = ia
+        s01 = 0.0
+        s11 = ia
+        c0 = 0.0
+        c1 = 0.0
+        if fi:
+            s00 += im + bwy * bwy * ii
+            s01 -= bwy * bwx * ii
+            s11 += im + bwx * bwx * ii
+            c0 -= k1[ovx + i] - bwy * k1[oom + i]
+            c1 -= k1[ovy + i] + bwx * k1[oom + i]
+        if fl:
+            s00 += im + awy * awy * ii
+            s01 -= awy * awx * ii
+            s11 += im + awx * awx * ii
+            c0 += k1[ovx + l] - awy * k1[oom + l]
+            c1 += k1[ovy + l] + awx * k1[oom + l]
+        sd[j, 0] = s00
+        sd[j, 1] = s01
+        sd[j, 2] = s11
+        # joint rate s' = J_i v_i + J_l v_l at v_n; trap: stiffness at q_n + a h v_n, damping moved
+        # from the synchronised rates to v_n (as the element-space assembly)
+        w0 = -y[ovx + i] + bwy * y[oom + i] + y[ovx + l] - awy * y[oom + l]
+        w1 = -y[ovy + i] - bwx * y[oom + i] + y[ovy + l] + awx * y[oom + l]
+        if trap:
+            ws0 = -yt[ovx + i] + bwy * yt[oom + i] + yt[ovx + l] - awy * yt[oom + l]
+            ws1 = -yt[ovy + i] - bwx * yt[oom + i] + yt[ovy + l] + awx * yt[oom + l]
+            w0 = hk * w0 + hc * (w0 - ws0)
+            w1 = hk * w1 + hc * (w1 - ws1)
+        else:
+            w0 = hk * w0
+            w1 = hk * w1
+        rr[j, 0] = dt * c0 + w0 * ia
+        rr[j, 1] = dt * c1 + w1 * ia
+        # S_{j, j+1} through element l, shared with joint j+1 (lever b of joint j+1); none past an open end
+        jn = j + 1 if j + 1 < n else 0
+        if fl and (j + 1 < nj or nj == n):
+            bx = ws[jn, W_BWX]
+            by = ws[jn, W_BWY]
+            se[j, 0] = -(im + awy * by * ii)
+            se[j, 1] = awy * bx * ii
+            se[j, 2] = awx * by * ii
+            se[j, 3] = -(im + awx * bx * ii)
+        else:
+            se[j, 0] = 0.0
+            se[j, 1] = 0.0
+            se[j, 2] = 0.0
+            se[j, 3] = 0.0
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _inv2s(d0, d1, d2):
+    """Inverse of the symmetric 2x2 ``[[d0, d1], [d1, d2]]`` as ``(i0, i1, i2)``."""
+    r = 1.0 / (d0 * d2 - d1 * d1)
+    return d2 * r, -d1 * r, d0 * r
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _solve_joint_ring(wb, wr, nj):
+    """Solve ``S lambda = c`` (``_joint_assemble``'s ring of 2x2 blocks) in place: ``lambda`` into ``wr[:, 0:2]``.
+
+    Joints ``0..nj-2`` form a block-tridiagonal ``T`` (off-diagonals ``E_k = S_{k,k+1}``); the last
+    joint is the border, coupled through ``G_0 = E_{nj-1}^T`` and ``G_{nj-2} = E_{nj-2}`` (zero for an
+    open chain).  ``T`` is factored once (``L_k``, ``Dinv_k``) and applied to the right-hand side and
+    the two columns of ``G`` together; the border's 2x2 Schur complement closes the ring.
+    """
+    if nj <= 0:
+        return
+    n = wr.shape[0]
+    sd = wb[0].reshape(n, 9)
+    se = wb[1].reshape(n, 9)
+    di = wb[2].reshape(n, 9)
+    lm = wb[3].reshape(n, 9)
+    rr = wr.reshape(n, 12)     # columns 0-1: right-hand side, 2-3 and 4-5: the two border columns
+    nb = nj - 1
+    if nb == 0:
+        i0, i1, i2 = _inv2s(sd[0, 0], sd[0, 1], sd[0, 2])
+        c0 = rr[0, 0]
+        c1 = rr[0, 1]
+        rr[0, 0] = i0 * c0 + i1 * c1
+        rr[0, 1] = i1 * c0 + i2 * c1
+        return
+    # border columns: G_0 = E_{nj-1}^T (rows of joint 0), G_{nb-1} = E_{nb-1}
+    for k in range(nb):
+        rr[k, 2] = 0.0
+        rr[k, 3] = 0.0
+        rr[k, 4] = 0.0
+        rr[k, 5] = 0.0
+    b = nj - 1
+    rr[0, 2] += se[b, 0]           # G[0][r][c] = E_b[c][r]; column c of G in rr[:, 2 + 2c : 4 + 2c]
+    rr[0, 3] += se[b, 1]
+    rr[0, 4] += se[b, 2]
+    rr[0, 5] += se[b, 3]
+    rr[nb - 1, 2] += se[nb - 1, 0]
+    rr[nb - 1, 3] += se[nb - 1, 2]
+    rr[nb - 1, 4] += se[nb - 1, 1]
+    rr[nb - 1, 5] += se[nb - 1, 3]
+    # factor T and forward-substitute the three columns
+    i0, i1, i2 = _inv2s(sd[0, 0], sd[0, 1], sd[0, 2])
+    di[0, 0] = i0
+    di[0, 1] = i1
+    di[0, 2] = i2
+    for k in range(1, nb):
+        # L_k = E_{k-1}^T Dinv_{k-1}
+        e00 = se[k - 1, 0]
+        e01 = se[k - 1, 1]
+        e10 = se[k - 1, 2]
+        e11 = se[k - 1, 3]
+        p0 = di[k - 1, 0]
+        p1 = di[k - 1, 1]
+        p2 = di[k - 1, 2]
+        l00 = e00 * p0 + e10 * p1
+        l01 = e00 * p1 + e10 * p2
+        l10 = e01 * p0 + e11 * p1
+        l11 = e01 * p1 + e11 * p2
+        lm[k, 0] = l00
+        lm[k, 1] = l01
+        lm[k, 2] = l10
+        lm[k, 3] = l11
+        i0, i1, i2 = _inv2s(sd[k, 0] - (l00 * e00 + l01 * e10), sd[k, 1] - (l00 * e01 + l01 * e11),
+                            sd[k, 2] - (l10 * e01 + l11 * e11))
+        di[k, 0] = i0
+        di[k, 1] = i1
+        di[k, 2] = i2
+        for c in range(0, 6, 2):
+            z0 = rr[k - 1, c]
+            z1 = rr[k - 1, c + 1]
+            rr[k, c] -= l00 * z0 + l01 * z1
+            rr[k, c + 1] -= l10 * z0 + l11 * z1
+    # back substitution X_k = Dinv_k (z_k - E_k X_{k+1})
+    for k in range(nb - 1, -1, -1):
+        p0 = di[k, 0]
+        p1 = di[k, 1]
+        p2 = di[k, 2]
+        for c in range(0, 6, 2):
+            t0 = rr[k, c]
+            t1 = rr[k, c + 1]
+            if k < nb - 1:
+                x0 = rr[k + 1, c]
+                x1 = rr[k + 1, c + 1]
+                t0 -= se[k, 0] * x0 + se[k, 1] * x1
+                t1 -= se[k, 2] * x0 + se[k, 3] * x1
+            rr[k, c] = p0 * t0 + p1 * t1
+            rr[k, c + 1] = p1 * t0 + p2 * t1
+    # Schur complement of the border: S_b = D_b - G^T X_G, t = c_b - G^T X_c
+    # G^T = E_b (rows of joint 0) + E_{nb-1}^T (rows of joint nb-1)
+    g00 = se[b, 0] * rr[0, 2] + se[b, 1] * rr[0, 3] + se[nb - 1, 0] * rr[nb - 1, 2] + se[nb - 1, 2] * rr[nb - 1, 3]
+    g01 = se[b, 0] * rr[0, 4] + se[b, 1] * rr[0, 5] + se[nb - 1, 0] * rr[nb - 1, 4] + se[nb - 1, 2] * rr[nb - 1, 5]
+    g11 = se[b, 2] * rr[0, 4] + se[b, 3] * rr[0, 5] + se[nb - 1, 1] * rr[nb - 1, 4] + se[nb - 1, 3] * rr[nb - 1, 5]
+    t0 = rr[b, 0] - (se[b, 0] * rr[0, 0] + se[b, 1] * rr[0, 1] + se[nb - 1, 0] * rr[nb - 1, 0]
+                     + se[nb - 1, 2] * rr[nb - 1, 1])
+    t1 = rr[b, 1] - (se[b, 2] * rr[0, 0] + se[b, 3] * rr[0, 1] + se[nb - 1, 1] * rr[nb - 1, 0]
+                     + se[nb - 1, 3] * rr[nb - 1, 1])
+    # G^T X_G is symmetric (X_G = T^-1 G): its (0, 1) entry stands for both
+    i0, i1, i2 = _inv2s(sd[b, 0] - g00, sd[b, 1] - g01, sd[b, 2] - g11)
+    xb0 = i0 * t0 + i1 * t1
+    xb1 = i1 * t0 + i2 * t1
+    for k in range(nb):
+        rr[k, 0] -= rr[k, 2] * xb0 + rr[k, 4] * xb1
+        rr[k, 1] -= rr[k, 3] * xb0 + rr[k, 5] * xb1
+    rr[b, 0] = xb0
+    rr[b, 1] = xb1
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _joint_rates(p, ip, free, dt, ws, wy, wb, wr):
+    """``dv = h a - M^-1 J^T lambda`` into ``wr[:, r, 0]`` (the element-space solve's output slot)."""
+    n = free.shape[0]
+    nj = _n_joints(ip, n)
+    k1 = wy[0]
+    im = 1.0 / p[P_M]
+    ii = 1.0 / p[P_I]
+    rr = wr.reshape(n, 12)
+    dv = wb[2].reshape(n, 9)           # the factor's scratch is free again: dv per element in columns 4-6
+    no_joints = not (p[P_K] > 0.0 or p[P_C] > 0.0)     # then alpha = 0 and the joint rate term too: lambda = 0
+    ovx = B_VX * n
+    ovy = B_VY * n
+    oom = B_OM * n
+    for i in range(n):
+        dv[i, 4] = dt * k1[ovx + i]
+        dv[i, 5] = dt * k1[ovy + i]
+        dv[i, 6] = dt * k1[oom + i]
+    for j in range(nj):
+        i = j
+        l = j + 1 if j + 1 < n else 0
+        lam0 = 0.0 if no_joints else rr[j, 0]
+        lam1 = 0.0 if no_joints else rr[j, 1]
+        # J_i^T lambda = -(l0, l1, -bwy l0 + bwx l1);  J_l^T lambda = (l0, l1, -awy l0 + awx l1)
+        if free[i] != 0:
+            dv[i, 4] += lam0 * im
+            dv[i, 5] += lam1 * im
+            dv[i, 6] += (-ws[j, W_BWY] * lam0 + ws[j, W_BWX] * lam1) * ii
+        if free[l] != 0:
+            dv[l, 4] -= lam0 * im
+            dv[l, 5] -= lam1 * im
+            dv[l, 6] -= (-ws[j, W_AWY] * lam0 + ws[j, W_AWX] * lam1) * ii
+    for i in range(n):
+        wr[i, 0, 0] = dv[i, 4]
+        wr[i, 1, 0] = dv[i, 5]
+        wr[i, 2, 0] = dv[i, 6]
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf):
+    """Blocks of ``A = M + a h C + b h^2 K`` (diagonal ``wb[0]``, upper ``wb[1]``) and the right-hand side
+    ``wr[:, :, 0]`` of the implicit joint solve, from the explicit rates ``wy[0]`` and the lever arms in ``ws``."""
+    n = free.shape[0]
+    trap = rho_inf >= 0.0
+    k1 = wy[0]
     m = p[P_M]
     inertia = p[P_I]
     kj = p[P_K]
@@ -233,8 +541,6 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     yt = wy[4]
     D = wb[0]
     E = wb[1]
-    Dinv = wb[2]
-    Lm = wb[3]
     R = wr
     for i in range(n):
         for r in range(3):
@@ -293,18 +599,26 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             E[j, 2, 2] -= alpha * (bwy * awy + bwx * awx)
     if stick and ip[I_FRICTION] == FRICTION_ELASTOPLASTIC:
         _add_stick_springs(p, free, y, mode, el, D, R, dt, n)
-    _solve_ring(D, E, Dinv, Lm, R, n, wk)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap):
+    """Element rates ``v + dv`` from the solution in ``wr[:, :, 0]``, the explicit kick of the pulley and
+    sheave rates, then the drift of every coordinate."""
+    n = free.shape[0]
+    k1 = wy[0]
+    R = wr
     for i in range(n):
         if free[i] != 0:
             y[3 * n + i] += R[i, 0, 0]
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, n, trap)
+    _drift(p, ip, free, y, k1, u, dt, el, ws, n, trap)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n):
+def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n, trig_ready=False):
     """Forces of the step at velocities synchronised with the positions (``linear_implicit_synced``).
 
     In kick-drift stepping the rates of ``y`` lag the coordinates by half a step (``q_{n+1} =
@@ -314,25 +628,30 @@ def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n):
     ``v_n + (v_n - v_{n-1}) / 2`` (the rates of the previous step start are kept in ``wy[1]``;
     ``wy[2, 0] = 1`` marks them valid, the simulator clears it on reset), second-order accurate.
     """
-    k1 = wy[0]
+    _synced_rates(ip, y, wy, n)
+    deriv(p, ip, free, ext, wy[4], mode, u, True, wy[0], el, gl, ws, trig_ready)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _synced_rates(ip, y, wy, n):
+    """``wy[4]`` = the state with rates synchronised to the coordinates; the step's start state kept in ``wy[1]``."""
     prev = wy[1]
     yt = wy[4]
-    b = 6 * n
+    b = o_glob(n)
     ny = y.shape[0]
     for a in range(ny):
         yt[a] = y[a]
     if wy[2, 0] == 1.0:
-        for a in range(3 * n, 6 * n):
+        for a in range(B_VX * n, B_VX * n + 3 * n):        # vx, vy, omega
             yt[a] = y[a] + 0.5 * (y[a] - prev[a])
-        for a in range(b + 2, b + 4):
+        for a in range(b + S_PULLEY_RATE, b + S_PULLEY_RATE + 2):
             yt[a] = y[a] + 0.5 * (y[a] - prev[a])
         if ip[I_SHEAVE] == SHEAVE_PRESSURE:
-            for a in range(b + 6, b + 8):
+            for a in range(b + S_SHEAVE_RATE, b + S_SHEAVE_RATE + 2):
                 yt[a] = y[a] + 0.5 * (y[a] - prev[a])
     for a in range(ny):
         prev[a] = y[a]
     wy[2, 0] = 1.0
-    deriv(p, ip, free, ext, yt, mode, u, True, k1, el, gl, ws)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -493,6 +812,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     """
     n = free.shape[0]
     done = 0
+    trig = False           # ws holds the rotations of y (left there by the exact anchor drift)
     for _ in range(n_steps):
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
@@ -504,10 +824,12 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
             _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True)
         elif method == METHOD_LINEAR_IMPLICIT_2:
             _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
-                                  LI2_RHO_INF)
+                                  LI2_RHO_INF, trig)
+            trig = True
         elif method == METHOD_LINEAR_IMPLICIT_2D:
             _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
-                                  LI2D_RHO_INF)
+                                  LI2D_RHO_INF, trig)
+            trig = True
         else:
             _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy)
         _post_step(p, ip, y, mode, el, n)
@@ -516,6 +838,6 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if not (math.isfinite(gl[G_E_KIN]) and math.isfinite(gl[G_E_POT])) or gl[G_V_CHAIN] > V_CHAIN_DIVERGED:
             break
         done += 1
-    deriv(p, ip, free, ext, y, mode, u, False, wy[5], el, gl, ws)
+    deriv(p, ip, free, ext, y, mode, u, False, wy[5], el, gl, ws, trig)
     return done
 
