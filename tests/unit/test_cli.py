@@ -75,6 +75,11 @@ def test_bench_json_structure(capsys):
     for r in doc["integrators"]:
         assert r["steps_per_s"] > 0 and r["real_time_factor"] > 0
         assert r["pins_in_contact"] > 20
+    st = doc["stages"]                      # per-stage timing of the default integrator
+    assert st["integrator"] == default
+    assert set(st["groups_us"]) == {"force evaluation", "implicit assembly", "ring solve", "integration"}
+    assert all(v > 0 for v in st["groups_us"].values()) and st["step_us"] > 0
+    assert st["stages_us"]["deriv"] > st["stages_us"]["contact"] > 0
 
 
 def test_validate_json_document(capsys):
