@@ -191,7 +191,7 @@ def cmd_speed(a, cfg) -> int:
 # ---- accuracy ----------------------------------------------------------------------------------------
 def measure_run(sim, burn_in_s: float, window_s: float, record_dt_s: float = ACCURACY_RECORD_DT_S) -> dict:
     """Time averages of one run over ``[burn_in, burn_in + window]`` and the wall time of its stepping."""
-    from .spectra import order_amplitude, span_force_spectrum
+    from .analysis import order_amplitude, span_force_spectrum
     from .kernel import layout as L
     from .simulate import Result, span_tensions
     every = max(1, int(round(record_dt_s / sim.dt)))

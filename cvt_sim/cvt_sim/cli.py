@@ -316,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .analysis import cli as analysis_cli
     analysis_cli.add_parser(sub)
     from .sweep import cli as sweep_cli
+    from .sweep import polygonal as polygonal_sweep
+    polygonal_sweep.add_parser(sub)
     sweep_cli.add_parser(sub)
     return ap
 

@@ -9,7 +9,7 @@ Every check is asserted, the steadiness preconditions included.  The checks that
 the case measures but that do not hold are listed in ``KNOWN_FAILING`` with their
 figures (README, V8 section); the test asserts that *exactly* those fail, so it
 fails when any other check fails and when one of them starts to pass.  Window and
-step convergence are measured by ``python -m cvt_sim.analysis.v8_convergence``
+step convergence are measured by ``python -m cvt_sim.sweep.v8_convergence``
 (a benchmark that prints figures, not a test).
 """
 from __future__ import annotations

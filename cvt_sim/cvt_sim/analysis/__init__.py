@@ -9,7 +9,7 @@ V8 operating point of one variant.
 """
 from .io import Run, RunReadError, load_run
 from .polygonal import Analysis, Geometry, analyze, band_amplitude, polygonal_frequency, spectrum, torque_ripple
-from ..spectra import SpanSpectrum, order_amplitude, span_force_spectrum
+from .spectra import SpanSpectrum, order_amplitude, span_force_spectrum
 
 __all__ = ["Run", "RunReadError", "load_run", "Analysis", "Geometry", "analyze", "band_amplitude",
            "polygonal_frequency", "spectrum", "torque_ripple", "SpanSpectrum", "span_force_spectrum",

@@ -11,7 +11,7 @@ warm-up the run is recorded over the analysis window and analysed in the
 worker; only the JSON-ready summary travels back.  :func:`polygonal_point` is the
 point function of a study: :func:`run_local` runs a list of points in worker processes
 (what the V8 validation case uses: it needs no sweep engine), and
-:func:`cvt_sim.analysis.sweep_study.run_study` on the sweep engine (resumable; what
+:func:`cvt_sim.sweep.polygonal.run_study` on the sweep engine (resumable; what
 ``cvt-sim polygonal-sweep`` and the V8 convergence benchmark use).  :func:`compare`
 gives the involute/pinned ratios of a study's summaries.
 """

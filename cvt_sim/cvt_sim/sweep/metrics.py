@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from ..spectra import order_amplitude, span_force_spectrum, torque_ripple
+from ..analysis.spectra import order_amplitude, span_force_spectrum, torque_ripple
 from ..simulate import Result
 
 LOSS_TERMS = {             # accumulator -> loss column stem
@@ -142,7 +142,7 @@ def creep_metrics(res: Result) -> dict[str, float]:
 
 
 def ripple_metrics(res: Result) -> dict[str, float]:
-    """Peak-to-peak (``cvt_sim.spectra.torque_ripple``) and RMS chain-torque ripple on each pulley."""
+    """Peak-to-peak (``analysis.spectra.torque_ripple``) and RMS chain-torque ripple on each pulley."""
     tq = res.series["chain_torque_Nm"]
     out: dict[str, float] = {}
     for k, name in ((0, "primary"), (1, "secondary")):
@@ -152,7 +152,7 @@ def ripple_metrics(res: Result) -> dict[str, float]:
 
 
 def polygonal_metrics(res: Result, pitch_m: float) -> dict[str, float]:
-    """Span y-force amplitude at polygonal orders 1-3 (``cvt_sim.spectra``); NaN where the window
+    """Span y-force amplitude at polygonal orders 1-3 (``analysis.spectra``); NaN where the window
     is too short or the records too sparse to resolve an order."""
     out = {f"polygonal_order{k}_N": float("nan") for k in POLYGONAL_ORDERS}
     out["polygonal_Hz"] = float("nan")

@@ -9,7 +9,7 @@ between the variants).  ``n_speeds`` chain speeds from ``speed_min`` to
 ``speed_max``; per run a warm-up, then an analysis window recorded at
 ``record_dt`` (:func:`cvt_sim.analysis.study.run_point`).
 
-Choices, measured (``python -m cvt_sim.analysis.v8_convergence``; docs: polygonal action and V8):
+Choices, measured (``python -m cvt_sim.sweep.v8_convergence``; docs: polygonal action and V8):
 
 * speeds 1.65-3.15 m/s, 7 speeds (0.25 m/s apart): the spec's "e.g. 1.4-3.4 m/s" less its
   two ends, because there the variants are *not steady* by the spec's own criteria -- the

@@ -8,11 +8,11 @@ geometric-mean involute/pinned ratios (:func:`cvt_sim.analysis.study.compare`, w
 steadiness figures per speed, and the relative change of every ratio between a
 window and its double, or between two steps on the same window.
 
-    python -m cvt_sim.analysis.v8_convergence run --out DIR --speeds 1.4:3.4:0.25 \\
+    python -m cvt_sim.sweep.v8_convergence run --out DIR --speeds 1.4:3.4:0.25 \\
         --record-s 2.0 --windows 0.3:0.8,0.3:1.3,0.3:2.3
-    python -m cvt_sim.analysis.v8_convergence report --out DIR --speeds 1.65:3.15:0.25 \\
+    python -m cvt_sim.sweep.v8_convergence report --out DIR --speeds 1.65:3.15:0.25 \\
         --pair 0.3:1.3,0.3:2.3
-    python -m cvt_sim.analysis.v8_convergence report --out DIR --step 0.5,0.25 --window 0.3:1.3
+    python -m cvt_sim.sweep.v8_convergence report --out DIR --step 0.5,0.25 --window 0.3:1.3
 
 Runs go through the sweep engine (resumable: stored runs in ``DIR`` are not run again).
 Window bounds are seconds after the end of the settle (``a:b`` = from ``a`` to ``b``; the
@@ -31,8 +31,8 @@ from typing import Any
 
 import numpy as np
 
-from .polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ
-from .study import DEFAULT_RECORD_DT_S, STEADY_RATIO_REL, STEADY_SPEED_REL, STEADY_TENSION_REL, compare
+from ..analysis.polygonal import ORDER_BAND_REL, SPAN_POINTS_M, TORQUE_CUTOFF_HZ
+from ..analysis.study import DEFAULT_RECORD_DT_S, STEADY_RATIO_REL, STEADY_SPEED_REL, STEADY_TENSION_REL, compare
 
 # the V8 case's analysis settings (cvt_sim.validation.v8 takes the same constants)
 V8_ANALYSIS = {"record_dt_s": DEFAULT_RECORD_DT_S, "span_offset_m": SPAN_POINTS_M[-1], "band_rel": ORDER_BAND_REL,
@@ -63,8 +63,8 @@ def _windows(text: str) -> list[tuple[float, float]]:
 
 def convergence_point(point: dict[str, Any]) -> dict[str, Any]:
     """Sweep-engine point: one long recording, analysed over every listed window (seconds after settling)."""
-    from .polygonal import analyze
-    from .study import record_point, strip
+    from ..analysis.polygonal import analyze
+    from ..analysis.study import record_point, strip
     wins = [tuple(w) for w in point["windows"]]
     a0 = min(a for a, _ in wins)
     run, setup = record_point(point["variant"], point["speed_m_per_s"], point["ratio"], method=point["method"],
@@ -100,7 +100,7 @@ def make_points(speeds, windows, record_s, method="semi_implicit", dt_fraction=0
 
 def load(out_dirs) -> list[dict[str, Any]]:
     """Every stored summary in the (comma-separated) result directories: one per (run, window)."""
-    from ..sweep.engine import stored_rows
+    from .engine import stored_rows
     rows = {}
     for d in str(out_dirs).split(","):
         rows.update(stored_rows(d))
@@ -201,8 +201,8 @@ def print_amplitudes(sa, sb, key="order1", q="displacement_m", scale=1e6, unit="
 
 
 def cmd_run(a) -> int:
-    from ..sweep import warm_kernel
-    from ..sweep.engine import run_points
+    from .point import warm_kernel
+    from .engine import run_points
     wins = _windows(a.windows)
     a0, b1 = min(w[0] for w in wins), max(w[1] for w in wins)
     record_s = a.record_s if a.record_s else b1 - a0
@@ -269,7 +269,7 @@ def cmd_report(a) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m cvt_sim.analysis.v8_convergence", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m cvt_sim.sweep.v8_convergence", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run the recordings (resumable)")
     r.add_argument("--out", required=True)

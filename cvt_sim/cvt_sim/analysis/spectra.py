@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .simulate import Result
+from ..simulate import Result
 
 
 @dataclass(frozen=True)
