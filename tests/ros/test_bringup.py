@@ -144,7 +144,8 @@ def test_cvt_sim_ros_up_runs_the_pair_and_stops_both_on_sigint(tmp_path):
     ("sim_node", {"config": "no_such_set"}, "no_such_set"),
     ("sim_node", {"rate_status": 5000.0}, "'rate_status'"),
     ("sim_node", {"limits.primary_torque": [5.0, -5.0]}, "'limits.primary_torque'"),
-    ("sim_node", {"control_period": 1}, "'control_period'"),
+    ("sim_node", {"control_period": 2}, "'control_period'"),
+    ("sim_node", {"control_period": 0.01}, "control rate"),          # the default 1 kHz rates above 100 Hz
     ("sim_node", {"cpu": 4096}, "'cpu'"),
     ("sim_node", {"rt_priority": 100}, "'rt_priority'"),
     ("tcu_node", {"scenario": "no_such_scenario"}, "no_such_scenario"),

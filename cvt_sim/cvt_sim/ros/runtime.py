@@ -213,6 +213,7 @@ class ParamSpec:
     read_only: bool = False
     type_name: str | None = None     # 'string_array' / 'double_array' for defaults that are empty
     range: tuple[float, float] | Callable[[dict], tuple[float, float]] | None = None
+    range_note: str = ""             # why the range is what it is (appended to a refusal)
 
     def bounds(self, declared: dict) -> tuple[float, float] | None:
         return self.range(declared) if callable(self.range) else self.range
@@ -229,7 +230,8 @@ def range_error(spec: ParamSpec, value: Any, declared: dict) -> str | None:
     if b is None or isinstance(value, (list, str, bool)):
         return None
     lo, hi = b
-    return None if lo <= value <= hi else f"must lie in [{lo:g}, {hi:g}]"
+    note = f" ({spec.range_note})" if spec.range_note else ""
+    return None if lo <= value <= hi else f"must lie in [{lo:g}, {hi:g}]{note}"
 
 
 def as_double(value: Any) -> Any:
@@ -290,6 +292,12 @@ def declare(node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
             overrides[s.name] = coerce_doubles([overrides[s.name]], [s])[0]
     values: dict[str, Any] = {}
     for s in specs:
+        # our own words first (rclpy's refusal of a range is long-winded): the value it will get
+        v = overrides[s.name].value if s.name in overrides else s.default
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            err = range_error(s, v, values)
+            if err:
+                raise StartupError(f"parameter {s.name!r} = {v!r}: {err}")
         desc = _descriptor(s, values)
         default = s.default
         array_type = {"string_array": Parameter.Type.STRING_ARRAY, "double_array": Parameter.Type.DOUBLE_ARRAY}.get(

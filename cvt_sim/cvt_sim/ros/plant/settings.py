@@ -35,6 +35,9 @@ def _methods() -> tuple[str, ...]:
     return ("", *INTEGRATORS)
 
 
+RATE_NOTE = "at most the control rate 1 / control_period: outputs are published at control ticks"
+
+
 def _rate_range(declared: dict) -> tuple[float, float]:
     return (0.0, 1.0 / declared["control_period"])
 
@@ -56,13 +59,13 @@ def specs() -> list[ParamSpec]:
                   "/clock published once per period", positive, read_only=True, range=CONTROL_PERIOD_RANGE_S),
         ParamSpec("mode", "realtime", "timing mode: realtime, fast or lockstep", one_of(*MODES)),
         ParamSpec("rate_joint_states", 1000.0, "pulleys/joint_states rate [Hz of simulated time], 0 = off; "
-                  "rounded to a whole number of control periods", non_negative, range=_rate_range),
+                  "rounded to a whole number of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_ratio", 100.0, "ratio rate [Hz of simulated time], 0 = off; rounded to a whole number "
-                  "of control periods", non_negative, range=_rate_range),
+                  "of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_status", 1000.0, "status rate [Hz of simulated time], 0 = off; rounded to a whole number "
-                  "of control periods", non_negative, range=_rate_range),
+                  "of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_chain", 50.0, "chain/poses and chain/elements rate [Hz of simulated time], 0 = off; "
-                  "rounded to a whole number of control periods", non_negative, range=_rate_range),
+                  "rounded to a whole number of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("publish_clock", True, "publish /clock (simulated time) once per control period"),
         ParamSpec("primary_mode", "torque", "primary drive: torque (cmd/primary_torque) or speed (held at "
                   "primary_speed by the configuration's PI loop)", one_of("torque", "speed")),

@@ -69,6 +69,7 @@ class Plant:
         self._lock = threading.Lock()
         self._checked_pressures = (self.sim.inputs.primary_pressure_Pa, self.sim.inputs.secondary_pressure_Pa)
         self._last_recheck_wall = -math.inf
+        self._recheck: dict | None = None      # the step-limit recheck running on its worker thread
         self._published_k: int | None = None
         self._timeout_counted = False
         self._next_republish = 0.0
@@ -140,8 +141,12 @@ class Plant:
         self._maybe_recheck_step_limit()
 
     def _maybe_recheck_step_limit(self) -> None:
+        """After a large pressure change, the step limit at the new inputs: an eigenvalue problem of seconds on a
+        loaded machine, so it runs on a worker thread from a copy of the state (the loop neither waits for it
+        nor is delayed in stopping); its result is taken at a later period."""
+        self._take_recheck()
         frac = self.p["step_limit_recheck"]
-        if frac <= 0:
+        if frac <= 0 or self._recheck is not None:
             return
         inp = self.sim.inputs
         now_p = (inp.primary_pressure_Pa, inp.secondary_pressure_Pa)
@@ -150,19 +155,35 @@ class Plant:
             return
         self._last_recheck_wall = time.monotonic()
         self._checked_pressures = now_p
-        try:
-            lim = self.sim.current_step_limit()
-        except Exception as exc:          # the check must never take the plant down
-            self.log.warning(f"step-limit recheck failed: {exc}")
+        from ...steplimit import step_limit
+        sim, state, inputs, method = self.sim, self.sim.state.copy(), inp.copy(), self.sim.integrator.name
+        job: dict = {"pressures": now_p}
+
+        def work() -> None:
+            try:
+                job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
+            except Exception as exc:          # the check must never take the plant down
+                job["error"] = exc
+        job["thread"] = threading.Thread(target=work, name="step-limit-recheck", daemon=True)
+        self._recheck = job
+        job["thread"].start()
+
+    def _take_recheck(self) -> None:
+        job = self._recheck
+        if job is None or job["thread"].is_alive():
             return
-        self.step_limit_s = float(lim.dt_limit_s[self.sim.integrator.name])
+        self._recheck = None
+        if "error" in job:
+            self.log.warning(f"step-limit recheck failed: {job['error']}")
+            return
+        self.step_limit_s = job["limit"]
         self.step_limit_rechecks += 1
         if self.sim.dt > self.step_limit_s:
+            p0, p1 = job["pressures"]
             self.step_limit_violations += 1
             self.log.warning(f"step limit violated after a command change: dt = {self.sim.dt:.4g} s is above the "
-                             f"limit {self.step_limit_s:.4g} s at the current inputs (p = {now_p[0]:.4g}, "
-                             f"{now_p[1]:.4g} Pa); the run may diverge - lower the pressures or restart with a "
-                             "smaller dt")
+                             f"limit {self.step_limit_s:.4g} s at the inputs p = {p0:.4g}, {p1:.4g} Pa; the run may "
+                             "diverge - lower the pressures or restart with a smaller dt")
 
     def _wait(self, seconds: float, out: Outlet) -> None:
         out.handoff()
