@@ -34,7 +34,7 @@ class SimNode:
 
     def __init__(self, node, params: dict, stop, argv: list[str] | None = None, built=None):
         from cvt_msgs_py import topics as T
-        from .messages import OutputWriter
+        from .output_writer import OutputWriter
         from .plant import settings as S
         from .plant.stepper import build, Plant
         from .realtime import Scheduling
@@ -97,24 +97,17 @@ class SimNode:
         """Validation only (rclpy has checked types, ranges and read-only flags against the descriptors)."""
         from rcl_interfaces.msg import SetParametersResult
         from .plant.settings import validate
-        changed = [p.name for p in params if p.name != "use_sim_time"]
-        new = dict(self.p)
-        new.update({p.name: list(p.value) if isinstance(p.value, (tuple, list)) or type(p.value).__name__ == "array"
-                    else p.value for p in params if p.name != "use_sim_time"})
-        why = validate(new, self.specs, changed, self.plant.period)
+        new = {**self.p, **_values(params)}
+        why = validate(new, self.specs, list(_values(params)), self.plant.period)
         return SetParametersResult(successful=why is None, reason=why or "")
 
     def _post_set_parameters(self, params) -> None:
         """Application: the loop reads ``self.p`` (shared with the plant) between periods."""
         from .plant.settings import RATE_PARAMS
-        names = [p.name for p in params if p.name != "use_sim_time"]
-        old_mode = self.p["mode"]
-        for p in params:
-            if p.name != "use_sim_time":
-                v = p.value
-                self.p[p.name] = list(v) if isinstance(v, (tuple, list)) or type(v).__name__ == "array" else v
+        old_mode, new = self.p["mode"], _values(params)
+        self.p.update(new)
         self.out.rates_changed = True
-        self._warn_rounded([n for n in names if n in RATE_PARAMS])
+        self._warn_rounded([n for n in new if n in RATE_PARAMS])
         if self.p["mode"] != old_mode:
             self.plant.on_mode_changed()
 
@@ -284,6 +277,12 @@ def main(argv: list[str] | None = None) -> int:
         if spin is not None:
             spin.join(timeout=5.0)
         shutdown_ros(executor, node)
+
+
+def _values(params) -> dict:
+    """Our parameters' new values (arrays as lists); ``use_sim_time`` is rclpy's own."""
+    return {p.name: list(p.value) if isinstance(p.value, (tuple, list)) or type(p.value).__name__ == "array"
+            else p.value for p in params if p.name != "use_sim_time"}
 
 
 def _spin(executor, stop) -> None:
