@@ -23,7 +23,6 @@ from .runtime import early_stop_flag, report_startup_error, run_interruptible, s
 PROG = "sim_node"
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
-PROGRESS_LOG_S = 3.0           # start-up: a progress line at most this often while building the simulator
 COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque": "std_msgs/msg/Float64",
                  "cmd/primary_pressure": "sensor_msgs/msg/FluidPressure",
                  "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header"}
@@ -235,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from cvt_msgs_py import topics as T
     from .plant.settings import RATE_PARAMS, rate_error, specs
-    from .plant.stepper import build
+    from .plant.stepper import build, StartupProgress
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     start_ros(args, stop)
     node = executor = spin = plant = None
@@ -248,16 +247,8 @@ def main(argv: list[str] | None = None) -> int:
                 err = rate_error(params[r], params["control_period"])
                 if err:
                     raise StartupError(f"parameter {r!r}: {err}")
-            progress = {"frac": None, "next": PROGRESS_LOG_S}
-
-            def on_wait(elapsed: float) -> None:
-                if elapsed >= progress["next"]:
-                    progress["next"] += PROGRESS_LOG_S
-                    what = "compiling or loading the kernel, step limit" if progress["frac"] is None else \
-                        f"settling {100 * progress['frac']:.0f} %"
-                    log.info(f"starting: {elapsed:.0f} s ({what})")
-            built = run_interruptible(lambda: build(params, log, lambda f: progress.__setitem__("frac", f)), stop,
-                                      on_wait)
+            progress = StartupProgress(log)
+            built = run_interruptible(lambda: build(params, log, progress.settling), stop, progress.waited)
             plant = SimNode(node, params, stop, args, built)
         except StartupError as exc:
             return report_startup_error(PROG, str(exc))

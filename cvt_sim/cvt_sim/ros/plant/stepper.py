@@ -26,6 +26,7 @@ SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the lo
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
 PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-limit recheck
 NS_PER_S = 1_000_000_000
+PROGRESS_LOG_S = 3.0           # start-up: a progress line at most this often while building the simulator
 
 
 def stamp_ns(t: float) -> int:
@@ -280,6 +281,24 @@ class Plant:
                 sleep = self.pacer.after_period(self.sim.state.t)
                 if sleep > 0:
                     self._wait(sleep, out)
+
+
+class StartupProgress:
+    """A progress line at most every ``PROGRESS_LOG_S`` while the simulator is built (a first start compiles
+    and settles for a while; the user sees that it does)."""
+
+    def __init__(self, log):
+        self.log, self.frac, self.next = log, None, PROGRESS_LOG_S
+
+    def settling(self, frac: float) -> None:       # the core's settle progress (0..1), from the build thread
+        self.frac = frac
+
+    def waited(self, elapsed: float) -> None:      # from the waiting main thread
+        if elapsed >= self.next:
+            self.next += PROGRESS_LOG_S
+            what = "compiling or loading the kernel, step limit" if self.frac is None else \
+                f"settling {100 * self.frac:.0f} %"
+            self.log.info(f"starting: {elapsed:.0f} s ({what})")
 
 
 class Built:
