@@ -23,8 +23,8 @@ _EXPORTS = {
     "integrators": ("INTEGRATORS", "get_integrator"),
     "model": ("ChainModel", "ChainState", "Inputs"),
     "params": ("Config", "ConfigError", "load_config", "shipped_configs"),
-    "simulate": ("Outputs", "Result", "SettleReport", "SimulationDiverged", "Simulator", "settle",
-                 "settle_with_inputs", "settle_with_report", "simulate", "span_tensions"),
+    "simulate": ("Outputs", "Result", "SettleReport", "Settled", "SimulationDiverged", "Simulator", "settle",
+                 "simulate", "span_tensions"),
     "steplimit": ("StepLimit", "StepTooLargeError", "step_limit"),
 }
 _WHERE = {name: mod for mod, names in _EXPORTS.items() for name in names}
@@ -32,8 +32,8 @@ _WHERE = {name: mod for mod, names in _EXPORTS.items() for name in names}
 __all__ = [
     "Config", "ConfigError", "load_config", "shipped_configs",
     "ChainModel", "ChainState", "Inputs",
-    "Simulator", "simulate", "settle", "settle_with_inputs", "Outputs", "Result", "SimulationDiverged",
-    "settle_with_report", "SettleReport", "span_tensions",
+    "Simulator", "simulate", "settle", "Settled", "Outputs", "Result", "SimulationDiverged",
+    "SettleReport", "span_tensions",
     "StepLimit", "StepTooLargeError", "step_limit", "INTEGRATORS", "get_integrator",
     "WrapError", "wrap_chain", "wrapped_state", "__version__",
 ]

@@ -6,7 +6,6 @@ import subprocess
 import sys
 import textwrap
 
-import numpy as np
 
 from cvt_sim.ros import output_process as O
 

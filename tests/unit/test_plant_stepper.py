@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import threading
 
-import pytest
 
 from cvt_sim.model import ChainModel, Inputs
 from cvt_sim.ros.plant.settings import specs

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .. import jsonsafe
 from ..control import DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_SAFETY_FACTOR
 from ..params import INTEGRATORS, load_config, parse_set_args
 from .metrics import unit_of
@@ -50,7 +50,7 @@ MAP_QUANTITIES = (
 MAP_METRICS = ["efficiency", "losses", "slip", "tensions", "creep", "ripple", "clamp"]
 USABLE_STATUS = ("ok", "not steady")   # values kept in the lookup arrays (status array says which)
 
-# Each integrator's accuracy against converged RK4, measured with this engine (README, "Design sweeps":
+# Each integrator's accuracy against converged RK4, measured with this engine (docs, "Sweeps and maps":
 # physical_involute, 60 N m, 40 rad/s, ratios 1.0 and 1.4, 0.2 s warm-up, 0.1 s window).  Tolerances as in
 # the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %, efficiency 0.5 points.
 # A map made with an integrator that misses them says so on the figure and in the JSON.
@@ -199,7 +199,7 @@ def write_map_outputs(spec: SweepSpec, table: pd.DataFrame, out: str | Path) -> 
         "protocol": spec.protocol, "integrator": integ,
     }
     files = [out / "map_lookup.json", out / "map_lookup.csv"]
-    files[0].write_text(json.dumps(doc, indent=1, default=repr))
+    files[0].write_text(jsonsafe.dumps(doc, indent=1, default=repr))
     grid = np.meshgrid(*axes, indexing="ij")
     flat = {AXIS_LABELS[k][0]: g.ravel() for k, g in zip(MAP_AXES, grid)}
     flat["status"] = status.ravel()

@@ -10,7 +10,7 @@ import math
 import os
 
 from ..realtime import MAX_PRIORITY, check_cpu, check_priority
-from ..runtime import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
+from .paramspec import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
 
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
@@ -132,7 +132,7 @@ def rate_rounding(name: str, rate: float, period: float) -> str | None:
 
 def validate(new: dict, spec_by_name: dict[str, ParamSpec], changed: list[str], period: float) -> str | None:
     """The reason a parameter change is refused (None: accepted); ``new`` holds every value after it."""
-    from ..runtime import range_error
+    from .paramspec import range_error
     for r in RATE_PARAMS:
         err = rate_error(new[r], period)
         if err:

@@ -320,7 +320,7 @@ def build(p: dict, log, progress=None) -> Built:
     from ...params import ConfigError, load_config, parse_set_args
     from ...simulate import SimulationDiverged, Simulator
     from ...steplimit import StepTooLargeError
-    from ..runtime import StartupError
+    from .paramspec import StartupError
     try:
         cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
         ratio, method = p["ratio"] or None, p["method"] or None
