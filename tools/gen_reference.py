@@ -35,7 +35,7 @@ HELP_COLUMNS = "100"
 
 # where each node's parameter declarations may live (the ROS package may be restructured: first hit wins)
 NODE_SPEC_SOURCES: dict[str, tuple[tuple[str, str], ...]] = {
-    "sim_node": (("cvt_sim.ros.sim_node", "_specs"), ("cvt_sim.ros.sim_node", "specs"),
+    "sim_node": (("cvt_sim.ros.plant.settings", "specs"), ("cvt_sim.ros.sim_node", "_specs"), ("cvt_sim.ros.sim_node", "specs"),
                  ("cvt_sim.ros.sim_node.params", "specs"), ("cvt_sim.ros.sim_node.params", "_specs"),
                  ("cvt_sim.ros.sim_params", "specs"), ("cvt_sim.ros.params", "sim_node_specs")),
     "tcu_node": (("cvt_sim.ros.tcu_node", "_specs"), ("cvt_sim.ros.tcu_node", "specs"),
@@ -124,6 +124,16 @@ def _fmt_default(v: Any) -> str:
     return repr(v)
 
 
+def _range_text(spec: Any, defaults: dict) -> str:
+    """The descriptor range of a spec (``ros2 param describe`` shows it), at the default values it depends on."""
+    r = getattr(spec, "range", None)
+    if r is None:
+        return ""
+    lo, hi = r(defaults) if callable(r) else r
+    note = " (1 / control_period)" if callable(r) else ""
+    return _cell(f"[{lo:g}, {hi:g}]{note}")
+
+
 def ros_parameters_page() -> str:
     shipped = _shipped_ros_params()
     parts = [HEADER.format(cmd=COMMAND, src="the nodes' parameter declarations and configs/ros/default.yaml"),
@@ -137,14 +147,15 @@ def ros_parameters_page() -> str:
         where, specs = node_specs(node)
         file_vals = shipped.get(node, {})
         rows = []
+        defaults = {_spec_fields(s)["name"]: _spec_fields(s)["default"] for s in specs}
         for s in specs:
             f = _spec_fields(s)
             fv = _fmt_default(file_vals[f["name"]]) if f["name"] in file_vals else ""
             rows.append([_code(f["name"]), _code(_fmt_default(f["default"])), _code(fv) if fv else "",
-                         "ro" if f["read_only"] else "", _cell(f["description"])])
+                         "ro" if f["read_only"] else "", _range_text(s, defaults), _cell(f["description"])])
         extra = sorted(set(file_vals) - {_spec_fields(s)["name"] for s in specs} - {"use_sim_time"})
         parts.append(f"\n## {node}\n\nDeclared in `{where}`.\n\n")
-        parts.append(_table(["parameter", "default", "default.yaml", "", "meaning"], rows))
+        parts.append(_table(["parameter", "default", "default.yaml", "", "range", "meaning"], rows))
         if extra:
             parts.append(f"\n`configs/ros/default.yaml` also sets, for {node}: "
                          + ", ".join(f"`{e}`" for e in extra) + " (not declared by the node).\n")

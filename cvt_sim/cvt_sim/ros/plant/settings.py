@@ -7,7 +7,6 @@ change against it (:func:`validate`), the post-set callback applies it.
 from __future__ import annotations
 
 import math
-import os
 
 from ..realtime import MAX_PRIORITY, check_cpu, check_priority
 from .paramspec import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
@@ -28,6 +27,7 @@ CONTROL_PERIOD_RANGE_S = (1e-5, 1.0)
 TIMEOUT_RANGE_S = (0.0, 3600.0)
 MAX_PRIMARY_SPEED = 2000.0     # rad/s (19 000 rpm: above any CVT input)
 QOS_DEPTH_RANGE = (1, 100000)
+MAX_CPU_ID = 1023              # CPU_SETSIZE - 1 (the machine's own CPUs are checked by check_cpu)
 
 
 def _methods() -> tuple[str, ...]:
@@ -91,7 +91,7 @@ def specs() -> list[ParamSpec]:
                   one_of(*PUBLISHERS), read_only=True),
         ParamSpec("cpu", -1, "run the stepping thread alone on this CPU and every other thread of the node on the "
                   "others (-1 = no pinning)", check_cpu, read_only=True,
-                  range=(-1, max(os.sched_getaffinity(0)))),
+                  range=(-1, MAX_CPU_ID)),
         ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the stepping thread in realtime mode (1..99; 0 = normal "
                   "scheduling); the OS may refuse it (a warning, the node runs on)", check_priority, read_only=True,
                   range=(0, MAX_PRIORITY)),
