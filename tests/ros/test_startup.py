@@ -68,12 +68,25 @@ def test_a_signal_while_the_simulator_is_built_ends_the_node_at_once_with_status
     assert "Traceback" not in log.read_text()
 
 
+def _handler_installed(pid: int) -> bool:
+    """The node's own SIGTERM handler is in place (Python installs none): its first act in ``main``."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    return False
+
+
 @pytest.mark.parametrize("exe", ["sim_node", "tcu_node"])
 def test_a_signal_during_the_imports_ends_the_node_with_status_0(ros_isolation, tmp_path, exe):
+    """From the first line of ``main`` on (before rclpy, numpy and the core are imported); the interpreter's
+    own start-up before it (tens of ms) keeps the default dispositions."""
     env = ros_env(ros_isolation)
     log = tmp_path / f"{exe}.log"
     proc = _start([executable(exe)], env, log)
-    time.sleep(0.3)                  # the interpreter is up and importing (rclpy, numpy, the core)
+    end = time.monotonic() + WALL_TIMEOUT_S
+    while not _handler_installed(proc.pid):
+        assert proc.poll() is None and time.monotonic() < end, log.read_text()[-LOG_TAIL_CHARS:]
+        time.sleep(0.002)
     rc, took = _signal_and_time(proc, signal.SIGINT)
     assert rc == 0 and "Traceback" not in log.read_text(), log.read_text()[-LOG_TAIL_CHARS:]
     assert took < INTERRUPT_EXIT_BOUND_S

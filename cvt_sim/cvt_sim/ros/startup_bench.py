@@ -4,6 +4,7 @@
 
 1. cold: an empty settled-state cache (a fresh ``CVT_SIM_CACHE_DIR``), then warm runs on that cache:
    wall time from starting the process to the first ``pulleys/joint_states`` a subscriber receives;
+   with the node's CPU time by then (user + system, all its threads: near the wall time on a quiet machine);
 2. SIGINT and SIGTERM at given moments of a cold start-up: wall time from the signal to the process's
    exit, and its exit status.
 
@@ -27,7 +28,14 @@ FIRST_MESSAGE_TIMEOUT_S = 600.0
 EXIT_TIMEOUT_S = 60.0
 
 
-def _first_joint_states(env: dict, config: str, log: Path) -> tuple[float, subprocess.Popen]:
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process and its reaped children so far (/proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        v = f.read().rsplit(")", 1)[1].split()
+    return sum(int(x) for x in v[11:15]) / os.sysconf("SC_CLK_TCK")
+
+
+def _first_joint_states(env: dict, config: str, log: Path) -> tuple[float, float, subprocess.Popen]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
@@ -36,9 +44,9 @@ def _first_joint_states(env: dict, config: str, log: Path) -> tuple[float, subpr
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
     node = rclpy.create_node("cvt_startup_bench", namespace="/cvt", context=ctx)
-    got: list[float] = []
-    node.create_subscription(JointState, T.PULLEY_JOINT_STATES, lambda m: got.append(time.perf_counter()),
-                             T.OUTPUT_QOS)
+    got: list[tuple[float, float]] = []
+    node.create_subscription(JointState, T.PULLEY_JOINT_STATES,
+                             lambda m: got or got.append((time.perf_counter(), _cpu_s(proc.pid))), T.OUTPUT_QOS)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     t0 = time.perf_counter()
@@ -55,7 +63,7 @@ def _first_joint_states(env: dict, config: str, log: Path) -> tuple[float, subpr
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
-    return got[0] - t0, proc
+    return got[0][0] - t0, got[0][1], proc
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT) -> tuple[float, int]:
@@ -82,10 +90,11 @@ def main(argv: list[str] | None = None) -> int:
         env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 100)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    ROS_LOG_DIR=str(Path(tmp) / "roslog"), CVT_SIM_CACHE_DIR=str(Path(tmp) / "cache"))
         load0 = os.getloadavg()
-        times = []
+        times, cpus = [], []
         for i in range(1 + a.runs):
-            s, proc = _first_joint_states(env, a.config, Path(tmp) / f"run{i}.log")
+            s, c, proc = _first_joint_states(env, a.config, Path(tmp) / f"run{i}.log")
             times.append(s)
+            cpus.append(c)
             _stop(proc)
         stops = []
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -99,11 +108,13 @@ def main(argv: list[str] | None = None) -> int:
     load1 = os.getloadavg()
     print(f"sim_node start-up ({a.config}; load average {load0[0]:.2f} at start, {load1[0]:.2f} at end, "
           f"{os.cpu_count()} cores)")
-    print(f"  cold (empty settled-state cache) to the first joint_states: {times[0]:.2f} s")
+    print(f"  cold (empty settled-state cache) to the first joint_states: {times[0]:.2f} s wall, "
+          f"{cpus[0]:.2f} s CPU of the node")
     if a.runs:
         warm = sorted(times[1:])
-        print(f"  warm ({a.runs} runs): {', '.join(f'{t:.2f}' for t in times[1:])} s (median "
-              f"{warm[len(warm) // 2]:.2f} s)")
+        print(f"  warm ({a.runs} runs): {', '.join(f'{t:.2f}' for t in times[1:])} s wall (median "
+              f"{warm[len(warm) // 2]:.2f} s); CPU of the node {', '.join(f'{c:.2f}' for c in cpus[1:])} s "
+              "(what a quiet machine needs at most, one core)")
     for name, at, dt, rc in stops:
         print(f"  {name} {at:g} s into a cold start-up: exited after {dt:.3f} s with status {rc}")
     return 0
