@@ -140,6 +140,16 @@ def float64_msg(value: float) -> Float64:
     return Float64(data=float(value))
 
 
+def actuators_msg(primary_torque_Nm: float, load_torque_Nm: float, primary_pressure_Pa: float,
+                  secondary_pressure_Pa: float):
+    """``cmd/actuators``: the four commands of one period (``topics.ACTUATOR_ORDER``), the dim label naming them."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+    from .topics import ACTUATOR_ORDER
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(
+        label=",".join(ACTUATOR_ORDER), size=len(ACTUATOR_ORDER), stride=len(ACTUATOR_ORDER))]),
+        data=[float(primary_torque_Nm), float(load_torque_Nm), float(primary_pressure_Pa), float(secondary_pressure_Pa)])
+
+
 def pressure_msg(pressure_Pa: float, t: float = 0.0, variance: float = 0.0) -> FluidPressure:
     return FluidPressure(header=header(t), fluid_pressure=float(pressure_Pa), variance=float(variance))
 

@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, PointCloud2
-from std_msgs.msg import Float64, Header
+from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import SetBool, Trigger
 
 DEFAULT_NAMESPACE = "/cvt"
@@ -26,6 +26,9 @@ CMD_LOAD_TORQUE = "cmd/load_torque"
 CMD_PRIMARY_PRESSURE = "cmd/primary_pressure"
 CMD_SECONDARY_PRESSURE = "cmd/secondary_pressure"
 CMD_READY = "cmd/ready"
+# all four commands of one period in one message (the ros2_control forward-command convention), in this order
+CMD_ACTUATORS = "cmd/actuators"
+ACTUATOR_ORDER = ("primary_torque", "load_torque", "primary_pressure", "secondary_pressure")
 
 # ---- plant outputs (published by sim_node) -------------------------------------------------
 CHAIN_POSES = "chain/poses"
@@ -64,6 +67,8 @@ TOPICS: dict[str, TopicSpec] = {t.name: t for t in (
               "controller"),
     TopicSpec(CMD_PRIMARY_PRESSURE, FluidPressure, "Pa", "primary clamp pressure", "controller"),
     TopicSpec(CMD_SECONDARY_PRESSURE, FluidPressure, "Pa", "secondary clamp pressure", "controller"),
+    TopicSpec(CMD_ACTUATORS, Float64MultiArray, "N*m, N*m, Pa, Pa", "all four commands of one period in the order "
+              "ACTUATOR_ORDER (layout dim label names them); each value checked like its single topic", "controller"),
     TopicSpec(CMD_READY, Header, "-", "lockstep only: the commands for the period stamped here are published",
               "controller"),
     TopicSpec(CHAIN_POSES, PoseArray, "m, rad", "element poses, frame cvt, z = 0, yaw = theta", "sim_node"),
@@ -108,7 +113,7 @@ def with_depth(qos: QoSProfile, depth: int) -> QoSProfile:
 
 def qos_for(name: str) -> QoSProfile:
     """The QoS profile of a topic of the contract."""
-    if name in (CMD_PRIMARY_TORQUE, CMD_LOAD_TORQUE, CMD_PRIMARY_PRESSURE, CMD_SECONDARY_PRESSURE, CMD_READY,
+    if name in (CMD_PRIMARY_TORQUE, CMD_LOAD_TORQUE, CMD_PRIMARY_PRESSURE, CMD_SECONDARY_PRESSURE, CMD_READY, CMD_ACTUATORS,
                 CMD_RATIO, CMD_TORQUE_DEMAND):
         return COMMAND_QOS
     if name == CLOCK:
@@ -135,7 +140,7 @@ DIAGNOSTIC_HARDWARE_ID = "cvt_sim"
 DIAG_KEYS = (
     "mode", "sim_time_s", "real_time_factor", "dt_s", "dt_limit_s", "steps_per_period", "control_period_s",
     "wall_s", "stepping_wall_s", "cpu_s", "stepping_cpu_s", "overruns", "overrun_episodes", "max_lateness_s", "reanchors", "commands_received", "rejected_commands", "rejected_nonfinite",
-    "rejected_out_of_range", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
+    "rejected_out_of_range", "rejected_malformed", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
     "fault_cause", "wrong_type_publishers", "step_limit_violations", "step_limit_rechecks",
     "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "scheduling",
     # the values in use (the parameters ratio, method, dt and the rates hold the request)

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, least_squares
 
 from .geometry import involute_offsets, wrap_angle
 from .kernel import layout as L
@@ -86,6 +85,7 @@ def _chord_body(phi_rear: float, phi_front: float, a0, b0, rb):
 
 def _march(path: BeltPath, s0: float, phis: np.ndarray, a0, b0, rb) -> tuple[np.ndarray, float]:
     """Joint points P_0..P_N along the path for given joint angles; returns (points, s_N)."""
+    from scipy.optimize import brentq      # here: scipy.optimize is a second of imports a warm start never needs
     n = phis.size
     pts = np.empty((n + 1, 2))
     s = s0
@@ -146,6 +146,7 @@ class Wrap:
 
 def wrap_chain(model: ChainModel, ratio: float, chain_speed: float) -> Wrap:
     """Place the chain at geometric ratio ``ratio`` (pin radii R_s / R_p), joints at rest length."""
+    from scipy.optimize import brentq, least_squares      # (see _march)
     cfg = model.config
     n = model.n
     p = model.p            # the model's own geometry (a fixture may differ from its config)

@@ -547,3 +547,22 @@ def test_realtime_diagnostics_go_error_when_the_plant_reanchors(tmp_path):
         client.close()
         rc = proc.stop(signal.SIGTERM)
         assert rc == 0, proc.log_text()[-3000:]
+
+
+def test_cmd_actuators_carries_the_four_commands_of_a_period(plant, no_timeout):
+    from std_msgs.msg import Float64MultiArray
+    C, T = plant.col.C, plant.T
+    plant.reset()
+    pub = plant.client.node.create_publisher(Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS)
+    s0 = plant.col.status[-1]
+    p_p, p_s = s0["primary_pressure_Pa"] * 1.02, s0["secondary_pressure_Pa"] * 1.01
+    msg = C.actuators_msg(2.5, 0.5, p_p, p_s)
+    plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 2.5 and abs(s["applied_torque_secondary_Nm"]) == 0.5
+                      and s["primary_pressure_Pa"] == p_p and s["secondary_pressure_Pa"] == p_s,
+                      "cmd/actuators applied", lambda: pub.publish(msg))
+    d0 = plant.diag_after(lambda d: True, "diagnostics")
+    pub.publish(Float64MultiArray(data=[1.0, 2.0]))                               # not four values: whole rejected
+    d = plant.diag_after(lambda d: int(d["rejected_malformed"]) > int(d0["rejected_malformed"]), "malformed counted")
+    assert int(d["rejected_commands"]) > int(d0["rejected_commands"])
+    assert plant.status_after(float(d["sim_time_s"]) + 0.01)["applied_torque_primary_Nm"] == 2.5   # it held
+    plant.client.node.destroy_publisher(pub)

@@ -95,3 +95,17 @@ def test_apply_writes_only_commanded_values():
                           "secondary_pressure": 2e6}, "torque", 0.0)
     assert (inp.primary_torque_Nm, inp.load_torque_Nm, inp.primary_pressure_Pa, inp.secondary_pressure_Pa) == \
         (5.0, 0.0, 1e6, 2e6)
+
+
+def test_actuators_carry_the_four_commands_each_checked_like_its_topic():
+    limits = {"primary_torque": LIMITS, "load_torque": LIMITS, "primary_pressure": (0.0, 1e7),
+              "secondary_pressure": (0.0, 1e7)}
+    names = {n: f"limits.{n}" for n in limits}
+    b = CommandBook(Log())
+    assert b.offer_all([5.0, 1.0, 2e6, 3e6], 0.1, limits, names) == 4
+    assert b.offer_all([6.0, math.nan, -1.0, 4e6], 0.2, limits, names) == 2          # NaN and < 0 rejected
+    v = b.take(0.2, 0.5, "zero_torque").values
+    assert v == {"primary_torque": 6.0, "load_torque": 1.0, "primary_pressure": 2e6, "secondary_pressure": 4e6}
+    assert b.offer_all([1.0, 2.0, 3.0], 0.3, limits, names) == 0                   # not four values: whole
+    c = b.counts
+    assert (c.rejected_nonfinite, c.rejected_out_of_range, c.rejected_malformed, c.rejected) == (1, 1, 1, 3)

@@ -25,7 +25,8 @@ GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
 COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque": "std_msgs/msg/Float64",
                  "cmd/primary_pressure": "sensor_msgs/msg/FluidPressure",
-                 "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header"}
+                 "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header",
+                 "cmd/actuators": "std_msgs/msg/Float64MultiArray"}
 
 
 class SimNode:
@@ -56,7 +57,7 @@ class SimNode:
     def _make_interfaces(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import FluidPressure
-        from std_msgs.msg import Float64, Header
+        from std_msgs.msg import Float64, Float64MultiArray, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
         from .runtime import coerce_doubles
@@ -71,6 +72,7 @@ class SimNode:
                                         (T.CMD_SECONDARY_PRESSURE, FluidPressure, "secondary_pressure",
                                          "fluid_pressure")):
             nd.create_subscription(typ, topic, lambda m, n=name, f=field: pl.offer(n, getattr(m, f)), T.COMMAND_QOS)
+        nd.create_subscription(Float64MultiArray, T.CMD_ACTUATORS, lambda m: pl.offer_actuators(m.data), T.COMMAND_QOS)
         nd.create_subscription(Header, T.CMD_READY, lambda m: pl.on_ready(C.stamp_to_ns(m.stamp)), T.COMMAND_QOS)
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
@@ -159,7 +161,8 @@ class SimNode:
             "overrun_episodes": str(late.overrun_episodes), "max_lateness_s": f"{late.max_lateness_s:.6f}",
             "reanchors": str(late.reanchors), "commands_received": str(c.received),
             "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
-            "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
+            "rejected_out_of_range": str(c.rejected_out_of_range), "rejected_malformed": str(c.rejected_malformed),
+            "stale_events": str(c.stale_events),
             "stale": f(pl.commands.stale), "ready_timeouts": str(pl.ready_timeouts),
             "waiting_for_ready": f(waiting is not None and waiting > p["ready_timeout"]), "paused": f(pl.paused),
             "fault": f(pl.fault is not None), "fault_cause": pl.fault or "", "wrong_type_publishers": str(len(wrong)),

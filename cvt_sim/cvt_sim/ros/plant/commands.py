@@ -42,11 +42,12 @@ class CommandCounts:
     received: int = 0
     rejected_nonfinite: int = 0
     rejected_out_of_range: int = 0
+    rejected_malformed: int = 0          # cmd/actuators messages without exactly four values
     stale_events: int = 0
 
     @property
     def rejected(self) -> int:
-        return self.rejected_nonfinite + self.rejected_out_of_range
+        return self.rejected_nonfinite + self.rejected_out_of_range + self.rejected_malformed
 
 
 @dataclass
@@ -88,6 +89,19 @@ class CommandBook:
             s = self.slots[name]
             s.value, s.t_arrival = v, t_now
         return True
+
+    def offer_all(self, values, t_now: float, limits: dict[str, tuple[float, float]],
+                  limit_params: dict[str, str]) -> int:
+        """``cmd/actuators``: the four commands of one period in ``COMMANDS`` order, each checked like its single
+        topic (an invalid value is rejected, the others are taken); a message of another length is rejected
+        whole.  The number of values taken."""
+        values = list(values)
+        if len(values) != len(COMMANDS):
+            self.counts.rejected_malformed += 1
+            self._warn_burst("actuators", f"rejected cmd/actuators with {len(values)} values (expected "
+                             f"{len(COMMANDS)}: {', '.join(COMMANDS)}); the previous values hold")
+            return 0
+        return sum(self.offer(n, v, t_now, limits[n], limit_params[n]) for n, v in zip(COMMANDS, values))
 
     def _warn_burst(self, name: str, msg: str) -> None:
         now = time.monotonic()

@@ -80,6 +80,10 @@ class Plant:
         return self.commands.offer(name, value, self.sim.state.t, tuple(self.p[LIMIT_PARAMS[name]]),
                                    LIMIT_PARAMS[name])
 
+    def offer_actuators(self, values) -> int:
+        return self.commands.offer_all(values, self.sim.state.t, {n: tuple(self.p[q]) for n, q in LIMIT_PARAMS.items()},
+                                       LIMIT_PARAMS)
+
     def on_ready(self, ns: int) -> None:
         self.ready_ns = ns
         self.ready_event.set()
