@@ -29,16 +29,20 @@ from rosutil import random_domain  # noqa: E402
 
 @pytest.fixture(scope="session", autouse=True)
 def ros_isolation(tmp_path_factory):
-    """One random ROS_DOMAIN_ID per test session, localhost discovery, ROS logs in a temp dir.
+    """One random ROS_DOMAIN_ID per test session, localhost discovery, ROS logs in a temp dir, and a
+    settled-state cache of the session's own (the first plant settles, the others start warm; nothing
+    from the user's cache or left there).
 
     Set in this process's environment before any rclpy context exists, so the test clients and
     every node process started from here share the domain and nothing else does.
     """
     log_dir = tmp_path_factory.mktemp("ros_log")
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR")}
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", "CVT_SIM_CACHE_DIR")
+    saved = {k: os.environ.get(k) for k in keys}
     os.environ["ROS_DOMAIN_ID"] = str(random_domain())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ["ROS_LOG_DIR"] = str(log_dir)
+    os.environ["CVT_SIM_CACHE_DIR"] = str(tmp_path_factory.mktemp("settled_cache"))
     yield log_dir
     for k, v in saved.items():
         if v is None:

@@ -510,7 +510,9 @@ def test_the_values_in_use_are_in_diagnostics(plant):
     assert d["method"] in INTEGRATORS
     assert 0.3 < float(d["ratio_initial"]) < 3.0
     assert float(d["dt_s"]) * int(d["steps_per_period"]) == pytest.approx(1e-3, rel=DIAG_PRINT_REL)
-    assert float(d["rate_status_hz"]) == 200.0 and float(d["rate_chain_hz"]) == 50.0
+    from rcl_interfaces.srv import GetParameters
+    v = _param_client(plant, GetParameters, GetParameters.Request(names=["rate_status", "rate_chain"])).values
+    assert float(d["rate_status_hz"]) == v[0].double_value and float(d["rate_chain_hz"]) == v[1].double_value
 
 
 def test_no_stale_warning_before_any_command_and_joint_positions_from_zero_after_reset(plant):
@@ -530,19 +532,27 @@ SLOW_DT_S = 1e-6        # 1000 steps a 1 ms period: far slower than real time on
 def test_realtime_diagnostics_go_error_when_the_plant_reanchors(tmp_path):
     """Far behind real time, the plant re-anchors: ERROR (the WARN below 0.98 without a re-anchor needs a plant
     just short of real time, which a test cannot set on a shared machine: tests/unit/test_plant_rules.py)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from cvt_msgs_py import convert as C
+    from cvt_msgs_py import topics as T
+    # its own namespace: the module's plant (and its readers) must not see this plant's topics
     proc = NodeProcess("sim_node", {"mode": "realtime", "dt": SLOW_DT_S, "diagnostics_period": DIAG_PERIOD_S,
-                                    "rate_chain": 0.0}, log=tmp_path / "sim_node.log")
-    client = Client("rtf_observer")
-    col = Collector(client)
+                                    "rate_chain": 0.0}, log=tmp_path / "sim_node.log", extra=["-r", "__ns:=/cvt_rt"])
+    client = Client("rtf_observer", namespace="/cvt_rt")
+    recs: list[dict] = []
+
+    def keep(m):
+        d = C.diagnostic_values(m)
+        if d is not None and d["mode"] == "realtime":     # (the module's fast-mode plant publishes here too)
+            recs.append(d)
+    client.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, keep, T.DIAGNOSTICS_QOS)
     try:
-        client.spin_until(lambda: col.diag is not None and col.diag["level"] == 2, what="an ERROR record", proc=proc)
-        d = col.diag
+        client.spin_until(lambda: any(d["level"] == 2 for d in recs), what="an ERROR record", proc=proc)
+        d = next(d for d in recs if d["level"] == 2)
         assert "re-anchored" in d["message"] and int(d["reanchors"]) >= 1 and float(d["real_time_factor"]) < 0.98
-        n = col.diag_count
-        levels = []
-        client.spin_until(lambda: (levels.append(col.diag["level"]) or True) and col.diag_count >= n + 5,
-                          what="five more records", proc=proc)
-        assert 0 not in levels                    # never OK while it cannot keep up
+        n = len(recs)
+        client.spin_until(lambda: len(recs) >= n + 5, what="five more records", proc=proc)
+        assert all(d["level"] > 0 for d in recs[n:]), [(d["level"], d["message"]) for d in recs[n:]]
     finally:
         client.close()
         rc = proc.stop(signal.SIGTERM)
