@@ -50,3 +50,10 @@
     thrust_ratio.limits: [0.1, 10.0]
     pressure.limits: [1.0e5, 6.0e6]  # Pa
     pressure.rate_limit: 5.0e7       # Pa/s
+
+/**/rerun_logger:
+  ros__parameters:
+    # the plant's publish rates above: a stamped frame missing at these rates counts as missed
+    rate_joint_states: 1000.0
+    rate_status: 1000.0
+    rate_chain: 50.0
