@@ -104,12 +104,13 @@ class Tcu:
     def _make_interfaces(self) -> None:
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import FluidPressure, PointCloud2
-        from std_msgs.msg import Float64, Header
+        from std_msgs.msg import Float64, Float64MultiArray, Header
         T, nd = self.T, self.node
         self.pub_torque = nd.create_publisher(Float64, T.CMD_PRIMARY_TORQUE, T.COMMAND_QOS)
         self.pub_load = nd.create_publisher(Float64, T.CMD_LOAD_TORQUE, T.COMMAND_QOS)
         self.pub_pp = nd.create_publisher(FluidPressure, T.CMD_PRIMARY_PRESSURE, T.COMMAND_QOS)
         self.pub_ps = nd.create_publisher(FluidPressure, T.CMD_SECONDARY_PRESSURE, T.COMMAND_QOS)
+        self.pub_act = nd.create_publisher(Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS)
         self.pub_ready = nd.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
         self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS, T.OUTPUT_QOS)
         nd.create_subscription(Float64, T.CMD_RATIO, self._on_ratio, T.COMMAND_QOS)
@@ -205,11 +206,13 @@ class Tcu:
         if not (r_meas > 0 and rp > 0):
             r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], 1e-3)
         cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp)
-        self.pub_torque.publish(C.float64_msg(self.torque_set))
-        if load is not None:
-            self.pub_load.publish(C.float64_msg(load))
-        self.pub_pp.publish(C.pressure_msg(cmd.primary_pressure_Pa, t))
-        self.pub_ps.publish(C.pressure_msg(cmd.secondary_pressure_Pa, t))
+        if load is not None:        # all four commands of the period: one cmd/actuators message (contract)
+            self.pub_act.publish(C.actuators_msg(self.torque_set, load, cmd.primary_pressure_Pa,
+                                                 cmd.secondary_pressure_Pa))
+        else:                       # no load of its own: whoever else commands it keeps it
+            self.pub_torque.publish(C.float64_msg(self.torque_set))
+            self.pub_pp.publish(C.pressure_msg(cmd.primary_pressure_Pa, t))
+            self.pub_ps.publish(C.pressure_msg(cmd.secondary_pressure_Pa, t))
         self.pub_status.publish(C.tcu_status_to_msg(C.Record(t, {
             "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
             "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,
