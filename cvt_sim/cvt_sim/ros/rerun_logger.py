@@ -143,7 +143,7 @@ class RerunLogger:
         from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import FluidPressure, JointState, PointCloud2
-        from std_msgs.msg import Float64
+        from std_msgs.msg import Float64, Float64MultiArray
 
         from ..params import load_config
         from ..telemetry.recording import Recording, check_writable
@@ -197,7 +197,8 @@ class RerunLogger:
             T.RATIO: _Stream(T.RATIO, None),
             T.DIAGNOSTICS: _Stream(T.DIAGNOSTICS, None),
             **{c: _Stream(c, None) for c in (T.CMD_PRIMARY_TORQUE, T.CMD_LOAD_TORQUE, T.CMD_PRIMARY_PRESSURE,
-                                             T.CMD_SECONDARY_PRESSURE, T.CMD_RATIO, T.CMD_TORQUE_DEMAND)},
+                                             T.CMD_SECONDARY_PRESSURE, T.CMD_RATIO, T.CMD_TORQUE_DEMAND,
+                                             T.CMD_ACTUATORS)},
         }
         self.resets = 0
         self.late_after_reset = 0
@@ -216,7 +217,7 @@ class RerunLogger:
                  T.CHAIN_POSES: PoseArray, T.CLOCK: Clock, T.TCU_STATUS: PointCloud2, T.RATIO: Float64,
                  T.DIAGNOSTICS: DiagnosticArray, T.CMD_PRIMARY_TORQUE: Float64, T.CMD_LOAD_TORQUE: Float64,
                  T.CMD_PRIMARY_PRESSURE: FluidPressure, T.CMD_SECONDARY_PRESSURE: FluidPressure,
-                 T.CMD_RATIO: Float64, T.CMD_TORQUE_DEMAND: Float64}
+                 T.CMD_RATIO: Float64, T.CMD_TORQUE_DEMAND: Float64, T.CMD_ACTUATORS: Float64MultiArray}
         self.types = types
         from .raw_decode import decoders
         self.decoders = decoders()
@@ -399,6 +400,13 @@ class RerunLogger:
                 stream.send_columns(f"{schema.COMMAND_PREFIX}/{name.split('/')[-1]}",
                                     indexes=[tree.sim_time(t), tree.wall_time(w)],
                                     columns=rr.Scalars.columns(scalars=vals))
+        t, w, msgs = taken[T.CMD_ACTUATORS]     # the four commands of a period in one message: the same series
+        if len(t):                             # as the single topics, named by T.ACTUATOR_ORDER
+            vals = np.array([list(m.data) for m in msgs], dtype=float)
+            if vals.ndim == 2 and vals.shape[1] == len(T.ACTUATOR_ORDER):
+                for j, f in enumerate(T.ACTUATOR_ORDER):
+                    stream.send_columns(f"{schema.COMMAND_PREFIX}/{f}", indexes=[tree.sim_time(t), tree.wall_time(w)],
+                                        columns=rr.Scalars.columns(scalars=vals[:, j]))
         t, w, msgs = taken[T.DIAGNOSTICS]
         for ti, wi, m in zip(t.tolist(), w.tolist(), msgs):
             d = C.diagnostic_values(m)

@@ -15,14 +15,12 @@ import threading
 import time
 import warnings
 from pathlib import Path
-from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
+from .plant.paramspec import (as_double, interval, non_negative, one_of, params_file_spec, ParamSpec,  # noqa: F401
+                              positive, range_error, StartupError)
+
 EXIT_USAGE = 2
-
-
-class StartupError(Exception):
-    """A parameter or configuration problem found before the node starts working."""
 
 
 def quiet_rosidl_import() -> None:
@@ -129,14 +127,6 @@ def start_ros(args: list[str], stop: StopFlag | None = None) -> StopFlag:
     return stop
 
 
-def params_file_spec() -> "ParamSpec":
-    """``params_file``: the parameter file the launch file loads, passed again by name so that a missing
-    one stops the node (``ros2 launch`` only warns about a ``<param from>`` it cannot read)."""
-    return ParamSpec("params_file", "", "parameter file this node was started with (launch argument params; "
-                     "checked to exist: '' = none)", lambda v: None if v == "" or Path(v).is_file() else
-                     f"parameter file {v} does not exist (launch argument params)", read_only=True)
-
-
 def run_interruptible(fn: Callable[[], Any], stop: StopFlag, on_wait: Callable[[float], None] | None = None,
                       slice_s: float = 0.05) -> Any:
     """``fn()`` on a worker thread while the main thread waits in short slices, so that a signal during a
@@ -197,53 +187,6 @@ def shutdown_ros(executor, node) -> None:
         rclpy.try_shutdown()
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One ROS parameter: name, default, description; ``check`` returns an error text or None.
-
-    ``range``: ``(min, max)`` (inclusive) of a number, or a function of the values declared before it
-    returning one; it becomes the descriptor's ``FloatingPointRange`` / ``IntegerRange`` (``ros2 param
-    describe`` shows it, rclpy enforces it) and is checked at start-up with the parameter's name.
-    """
-
-    name: str
-    default: Any
-    description: str
-    check: Callable[[Any], str | None] | None = None
-    read_only: bool = False
-    type_name: str | None = None     # 'string_array' / 'double_array' for defaults that are empty
-    range: tuple[float, float] | Callable[[dict], tuple[float, float]] | None = None
-
-    def bounds(self, declared: dict) -> tuple[float, float] | None:
-        return self.range(declared) if callable(self.range) else self.range
-
-    @property
-    def is_double(self) -> bool:
-        return isinstance(self.default, float) or self.type_name == "double_array" or (
-            isinstance(self.default, list) and bool(self.default) and all(isinstance(x, float) for x in self.default))
-
-
-def range_error(spec: ParamSpec, value: Any, declared: dict) -> str | None:
-    """The range check of ``spec`` (None when in range or without one)."""
-    b = spec.bounds(declared)
-    if b is None or isinstance(value, (list, str, bool)):
-        return None
-    lo, hi = b
-    return None if lo <= value <= hi else f"must lie in [{lo:g}, {hi:g}]"
-
-
-def as_double(value: Any) -> Any:
-    """An integer (or integer array) given for a double parameter, as float: ``rate_status:=500``."""
-    if isinstance(value, bool):
-        return value
-    if isinstance(value, int):
-        return float(value)
-    if isinstance(value, (list, tuple)) and value and all(isinstance(x, int) and not isinstance(x, bool)
-                                                         for x in value):
-        return [float(x) for x in value]
-    return value
-
-
 def _descriptor(spec: ParamSpec, declared: dict):
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
@@ -290,6 +233,12 @@ def declare(node, specs: Sequence[ParamSpec]) -> dict[str, Any]:
             overrides[s.name] = coerce_doubles([overrides[s.name]], [s])[0]
     values: dict[str, Any] = {}
     for s in specs:
+        # our own words first (rclpy's refusal of a range is long-winded): the value it will get
+        v = overrides[s.name].value if s.name in overrides else s.default
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            err = range_error(s, v, values)
+            if err:
+                raise StartupError(f"parameter {s.name!r} = {v!r}: {err}")
         desc = _descriptor(s, values)
         default = s.default
         array_type = {"string_array": Parameter.Type.STRING_ARRAY, "double_array": Parameter.Type.DOUBLE_ARRAY}.get(
@@ -324,24 +273,3 @@ def report_startup_error(prog: str, msg: str) -> int:
     return EXIT_USAGE
 
 
-# ---- small checks shared by the nodes -------------------------------------------------------
-def one_of(*allowed: str) -> Callable[[Any], str | None]:
-    return lambda v: None if v in allowed else f"must be one of {', '.join(allowed)}"
-
-
-def positive(v: Any) -> str | None:
-    return None if isinstance(v, (int, float)) and v > 0 and v == v and v != float("inf") else "must be > 0 and finite"
-
-
-def non_negative(v: Any) -> str | None:
-    return None if isinstance(v, (int, float)) and v >= 0 and v != float("inf") else "must be >= 0 and finite"
-
-
-def interval(v: Any) -> str | None:
-    try:
-        lo, hi = (float(x) for x in v)
-    except (TypeError, ValueError):
-        return "must be [min, max]"
-    if not (lo == lo and hi == hi and lo < hi):
-        return "must be [min, max] with min < max"
-    return None

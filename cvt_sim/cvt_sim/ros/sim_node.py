@@ -23,10 +23,10 @@ from .runtime import early_stop_flag, report_startup_error, run_interruptible, s
 PROG = "sim_node"
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
-PROGRESS_LOG_S = 3.0           # start-up: a progress line at most this often while building the simulator
 COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque": "std_msgs/msg/Float64",
                  "cmd/primary_pressure": "sensor_msgs/msg/FluidPressure",
-                 "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header"}
+                 "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header",
+                 "cmd/actuators": "std_msgs/msg/Float64MultiArray"}
 
 
 class SimNode:
@@ -34,7 +34,7 @@ class SimNode:
 
     def __init__(self, node, params: dict, stop, argv: list[str] | None = None, built=None):
         from cvt_msgs_py import topics as T
-        from .messages import OutputWriter
+        from .output_writer import OutputWriter
         from .plant import settings as S
         from .plant.stepper import build, Plant
         from .realtime import Scheduling
@@ -57,7 +57,7 @@ class SimNode:
     def _make_interfaces(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import FluidPressure
-        from std_msgs.msg import Float64, Header
+        from std_msgs.msg import Float64, Float64MultiArray, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
         from .runtime import coerce_doubles
@@ -72,6 +72,7 @@ class SimNode:
                                         (T.CMD_SECONDARY_PRESSURE, FluidPressure, "secondary_pressure",
                                          "fluid_pressure")):
             nd.create_subscription(typ, topic, lambda m, n=name, f=field: pl.offer(n, getattr(m, f)), T.COMMAND_QOS)
+        nd.create_subscription(Float64MultiArray, T.CMD_ACTUATORS, lambda m: pl.offer_actuators(m.data), T.COMMAND_QOS)
         nd.create_subscription(Header, T.CMD_READY, lambda m: pl.on_ready(C.stamp_to_ns(m.stamp)), T.COMMAND_QOS)
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
@@ -97,24 +98,17 @@ class SimNode:
         """Validation only (rclpy has checked types, ranges and read-only flags against the descriptors)."""
         from rcl_interfaces.msg import SetParametersResult
         from .plant.settings import validate
-        changed = [p.name for p in params if p.name != "use_sim_time"]
-        new = dict(self.p)
-        new.update({p.name: list(p.value) if isinstance(p.value, (tuple, list)) or type(p.value).__name__ == "array"
-                    else p.value for p in params if p.name != "use_sim_time"})
-        why = validate(new, self.specs, changed, self.plant.period)
+        new = {**self.p, **_values(params)}
+        why = validate(new, self.specs, list(_values(params)), self.plant.period)
         return SetParametersResult(successful=why is None, reason=why or "")
 
     def _post_set_parameters(self, params) -> None:
         """Application: the loop reads ``self.p`` (shared with the plant) between periods."""
         from .plant.settings import RATE_PARAMS
-        names = [p.name for p in params if p.name != "use_sim_time"]
-        old_mode = self.p["mode"]
-        for p in params:
-            if p.name != "use_sim_time":
-                v = p.value
-                self.p[p.name] = list(v) if isinstance(v, (tuple, list)) or type(v).__name__ == "array" else v
+        old_mode, new = self.p["mode"], _values(params)
+        self.p.update(new)
         self.out.rates_changed = True
-        self._warn_rounded([n for n in names if n in RATE_PARAMS])
+        self._warn_rounded([n for n in new if n in RATE_PARAMS])
         if self.p["mode"] != old_mode:
             self.plant.on_mode_changed()
 
@@ -167,7 +161,8 @@ class SimNode:
             "overrun_episodes": str(late.overrun_episodes), "max_lateness_s": f"{late.max_lateness_s:.6f}",
             "reanchors": str(late.reanchors), "commands_received": str(c.received),
             "rejected_commands": str(c.rejected), "rejected_nonfinite": str(c.rejected_nonfinite),
-            "rejected_out_of_range": str(c.rejected_out_of_range), "stale_events": str(c.stale_events),
+            "rejected_out_of_range": str(c.rejected_out_of_range), "rejected_malformed": str(c.rejected_malformed),
+            "stale_events": str(c.stale_events),
             "stale": f(pl.commands.stale), "ready_timeouts": str(pl.ready_timeouts),
             "waiting_for_ready": f(waiting is not None and waiting > p["ready_timeout"]), "paused": f(pl.paused),
             "fault": f(pl.fault is not None), "fault_cause": pl.fault or "", "wrong_type_publishers": str(len(wrong)),
@@ -242,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from cvt_msgs_py import topics as T
     from .plant.settings import RATE_PARAMS, rate_error, specs
-    from .plant.stepper import build
+    from .plant.stepper import build, StartupProgress
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     start_ros(args, stop)
     node = executor = spin = plant = None
@@ -255,16 +250,8 @@ def main(argv: list[str] | None = None) -> int:
                 err = rate_error(params[r], params["control_period"])
                 if err:
                     raise StartupError(f"parameter {r!r}: {err}")
-            progress = {"frac": None, "next": PROGRESS_LOG_S}
-
-            def on_wait(elapsed: float) -> None:
-                if elapsed >= progress["next"]:
-                    progress["next"] += PROGRESS_LOG_S
-                    what = "compiling or loading the kernel, step limit" if progress["frac"] is None else \
-                        f"settling {100 * progress['frac']:.0f} %"
-                    log.info(f"starting: {elapsed:.0f} s ({what})")
-            built = run_interruptible(lambda: build(params, log, lambda f: progress.__setitem__("frac", f)), stop,
-                                      on_wait)
+            progress = StartupProgress(log)
+            built = run_interruptible(lambda: build(params, log, progress.settling), stop, progress.waited)
             plant = SimNode(node, params, stop, args, built)
         except StartupError as exc:
             return report_startup_error(PROG, str(exc))
@@ -284,6 +271,12 @@ def main(argv: list[str] | None = None) -> int:
         if spin is not None:
             spin.join(timeout=5.0)
         shutdown_ros(executor, node)
+
+
+def _values(params) -> dict:
+    """Our parameters' new values (arrays as lists); ``use_sim_time`` is rclpy's own."""
+    return {p.name: list(p.value) if isinstance(p.value, (tuple, list)) or type(p.value).__name__ == "array"
+            else p.value for p in params if p.name != "use_sim_time"}
 
 
 def _spin(executor, stop) -> None:

@@ -7,10 +7,9 @@ change against it (:func:`validate`), the post-set callback applies it.
 from __future__ import annotations
 
 import math
-import os
 
 from ..realtime import MAX_PRIORITY, check_cpu, check_priority
-from ..runtime import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
+from .paramspec import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
 
 MODES = ("realtime", "fast", "lockstep")
 SAFE_ACTIONS = ("zero_torque", "hold")
@@ -28,11 +27,15 @@ CONTROL_PERIOD_RANGE_S = (1e-5, 1.0)
 TIMEOUT_RANGE_S = (0.0, 3600.0)
 MAX_PRIMARY_SPEED = 2000.0     # rad/s (19 000 rpm: above any CVT input)
 QOS_DEPTH_RANGE = (1, 100000)
+MAX_CPU_ID = 1023              # CPU_SETSIZE - 1 (the machine's own CPUs are checked by check_cpu)
 
 
 def _methods() -> tuple[str, ...]:
     from ...integrators import INTEGRATORS
     return ("", *INTEGRATORS)
+
+
+RATE_NOTE = "at most the control rate 1 / control_period: outputs are published at control ticks"
 
 
 def _rate_range(declared: dict) -> tuple[float, float]:
@@ -56,13 +59,13 @@ def specs() -> list[ParamSpec]:
                   "/clock published once per period", positive, read_only=True, range=CONTROL_PERIOD_RANGE_S),
         ParamSpec("mode", "realtime", "timing mode: realtime, fast or lockstep", one_of(*MODES)),
         ParamSpec("rate_joint_states", 1000.0, "pulleys/joint_states rate [Hz of simulated time], 0 = off; "
-                  "rounded to a whole number of control periods", non_negative, range=_rate_range),
+                  "rounded to a whole number of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_ratio", 100.0, "ratio rate [Hz of simulated time], 0 = off; rounded to a whole number "
-                  "of control periods", non_negative, range=_rate_range),
+                  "of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_status", 1000.0, "status rate [Hz of simulated time], 0 = off; rounded to a whole number "
-                  "of control periods", non_negative, range=_rate_range),
+                  "of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("rate_chain", 50.0, "chain/poses and chain/elements rate [Hz of simulated time], 0 = off; "
-                  "rounded to a whole number of control periods", non_negative, range=_rate_range),
+                  "rounded to a whole number of control periods", non_negative, range=_rate_range, range_note=RATE_NOTE),
         ParamSpec("publish_clock", True, "publish /clock (simulated time) once per control period"),
         ParamSpec("primary_mode", "torque", "primary drive: torque (cmd/primary_torque) or speed (held at "
                   "primary_speed by the configuration's PI loop)", one_of("torque", "speed")),
@@ -88,7 +91,7 @@ def specs() -> list[ParamSpec]:
                   one_of(*PUBLISHERS), read_only=True),
         ParamSpec("cpu", -1, "run the stepping thread alone on this CPU and every other thread of the node on the "
                   "others (-1 = no pinning)", check_cpu, read_only=True,
-                  range=(-1, max(os.sched_getaffinity(0)))),
+                  range=(-1, MAX_CPU_ID)),
         ParamSpec("rt_priority", 0, "SCHED_FIFO priority of the stepping thread in realtime mode (1..99; 0 = normal "
                   "scheduling); the OS may refuse it (a warning, the node runs on)", check_priority, read_only=True,
                   range=(0, MAX_PRIORITY)),
@@ -129,7 +132,7 @@ def rate_rounding(name: str, rate: float, period: float) -> str | None:
 
 def validate(new: dict, spec_by_name: dict[str, ParamSpec], changed: list[str], period: float) -> str | None:
     """The reason a parameter change is refused (None: accepted); ``new`` holds every value after it."""
-    from ..runtime import range_error
+    from .paramspec import range_error
     for r in RATE_PARAMS:
         err = rate_error(new[r], period)
         if err:

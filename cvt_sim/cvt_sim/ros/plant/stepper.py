@@ -26,6 +26,7 @@ SERVICE_WAIT_S = 30.0          # a reset request is answered within this (the lo
 STEP_LIMIT_RECHECK_MIN_WALL_S = 1.0   # at most one step-limit recheck per wall second (an eigenvalue solve)
 PRESSURE_FLOOR_PA = 1e4        # relative-change reference floor for the step-limit recheck
 NS_PER_S = 1_000_000_000
+PROGRESS_LOG_S = 3.0           # start-up: a progress line at most this often while building the simulator
 
 
 def stamp_ns(t: float) -> int:
@@ -69,6 +70,7 @@ class Plant:
         self._lock = threading.Lock()
         self._checked_pressures = (self.sim.inputs.primary_pressure_Pa, self.sim.inputs.secondary_pressure_Pa)
         self._last_recheck_wall = -math.inf
+        self._recheck: dict | None = None      # the step-limit recheck running on its worker thread
         self._published_k: int | None = None
         self._timeout_counted = False
         self._next_republish = 0.0
@@ -77,6 +79,10 @@ class Plant:
     def offer(self, name: str, value: float) -> bool:
         return self.commands.offer(name, value, self.sim.state.t, tuple(self.p[LIMIT_PARAMS[name]]),
                                    LIMIT_PARAMS[name])
+
+    def offer_actuators(self, values) -> int:
+        return self.commands.offer_all(values, self.sim.state.t, {n: tuple(self.p[q]) for n, q in LIMIT_PARAMS.items()},
+                                       LIMIT_PARAMS)
 
     def on_ready(self, ns: int) -> None:
         self.ready_ns = ns
@@ -140,8 +146,12 @@ class Plant:
         self._maybe_recheck_step_limit()
 
     def _maybe_recheck_step_limit(self) -> None:
+        """After a large pressure change, the step limit at the new inputs: an eigenvalue problem of seconds on a
+        loaded machine, so it runs on a worker thread from a copy of the state (the loop neither waits for it
+        nor is delayed in stopping); its result is taken at a later period."""
+        self._take_recheck()
         frac = self.p["step_limit_recheck"]
-        if frac <= 0:
+        if frac <= 0 or self._recheck is not None:
             return
         inp = self.sim.inputs
         now_p = (inp.primary_pressure_Pa, inp.secondary_pressure_Pa)
@@ -150,19 +160,35 @@ class Plant:
             return
         self._last_recheck_wall = time.monotonic()
         self._checked_pressures = now_p
-        try:
-            lim = self.sim.current_step_limit()
-        except Exception as exc:          # the check must never take the plant down
-            self.log.warning(f"step-limit recheck failed: {exc}")
+        from ...steplimit import step_limit
+        sim, state, inputs, method = self.sim, self.sim.state.copy(), inp.copy(), self.sim.integrator.name
+        job: dict = {"pressures": now_p}
+
+        def work() -> None:
+            try:
+                job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
+            except Exception as exc:          # the check must never take the plant down
+                job["error"] = exc
+        job["thread"] = threading.Thread(target=work, name="step-limit-recheck", daemon=True)
+        self._recheck = job
+        job["thread"].start()
+
+    def _take_recheck(self) -> None:
+        job = self._recheck
+        if job is None or job["thread"].is_alive():
             return
-        self.step_limit_s = float(lim.dt_limit_s[self.sim.integrator.name])
+        self._recheck = None
+        if "error" in job:
+            self.log.warning(f"step-limit recheck failed: {job['error']}")
+            return
+        self.step_limit_s = job["limit"]
         self.step_limit_rechecks += 1
         if self.sim.dt > self.step_limit_s:
+            p0, p1 = job["pressures"]
             self.step_limit_violations += 1
             self.log.warning(f"step limit violated after a command change: dt = {self.sim.dt:.4g} s is above the "
-                             f"limit {self.step_limit_s:.4g} s at the current inputs (p = {now_p[0]:.4g}, "
-                             f"{now_p[1]:.4g} Pa); the run may diverge - lower the pressures or restart with a "
-                             "smaller dt")
+                             f"limit {self.step_limit_s:.4g} s at the inputs p = {p0:.4g}, {p1:.4g} Pa; the run may "
+                             "diverge - lower the pressures or restart with a smaller dt")
 
     def _wait(self, seconds: float, out: Outlet) -> None:
         out.handoff()
@@ -261,6 +287,24 @@ class Plant:
                     self._wait(sleep, out)
 
 
+class StartupProgress:
+    """A progress line at most every ``PROGRESS_LOG_S`` while the simulator is built (a first start compiles
+    and settles for a while; the user sees that it does)."""
+
+    def __init__(self, log):
+        self.log, self.frac, self.next = log, None, PROGRESS_LOG_S
+
+    def settling(self, frac: float) -> None:       # the core's settle progress (0..1), from the build thread
+        self.frac = frac
+
+    def waited(self, elapsed: float) -> None:      # from the waiting main thread
+        if elapsed >= self.next:
+            self.next += PROGRESS_LOG_S
+            what = "compiling or loading the kernel, step limit" if self.frac is None else \
+                f"settling {100 * self.frac:.0f} %"
+            self.log.info(f"starting: {elapsed:.0f} s ({what})")
+
+
 class Built:
     """A simulator ready for the loop: configuration, simulator, settled state, initial inputs, period."""
 
@@ -280,7 +324,7 @@ def build(p: dict, log, progress=None) -> Built:
     from ...params import ConfigError, load_config, parse_set_args
     from ...simulate import SimulationDiverged, Simulator
     from ...steplimit import StepTooLargeError
-    from ..runtime import StartupError
+    from .paramspec import StartupError
     try:
         cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
         ratio, method = p["ratio"] or None, p["method"] or None
