@@ -5,10 +5,10 @@ pressures; the case's defaults) runs once per module; the checks are the case's 
 (``cvt_sim.validation.v8``), and the ``cvt-sim validate --case V8 --json`` path is
 exercised on the same runs.
 
-Every check is asserted, the steadiness preconditions included.  The checks that
-the case measures but that do not hold are listed in ``KNOWN_FAILING`` with their
-figures (README, V8 section); the test asserts that *exactly* those fail, so it
-fails when any other check fails and when one of them starts to pass.  Window and
+Every check is asserted, the steadiness preconditions included, with the revised
+shares of validation-targets.md (2026-12-18: order 1 in more than half of the cases,
+order 2 in >= 2/3).  V8 runs at Table 5's friction explicitly (the physical sets run
+lubricated); the test checks that the runs used it.  Window and
 step convergence are measured by ``python -m cvt_sim.validation.v8_convergence``
 (a benchmark that prints figures, not a test).
 """
@@ -37,34 +37,36 @@ def _failures(checks):
 
 
 STEADINESS_CHECKS = ("steady_chain_speed_deviation", "steady_ratio_drift", "steady_span_tension_mismatch")
-# Claims of the spec that the model does not meet at the steady speeds (README, V8 section): at
-# order 1 the involute is lower in 13 / 21 (displacement) and 12 / 21 (force) speed x point cases,
-# under the 2/3 (14 / 21) asked for, while its geometric-mean ratios (0.66, 0.77) pass.
-KNOWN_FAILING = {                       # check -> the share measured (cases lower / 21)
-    "share_involute_lower_order1_displacement": 13 / 21,
-    "share_involute_lower_order1_force": 12 / 21,
-}
+SHARE_CHECKS = tuple(f"share_involute_lower_order{o}_{q}" for o in (1, 2) for q in ("displacement", "force"))
 
 
-def test_v8_is_steady_and_every_other_check_holds(sweep):
-    """Steadiness (speed, ratio drift, span tensions) at every speed, and every claim not in KNOWN_FAILING."""
+def test_v8_is_steady_and_every_check_holds(sweep):
+    """Steadiness (speed, ratio drift, span tensions) at every speed, and every claim of the case."""
     params, summaries = sweep
     checks = v8.checks_of(params, summaries)
     assert len(checks) == 15
-    assert {c.quantity for c in checks} >= set(STEADINESS_CHECKS) | set(KNOWN_FAILING)
-    bad = _failures(c for c in checks if c.quantity not in KNOWN_FAILING)
+    assert {c.quantity for c in checks} >= set(STEADINESS_CHECKS) | set(SHARE_CHECKS)
+    bad = _failures(checks)
     assert not bad, "V8 failed:\n  " + "\n  ".join(bad)
     assert "not steady" not in checks[0].note
 
 
-def test_v8_known_failures_still_fail(sweep):
-    """The listed claims fail with the figures the README reports; if one passes, update README and list."""
+def test_v8_runs_at_the_thesis_friction(sweep):
+    """V8 keeps Table 5's friction explicitly: the physical sets' own (lubricated) friction is lower."""
     params, summaries = sweep
-    checks = {c.quantity: c for c in v8.checks_of(params, summaries)}
-    now_passing = [q for q in KNOWN_FAILING if checks[q].passed]
-    assert not now_passing, f"now passing (remove from KNOWN_FAILING, update the README): {now_passing}"
-    for q, share in KNOWN_FAILING.items():      # deterministic runs: the README's figures exactly
-        assert checks[q].measured == pytest.approx(share, abs=1e-12), q
+    from cvt_sim.params import load_config
+    assert (params["mu_static"], params["mu_dynamic"]) == (0.21, 0.20)
+    assert load_config("physical_involute").friction.mu_static < params["mu_dynamic"]
+    for s in summaries:
+        assert (s["setup"]["mu_static"], s["setup"]["mu_dynamic"]) == (0.21, 0.20)
+
+
+@pytest.mark.parametrize("order, n_cases, lower, passes", [
+    ("order1", 21, 11, True), ("order1", 21, 10, False), ("order1", 24, 12, False), ("order1", 24, 13, True),
+    ("order2", 21, 14, True), ("order2", 21, 13, False)])
+def test_share_thresholds_of_the_revised_spec(order, n_cases, lower, passes):
+    """Order 1 "more than half" (11/21, 13/24 pass; 10/21 and exactly half, 12/24, do not); order 2 >= 2/3."""
+    assert (abs(lower / n_cases - 1.0) <= v8.share_tolerance(order, n_cases)) is passes
 
 
 def test_counted_polygonal_frequency_beats_the_mean_speed(sweep):

@@ -31,6 +31,9 @@ STEADY_SPEED_REL = 5e-3        # validation-targets V8: chain speed steady withi
 STEADY_RATIO_REL = 1e-3        # ... and the ratio drifts < 0.1 % (the sweep row's "not steady" status)
 STEADY_TENSION_REL = 0.10      # ... and the two variants' span tensions agree within 10 % (resonance map)
 DEFAULT_RECORD_DT_S = 1e-4     # 10 kHz: order 2 of f_p up to ~800 Hz and the 2 kHz torque low-pass
+# V8 compares with the thesis at its friction (Table 5), not the physical sets' lubricated default
+# (model-spec §11): every polygonal study runs at these unless told otherwise
+STUDY_MU_STATIC, STUDY_MU_DYNAMIC = 0.21, 0.20
 
 
 def config_name(variant: str) -> str:
@@ -40,14 +43,20 @@ def config_name(variant: str) -> str:
 
 
 def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.0, clamp: str = "pressure",
-                           overrides: dict[str, Any] | None = None):
-    """The configuration of one V8 run, the primary speed set-point and the overrides applied."""
+                           overrides: dict[str, Any] | None = None, mu_static: float = STUDY_MU_STATIC,
+                           mu_dynamic: float = STUDY_MU_DYNAMIC):
+    """The configuration of one V8 run, the primary speed set-point and the overrides applied.
+
+    The friction is set explicitly (default Table 5's, as the thesis's runs): the physical sets'
+    own friction is the lubricated one.
+    """
     if not (math.isfinite(speed_m_per_s) and speed_m_per_s > 0):
         raise ValueError(f"chain speed must be positive, got {speed_m_per_s!r}")
     if clamp not in ("pressure", "fixed"):
         raise ValueError(f"clamp must be 'pressure' or 'fixed', got {clamp!r}")
     base = {"drive.load_torque_Nm": 0.0, "drive.primary_mode": "speed", "drive.secondary_mode": "torque",
-            "initial.chain_speed_m_per_s": speed_m_per_s, "initial.ratio": ratio}
+            "initial.chain_speed_m_per_s": speed_m_per_s, "initial.ratio": ratio,
+            "friction.mu_static": float(mu_static), "friction.mu_dynamic": float(mu_dynamic)}
     if clamp == "fixed":
         base["sheaves.mode"] = "fixed"
     base.update(overrides or {})
@@ -62,13 +71,14 @@ def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.
 def record_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method: str = "semi_implicit",
                  dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
                  record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
-                 overrides: dict[str, Any] | None = None, save_npz: str | None = None) -> tuple[Run, dict[str, Any]]:
+                 overrides: dict[str, Any] | None = None, save_npz: str | None = None,
+                 mu_static: float = STUDY_MU_STATIC, mu_dynamic: float = STUDY_MU_DYNAMIC) -> tuple[Run, dict[str, Any]]:
     """Simulate one variant at one operating point: the recorded window as a :class:`Run`, and its set-up.
 
     ``dt_s`` fixes the step; otherwise ``dt_fraction`` of the method's limit at the settled state.
     """
     t0 = time.perf_counter()
-    cfg, omega, applied = operating_point_config(variant, speed_m_per_s, ratio, clamp, overrides)
+    cfg, omega, applied = operating_point_config(variant, speed_m_per_s, ratio, clamp, overrides, mu_static, mu_dynamic)
     probe = Simulator.from_config(cfg, ratio=ratio, method=method, inputs=Inputs.from_config(cfg))
     lim = probe.limit.dt_limit_s[method]
     dt = dt_s if dt_s is not None else dt_fraction * lim
@@ -84,6 +94,7 @@ def record_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, meth
              "warmup_s": warmup_s, "window_s": window_s, "record_dt_s": every * sim.dt, "clamp": clamp,
              "pressures_Pa": [sim.inputs.primary_pressure_Pa, sim.inputs.secondary_pressure_Pa],
              "element_inertia_kgm2": cfg.chain.inertia_kgm2, "load_torque_Nm": 0.0,
+             "mu_static": cfg.friction.mu_static, "mu_dynamic": cfg.friction.mu_dynamic,
              "wall_s": time.perf_counter() - t0}
     return Run.from_result(res, cfg), setup
 
@@ -92,6 +103,7 @@ def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method:
               dt_s: float | None = None, dt_fraction: float = 1.0, warmup_s: float = 0.3, window_s: float = 0.5,
               record_dt_s: float = DEFAULT_RECORD_DT_S, clamp: str = "pressure",
               overrides: dict[str, Any] | None = None, save_npz: str | None = None,
+              mu_static: float = STUDY_MU_STATIC, mu_dynamic: float = STUDY_MU_DYNAMIC,
               with_static: bool = True, points_m=SPAN_POINTS_M, band_rel: float = ORDER_BAND_REL,
               torque_cutoff_Hz: float = TORQUE_CUTOFF_HZ) -> dict[str, Any]:
     """Simulate one variant at one operating point and return its analysis summary (JSON-ready).
@@ -101,7 +113,7 @@ def run_point(variant: str, speed_m_per_s: float, ratio: float = 1.0, *, method:
     t0 = time.perf_counter()
     run, setup = record_point(variant, speed_m_per_s, ratio, method=method, dt_s=dt_s, dt_fraction=dt_fraction,
                               warmup_s=warmup_s, window_s=window_s, record_dt_s=record_dt_s, clamp=clamp,
-                              overrides=overrides, save_npz=save_npz)
+                              overrides=overrides, save_npz=save_npz, mu_static=mu_static, mu_dynamic=mu_dynamic)
     an = analyze(run, points_m=points_m, band_rel=band_rel, torque_cutoff_Hz=torque_cutoff_Hz,
                  with_static=with_static)
     out = an.summary()
@@ -118,7 +130,7 @@ def strip(summary: dict[str, Any]) -> dict[str, Any]:
 
 # ---- on the sweep engine ("one mechanism for every study") --------------------
 POINT_KEYS = ("method", "dt_s", "dt_fraction", "warmup_s", "window_s", "record_dt_s", "clamp", "points_m",
-              "band_rel", "torque_cutoff_Hz", "save_npz_dir")
+              "band_rel", "torque_cutoff_Hz", "save_npz_dir", "mu_static", "mu_dynamic")
 
 
 def npz_name(variant: str, speed_m_per_s: float) -> str:

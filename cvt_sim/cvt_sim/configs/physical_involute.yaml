@@ -31,8 +31,10 @@ contact:
   damping: {value: 100, unit: "N*s/m", assumption: "about 5 % of critical at the working contact stiffness"}
 friction:
   law: elastoplastic
-  mu_static: {value: 0.21, unit: "-", source: "Table 5"}
-  mu_dynamic: {value: 0.20, unit: "-", source: "Table 5"}
+  # Lubricated (model-spec §11): a production chain CVT runs in CVT fluid, boundary-lubricated steel on steel.
+  # Table 5's 0.21 / 0.20 lie above tan 11 deg = 0.194 and self-lock the wedge; the thesis sets keep them.
+  mu_static: {value: 0.09, unit: "-", assumption: "documented typical value, not a measurement: metal-metal friction in CVT fluid 0.09-0.12 (model-spec §11; the order reported for CVT fluids by Narita, Lubricants 2 (2014) 11-20, and Narita & Priest, Proc. IMechE J 221 (2007) 11-26, not a value read from their tables); lower band edge, below tan beta = 0.194. Equal to mu_dynamic: CVT fluids are formulated so that friction does not fall with sliding speed (no stick-slip)"}
+  mu_dynamic: {value: 0.09, unit: "-", assumption: "documented typical value, see mu_static"}
   stick_velocity: {value: 0.01, unit: m/s, assumption: "karnopp/leine only"}
   stick_time_constant: {value: 5.0e-5, unit: s, assumption: "leine only"}
   tangential_stiffness: {value: 2.0e7, unit: N/m, assumption: "tangential contact + pin bending compliance, ~20 um at 400 N; keeps the friction mode far below the joint frequency"}

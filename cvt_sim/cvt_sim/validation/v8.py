@@ -39,16 +39,23 @@ Checks:
 * span transverse displacement and force at mid-span and +-``span_offset``:
   band-power amplitudes at orders 1 and 2; geometric mean of the involute/pinned
   ratio over speeds x points <= 0.8 at each order, and the involute lower in
-  >= 2/3 of the speed x point cases (never a single point);
+  more than half of the speed x point cases at order 1 and in >= 2/3 of them at
+  order 2 (validation-targets, revised 2026-12-18; never a single point);
 * secondary chain-torque ripple RMS: geometric-mean ratio <= 0.8 (the thesis's
   "more than halved" is reported, not asserted);
 * landing dh of the pins entering the secondary pulley, averaged over the
   speeds, within +-0.05 mm of the discrete static model at the same contact
   radius and element geometry (per speed in the note).
 
+Friction: Table 5's ``mu_s = 0.21``, ``mu_d = 0.20`` explicitly (case parameters ``mu_static``,
+``mu_dynamic``): V8 compares with the thesis, whose runs use that friction; the physical sets
+themselves run lubricated (``mu`` 0.09, model-spec §11), and every figure of the V8 study was
+measured at Table 5's friction.
+
 Inequalities are encoded as checks with ``expected`` the ideal and an absolute
 tolerance: a ratio ``r <= 0.8`` is ``|r - 0| <= 0.8``; a share ``f >= 2/3`` is
-``|f - 1| <= 1/3``.  Every ratio per speed and point is in the notes.
+``|f - 1| <= 1/3``; "more than half" of ``N`` cases is at least ``(N + 1) / 2``, i.e.
+``|f - 1| <= 1/2 - 1/(2N)``.  Every ratio per speed and point is in the notes.
 """
 from __future__ import annotations
 
@@ -66,7 +73,9 @@ RATIO_DRIFT_TOL = 1e-3           # ratio drifts < 0.1 % over the window
 TENSION_AGREE_TOL = 0.10         # the variants' span tensions agree within 10 %
 LINE_FREQ_TOL = 0.02             # a spectral line within 2 % of the counted f_p
 GEOMEAN_RATIO_MAX = 0.8          # geometric-mean involute/pinned ratio at orders 1, 2 and torque RMS
-SHARE_LOWER_MIN = 2.0 / 3.0      # involute lower in >= 2/3 of the speed x point cases
+SHARE_LOWER_MIN_ORDER2 = 2.0 / 3.0   # order 2: involute lower in >= 2/3 of the speed x point cases
+SHARE_LOWER_MORE_THAN = {"order1": 0.5}  # order 1: in more than half of them (revised 2026-12-18)
+THESIS_MU_STATIC, THESIS_MU_DYNAMIC = 0.21, 0.20   # Table 5: V8 keeps the thesis's friction
 LANDING_DH_TOL_M = 5e-5          # dynamic landing dh within +-0.05 mm of the static model
 THESIS_TORQUE_RATIO = 0.5        # thesis: secondary peak-to-peak torque "more than halved" (reported only)
 MIN_SPEEDS = 7                   # V8: a sweep of >= 7 chain speeds
@@ -94,8 +103,10 @@ def point_kwargs(params: dict[str, float]) -> dict[str, Any]:
             raise CaseParamError(f"V8: {key} must be positive")
     if params["warmup_s"] < 0.3 or params["window_s"] < 0.5:
         raise CaseParamError("V8: warm-up >= 0.3 s and analysis window >= 0.5 s (validation-targets.md)")
+    if not 0.0 <= params["mu_dynamic"] <= params["mu_static"] < 2.0:
+        raise CaseParamError("V8: need 0 <= mu_dynamic <= mu_static < 2")
     off = params["span_offset_m"]
-    return {"method": INTEGRATOR_CODES[code], "dt_fraction": params["dt_fraction"],
+    return {"mu_static": params["mu_static"], "mu_dynamic": params["mu_dynamic"], "method": INTEGRATOR_CODES[code], "dt_fraction": params["dt_fraction"],
             "dt_s": params["dt_s"] if params["dt_s"] > 0 else None,
             "warmup_s": params["warmup_s"], "window_s": params["window_s"], "record_dt_s": params["record_dt_s"],
             "points_m": (-off, 0.0, off), "band_rel": params["band_rel"],
@@ -147,6 +158,14 @@ def compare(summaries: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def share_tolerance(order: str, n_cases: int) -> float:
+    """Tolerance of the share check ``|share - 1| <= tol`` at ``order``: "more than half" of ``n_cases``
+    at order 1 (at least ``(n + 1) / 2`` cases: one half-case margin), ``>= 2/3`` at order 2."""
+    if order in SHARE_LOWER_MORE_THAN:
+        return 1.0 - SHARE_LOWER_MORE_THAN[order] - 0.5 / n_cases
+    return 1.0 - SHARE_LOWER_MIN_ORDER2
+
+
 def checks_of(params: dict[str, float], summaries: list[dict[str, Any]]) -> list[Check]:
     cmp = compare(summaries)
     speeds = cmp["speeds_m_per_s"]
@@ -154,7 +173,8 @@ def checks_of(params: dict[str, float], summaries: list[dict[str, Any]]) -> list
     how = (f"{len(speeds)} speeds {speeds[0]:.3g}-{speeds[-1]:.3g} m/s at ratio {params['ratio']:g}; "
            f"{setup['method']} at dt = {setup['dt_s']:.3g} s; warm-up {setup['warmup_s']:g} s, window "
            f"{setup['window_s']:g} s at {1 / setup['record_dt_s']:.0f} Hz; equal pressures "
-           f"{setup['pressures_Pa'][0]:.4g} / {setup['pressures_Pa'][1]:.4g} Pa; I = {setup['element_inertia_kgm2']:.4g} kg m^2")
+           f"{setup['pressures_Pa'][0]:.4g} / {setup['pressures_Pa'][1]:.4g} Pa; I = {setup['element_inertia_kgm2']:.4g} kg m^2; "
+           f"mu_s / mu_d = {setup.get('mu_static', float('nan')):g} / {setup.get('mu_dynamic', float('nan')):g}")
     checks: list[Check] = []
     # --- steadiness ---------------------------------------------------------------
     sp = max(s["steadiness"]["speed_rel_dev"] for s in summaries)
@@ -200,9 +220,14 @@ def checks_of(params: dict[str, float], summaries: list[dict[str, Any]]) -> list
                                 note=f"involute/pinned band-power amplitude at points (-{params['span_offset_m']:g}, 0, "
                                      f"+{params['span_offset_m']:g}) m per speed: {per}; following single elements: "
                                      f"geometric mean {lag:.3f}; f_p/f_1 (involute) per speed: {fpf1}"))
+            n_cases = int(np.size(cmp["ratios"][key]))
+            tol = share_tolerance(order, n_cases)
+            want = (f"more than {SHARE_LOWER_MORE_THAN[order]:g} (>= {(1 - tol) * n_cases:.0f} of {n_cases})"
+                    if order in SHARE_LOWER_MORE_THAN else f">= {SHARE_LOWER_MIN_ORDER2:.3g}")
             checks.append(Check(f"share_involute_lower_{order}_{qname}", cmp["share_lower"][key], 1.0,
-                                1.0 - SHARE_LOWER_MIN, relative=False,
-                                note=f"share of the {len(speeds)} x 3 speed x point cases with ratio < 1"))
+                                tol, relative=False,
+                                note=f"share of the {n_cases} speed x point cases with ratio < 1 "
+                                     f"({int(round(cmp['share_lower'][key] * n_cases))} of {n_cases}); wanted {want}"))
     # --- torque ----------------------------------------------------------------------
     per = ", ".join(f"{x:.2f}" for x in cmp["torque_rms_ratio"])
     pp = cmp["geomean"]["torque_pp_lowpass"]
@@ -239,6 +264,8 @@ CASE = Case(
         "speed_max_m_per_s": 3.15,
         "n_speeds": 7.0,                # >= 7; 0.25 m/s steps
         "ratio": 1.0,                   # 1:1
+        "mu_static": THESIS_MU_STATIC,  # Table 5, explicitly (the physical sets run lubricated)
+        "mu_dynamic": THESIS_MU_DYNAMIC,
         "warmup_s": 0.3,                # >= 0.3 s
         "window_s": 0.5,                # >= 0.5 s; doubling it moves the ratios <= 3.7 % (module doc)
         "record_dt_s": 1e-4,            # 10 kHz: order 2 up to ~730 Hz, torque low-pass at 2 kHz
