@@ -9,7 +9,7 @@ Every check is asserted, the steadiness preconditions included, with the revised
 shares of validation-targets.md (2026-12-18: order 1 in more than half of the cases,
 order 2 in >= 2/3).  V8 runs at Table 5's friction explicitly (the physical sets run
 lubricated); the test checks that the runs used it.  Window and
-step convergence are measured by ``python -m cvt_sim.validation.v8_convergence``
+step convergence are measured by ``python -m cvt_sim.analysis.v8_convergence``
 (a benchmark that prints figures, not a test).
 """
 from __future__ import annotations
