@@ -229,42 +229,53 @@ def _poses(pts: np.ndarray, phis: np.ndarray, a0, b0, rb) -> np.ndarray:
     return out
 
 
-def initial_sheave_travel(model: ChainModel, wrap: Wrap) -> tuple[float, float]:
-    """Sheave travel that puts the pins at the load the clamp pressures call for (pressure mode).
+SHEAVE_TRAVEL_XTOL_M = 1e-12      # pre-travel root find: 1 pm, ~1e-4 N of clamp force at the working stiffness
 
-    Each pulley's clamp force ``p A`` is shared by the pins on its arc; the travel
-    gives each face the approach of the contact law at that share.  Fixed sheaves: 0.
+
+def _pin_axial_force(model: ChainModel, y: np.ndarray, k: int, travel: float, ws) -> float:
+    """Axial force of pulley ``k``'s pins on its movable sheave (one face: ``F_n cos beta`` each) at ``travel``."""
+    from .kernel.assembly import deriv
+    el, gl, wsk, dy, u = ws
+    y[L.state_offsets(model.n)["sheave"] + k] = travel
+    deriv(model.p, model.ip, model.free, model.ext, y, np.zeros(model.n, dtype=np.int64), u, False, dy, el, gl, wsk)
+    on = el[:, L.E_PULLEY] == k + 1
+    return float(np.sum(el[on, L.E_FN])) * 0.5 * math.cos(model.config.pulleys.half_angle_rad)
+
+
+def initial_sheave_travel(model: ChainModel, wrap: Wrap) -> tuple[float, float]:
+    """Sheave travel that makes the wrapped chain's pins carry the clamp force ``p A`` (pressure mode).
+
+    For each pulley the travel is the root of ``sum over its pins of F_n cos(beta) = p A`` with the
+    kernel's own contact law at the wrapped poses and velocities (the pins on an arc sit at
+    different radii, the involute offsets and ``A_bc`` move them off the joint radius, so a
+    per-pin share at one radius is off by tens of per cent at the ratio extremes).  The pin
+    forces fall monotonically as the sheave opens; outside the travel stops it is clipped.
+    Fixed sheaves: 0.
     """
     cfg = model.config
     if cfg.sheaves.mode != "pressure":
         return 0.0, 0.0
-    pu, k = cfg.pulleys, cfg.contact
-    beta = pu.half_angle_rad
+    n = model.n
+    y = np.zeros(model.state_size)
+    y[:3 * n] = np.asarray(wrap.poses, dtype=float).T.reshape(-1)
+    y[3 * n:6 * n] = np.asarray(wrap.velocities, dtype=float).T.reshape(-1)
+    ws = (np.zeros((n, L.NEL)), np.zeros(L.NG), np.zeros((n, L.NWS)), np.zeros(model.state_size), np.zeros(L.NU))
+    lo, hi = cfg.sheaves.travel_min_m, cfg.sheaves.travel_max_m
     out = []
-    # actual pin-point radii of the wrapped chain (the involute offsets and A_bc move them off r + offset)
-    pose = wrap.poses
-    cx, cy = cfg.chain.pulley_contact_m
-    px = pose[:, 0] + np.cos(pose[:, 2]) * cx - np.sin(pose[:, 2]) * cy
-    py = pose[:, 1] + np.sin(pose[:, 2]) * cx + np.cos(pose[:, 2]) * cy
-    half = 0.5 * pu.centre_distance_m
-    for idx, (area, pressure) in enumerate(((cfg.sheaves.piston_area_primary_m2, cfg.drive.primary_pressure_Pa),
-                                            (cfg.sheaves.piston_area_secondary_m2, cfg.drive.secondary_pressure_Pa))):
-        side = px < 0 if idx == 0 else px >= 0
-        rho_all = np.hypot(px - (-half if idx == 0 else half), py)[side]
-        r_joint = wrap.joint_radius_m[idx]
-        on_arc = rho_all[rho_all < r_joint + 2.0 * abs(cfg.chain.rear_contact_m[1]) + 1e-3]
-        rho = float(np.median(on_arc)) if on_arc.size else r_joint
-        n_pins = max(1.0, float(on_arc.size))
-        f_face = area * pressure / (n_pins * math.cos(beta))
-        if k.law == "linear":
-            delta = f_face / k.linear_stiffness_N_per_m
-        elif k.law == "hertz":
-            delta = (f_face / k.hertz_stiffness_N_per_m15) ** (2 / 3)
+    for k, (area, pressure) in enumerate(((cfg.sheaves.piston_area_primary_m2, cfg.drive.primary_pressure_Pa),
+                                          (cfg.sheaves.piston_area_secondary_m2, cfg.drive.secondary_pressure_Pa))):
+        want = area * pressure
+
+        def excess(z: float) -> float:
+            return _pin_axial_force(model, y, k, z, ws) - want
+        e_lo, e_hi = excess(lo), excess(hi)
+        if e_lo <= 0.0:          # even the most closed sheave cannot load the pins to p A
+            out.append(float(lo))
+        elif e_hi >= 0.0:
+            out.append(float(hi))
         else:
-            delta = (f_face / k.hertz_stiffness_N_per_m15) ** (2 / 3) + f_face / k.pin_stiffness_N_per_m
-        z0 = pu.pin_half_length_m - rho * math.tan(beta) - delta / math.cos(beta)
-        travel = 2.0 * (z0 - pu.z0_ref_m)
-        out.append(float(np.clip(travel, cfg.sheaves.travel_min_m, cfg.sheaves.travel_max_m)))
+            out.append(float(brentq(excess, lo, hi, xtol=SHEAVE_TRAVEL_XTOL_M)))
+        y[L.state_offsets(n)["sheave"] + k] = out[-1]
     return out[0], out[1]
 
 
