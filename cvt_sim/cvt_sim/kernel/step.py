@@ -13,15 +13,22 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .util import FASTMATH
 
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
+from .layout import (G_P_BEARING, G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT,
+                     G_P_PRESSURE, G_P_SHEAVE, G_P_STICK, NACC)
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
                      G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
                      P_CD, P_CT, P_CX, P_CY, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE)
+
+# accumulator k's power output (layout: powers and accumulators in the same order)
+_G_POWER_OF_ACC = np.array([G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_FRICTION, G_P_DAMP_JOINT, G_P_DAMP_CONTACT,
+                            G_P_BEARING, G_P_SHEAVE, G_P_STICK], dtype=np.int64)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
@@ -492,6 +499,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     only its arrays), so another Python thread (the ROS node's publisher) runs meanwhile.
     """
     n = free.shape[0]
+    oacc = 8 * n + 10
     done = 0
     for _ in range(n_steps):
         if method == METHOD_RK4:
@@ -516,6 +524,28 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if not (math.isfinite(gl[G_E_KIN]) and math.isfinite(gl[G_E_POT])) or gl[G_V_CHAIN] > V_CHAIN_DIVERGED:
             break
         done += 1
+    # the power outputs are the rates the accumulators grew at over the last step (the forces the
+    # step used: synchronised rates, RK4's stage mean), not a re-evaluation at the returned state
+    if done > 0:
+        step_power_rates(method, wy, oacc)
     deriv(p, ip, free, ext, y, mode, u, False, wy[5], el, gl, ws)
+    if done > 0:
+        for k in range(NACC):
+            gl[_G_POWER_OF_ACC[k]] = wy[4, oacc + k]
     return done
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_power_rates(method, wy, oacc):
+    """Rate of each energy accumulator over the step just taken, into ``wy[4, oacc:oacc + NACC]``.
+
+    RK4 adds ``h (k1 + 2 k2 + 2 k3 + k4) / 6``; every other method ``h k1`` (its force evaluation).
+    ``wy[4]`` is scratch between steps (RK4's stage state, the synchronised rates).
+    """
+    for k in range(NACC):
+        a = oacc + k
+        if method == METHOD_RK4:
+            wy[4, a] = (wy[0, a] + 2.0 * wy[1, a] + 2.0 * wy[2, a] + wy[3, a]) / 6.0
+        else:
+            wy[4, a] = wy[0, a]
 
