@@ -67,7 +67,56 @@ def _progress(total_label: str, enabled: bool):
 
 
 # ---- run -----------------------------------------------------------------------
+DEFAULT_RUN_DURATION_S = 0.05
+
+
+def cmd_run_scenario(a: argparse.Namespace) -> int:
+    """``cvt-sim run --scenario NAME``: plant and the mock TCU's law in one process (cvt_sim.sil)."""
+    from .scenario import load_scenario
+    from .sil import run_scenario, tcu_parameters
+    cfg = load_config(a.config, parse_set_args(a.set))
+    scenario = load_scenario(a.scenario)
+    if not (a.period > 0 and math.isfinite(a.period)):
+        return _err(f"--period must be positive, got {a.period}")
+    if a.rrd:
+        return _err("--rrd is not written by --scenario runs yet: record to --out FILE.npz")
+    out = _writable(a.out, ".npz", "--out") if a.out else None
+    tcu = tcu_parameters({k: _tcu_value(v) for k, v in parse_set_args(a.tcu_set).items()})
+    res = run_scenario(cfg, scenario, tcu, period_s=a.period, method=a.method,
+                       duration_s=a.duration)
+    if out is not None:
+        res.save_npz(out)
+    summary = dict(res.meta, **res.summary(), out=str(out) if out else None)
+    if a.json:
+        print(jsonsafe.dumps(summary, indent=2))
+    else:
+        print(f"cvt-sim run: scenario {scenario.name} on {cfg.name}, TCU period {a.period:g} s, "
+              f"{res.meta['integrator']} dt = {res.meta['dt_s']:.4g} s ({res.meta['steps_per_period']} steps a period)")
+        print(f"  {summary['duration_s']:.3f} s simulated in {res.meta['wall_s']:.1f} s wall; ratio error after the "
+              f"spin-up: max {summary['ratio_error_max_rel']:.2%}, RMS {summary['ratio_error_rms_rel']:.2%}; speed vs "
+              f"geometric ratio within {summary['speed_vs_geometric_ratio_max_rel']:.2%}; thrust ratio commanded "
+              f"{summary['thrust_ratio_command_range'][0]:.3g}-{summary['thrust_ratio_command_range'][1]:.3g}")
+        if out is not None:
+            print(f"  wrote {out}")
+    return 0
+
+
+def _tcu_value(v: str):
+    import yaml
+    try:
+        x = yaml.safe_load(v)
+    except yaml.YAMLError:
+        raise ValueError(f"--tcu-set: cannot parse {v!r}") from None
+    if isinstance(x, list):
+        return [float(e) if isinstance(e, (int, float, str)) and not isinstance(e, bool) else e for e in x]
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else x
+
+
 def cmd_run(a: argparse.Namespace) -> int:
+    if a.scenario:
+        return cmd_run_scenario(a)
+    if a.duration is None:
+        a.duration = DEFAULT_RUN_DURATION_S
     from .model import ChainState
     from .simulate import Simulator
     from .telemetry.offline import NPZ_MAX_BYTES, NpzSink, StopFlag, npz_bytes_estimate, record, run_units
@@ -270,7 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="headless simulation written to .npz (units in the metadata)")
     r.add_argument("--config", default="thesis_involute", help="shipped set name or YAML file")
-    r.add_argument("--duration", type=float, default=0.05, help="simulated time [s] after settling")
+    r.add_argument("--duration", type=float, default=None,
+                   help="simulated time [s] after settling (default 0.05; with --scenario: the scenario's length)")
     r.add_argument("--ratio", type=float, default=None, help="geometric ratio to wrap at (default: config)")
     r.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE", help="override a config value (SI)")
     r.add_argument("--method", choices=INTEGRATOR_NAMES, default=None, help="integrator (default: config)")
@@ -289,6 +339,12 @@ def build_parser() -> argparse.ArgumentParser:
                         "with --rrd alone, else every record)")
     r.add_argument("--json", action="store_true", help="print the summary as JSON")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--scenario", default=None,
+                   help="software in the loop: play this scenario (shipped name or YAML file) with the mock TCU's "
+                        "law (the code tcu_node runs) on the plant, one process, deterministic")
+    r.add_argument("--period", type=float, default=0.001, help="--scenario: TCU control period [s]")
+    r.add_argument("--tcu-set", action="append", metavar="NAME=VALUE",
+                   help="--scenario: override a tcu_node parameter of configs/ros/default.yaml (e.g. kp=20)")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="run the validation cases (V1-V8, conservation)")

@@ -82,17 +82,16 @@ class ClampRule:
 # (ratio R_s / R_p rises), a higher one closes it.  The shift speed grows with |kappa - kappa*|
 # and with the pulley speed, so the controller commands kappa: feed-forward kappa*(r_set) plus a
 # PI on the ratio error, then F_p = kappa F_s and p_p = F_p / A_p, within pressure and rate limits.
-DEFAULT_RATIO_KP = 300.0           # thrust ratio per unit ratio error: a 3 % proportional band. The wedge is
-                                   # self-locking (mu >= tan beta, README "Self-locking wedge"): a wide band of
-                                   # kappa holds a ratio and the converged plant shifts only ~0.1 /s at the kappa
-                                   # limits (0.09 /s up at kappa 0.1, 0.08 /s down at kappa 10, 80-120 rad/s), so
-                                   # a low gain would leave the command inside the holding band near the setpoint
-DEFAULT_RATIO_KI = 50.0            # 1/s: integral time kp/ki = 6 s; only trims the feed-forward's error
+DEFAULT_RATIO_KP = 100.0           # thrust ratio per unit ratio error: a 1 % error moves kappa by 1. Tuned offline
+                                   # (cvt-sim run --scenario ratio_step) on the lubricated, valve-actuated physical set:
+                                   # 1.0 -> 1.3 within 0.1 % in 1.5 s, 1.3 -> 0.8 in about 2 s, held within 0.05 %.
+                                   # (kp 300, tuned for the self-locking wedge of Table 5's friction, made the
+                                   # lubricated plant oscillate between 0.5 and 2.1 with kappa bang-bang at 0.1 / 10)
+DEFAULT_RATIO_KI = 20.0            # 1/s: integral time kp/ki = 5 s; only trims the feed-forward's error
 DEFAULT_INTEGRAL_ZONE = 0.03       # integrate only within this ratio error: the plant integrates itself, so an
                                    # integrator wound up during a large step would only make it overshoot
-DEFAULT_THRUST_RATIO_RANGE = (0.1, 10.0)      # kappa command limits: the shift speed grows with |kappa - kappa*|;
-                                              # at 0.1 / 10 the stronger clamp is 10x the slip-safe force (3.3 MPa
-                                              # at the 2 kN floor), inside the pressure range below
+DEFAULT_THRUST_RATIO_RANGE = (0.3, 3.0)       # kappa command limits: the shift speed grows with |kappa - kappa*|
+                                              # and the valves' flow caps it (docs "Shifting")
 DEFAULT_PRESSURE_RANGE_PA = (1.0e5, 6.0e6)    # 1-60 bar, typical of CVT clamp hydraulics
 DEFAULT_PRESSURE_RATE_PA_PER_S = 50.0e6       # 50 MPa/s = 25 bar in 50 ms: a fast proportional valve
 

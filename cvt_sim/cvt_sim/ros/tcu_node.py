@@ -69,16 +69,17 @@ def _specs() -> list[ParamSpec]:
 
 class Tcu:
     def __init__(self, node, p: dict, stop: StopFlag):
-        from ..control import ClampRule, RatioController, RatioControllerParams
+        from ..control import ClampRule, RatioControllerParams
         from ..params import ConfigError, load_config, parse_set_args
         from ..scenario import load_scenario
+        from ..tcu import TcuLaw
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
         self.node, self.p, self.stop, self.C, self.T = node, p, stop, C, T
         self.log = node.get_logger()
         try:
             cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
-            self.scenario = load_scenario(p["scenario"]) if p["scenario"] else None
+            scenario = load_scenario(p["scenario"]) if p["scenario"] else None
             rule = ClampRule.from_config(cfg, safety_factor=p["safety_factor"], min_force_N=p["min_clamp_force"])
             cp = RatioControllerParams(
                 kp=p["kp"], ki_per_s=p["ki"], thrust_ratio_ratios=tuple(p["thrust_ratio.ratios"]),
@@ -86,16 +87,15 @@ class Tcu:
                 thrust_ratio_min=p["thrust_ratio.limits"][0], thrust_ratio_max=p["thrust_ratio.limits"][1],
                 pressure_min_Pa=p["pressure.limits"][0], pressure_max_Pa=p["pressure.limits"][1],
                 pressure_rate_Pa_per_s=p["pressure.rate_limit"])
+            # the control law itself is ROS-free (cvt_sim.tcu): the same code runs in `cvt-sim run --scenario`
+            self.law = TcuLaw(cfg, rule, cp, scenario=scenario, ratio=float(p["ratio"]),
+                              torque_demand=float(p["torque_demand"]), ratio_feedback=p["ratio_feedback"])
         except (ConfigError, ValueError) as exc:
             raise StartupError(" ".join(str(exc).split())) from None
         self.cfg = cfg
-        self.ctl = RatioController(rule, cp)
+        self.scenario = scenario
         self.period_ns = C.stamp_ns(p["period"])
-        self.ratio_set = float(p["ratio"])
-        self.torque_set = float(p["torque_demand"])
         self.last_ns: int | None = None
-        self.t_start: float | None = None
-        self.done = False
         self.lock = threading.Lock()
         self._make_interfaces()
 
@@ -125,7 +125,7 @@ class Tcu:
         if self.scenario is not None:
             self.log.warning("cmd/ratio ignored: a scenario is playing", once=True)
             return
-        self.ratio_set = v
+        self.law.ratio_set = v
 
     def _on_torque(self, msg) -> None:
         v = float(msg.data)
@@ -135,7 +135,7 @@ class Tcu:
         if self.scenario is not None:
             self.log.warning("cmd/torque_demand ignored: a scenario is playing", once=True)
             return
-        self.torque_set = v
+        self.law.torque_set = v
 
     # ---- control -------------------------------------------------------------------------
     def _on_grid(self, ns: int) -> bool:
@@ -156,10 +156,8 @@ class Tcu:
         with self.lock:
             if self.last_ns is not None and ns < self.last_ns:
                 self.log.info("plant time went back (reset): controller and scenario restart")
-                self.ctl.reset()
-                self.t_start = None
+                self.law.reset()
                 self.last_ns = None
-                self.done = False
             if self.last_ns is not None and ns == self.last_ns:
                 return                   # the plant re-published this period (late joiner): already answered
             if not self._on_grid(ns):
@@ -177,46 +175,18 @@ class Tcu:
 
     def _update(self, rec, dt: float) -> None:
         C = self.C
-        v = rec.values
         t = rec.t
-        if self.t_start is None:
-            self.t_start = t
-            if self.ctl.last is None:
-                self.ctl.reset(v["primary_pressure_Pa"], v["secondary_pressure_Pa"])
-        ts = t - self.t_start
-        load = None
-        active = 0.0
-        if self.scenario is not None:
-            s = self.scenario.at(ts)
-            self.ratio_set = s.get("ratio", self.ratio_set)
-            self.torque_set = s.get("input_torque", self.torque_set)
-            if "load_torque" in s or "load_damping" in s:
-                load = s.get("load_torque", 0.0) + s.get("load_damping", 0.0) * v["pulley_speed_secondary_rad_per_s"]
-            active = 1.0 if ts <= self.scenario.duration_s else 0.0
-            if not active and not self.done:
-                self.done = True
-                self.log.info(f"scenario {self.scenario.name} played ({self.scenario.duration_s:g} s)")
-                if self.p["exit_after_scenario"]:
-                    self.stop.event.set()
-        r_meas = v["ratio_geometric"] if self.p["ratio_feedback"] == "geometric" else v["ratio_speed"]
-        rp = v["running_radius_primary_m"] or v["contact_radius_primary_m"]
-        if not (r_meas > 0 and rp > 0):
-            r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], 1e-3)
-        cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp)
-        self.pub_torque.publish(C.float64_msg(self.torque_set))
-        if load is not None:
-            self.pub_load.publish(C.float64_msg(load))
+        cmd = self.law.update(t, rec.values, dt)
+        if cmd.scenario_finished:
+            self.log.info(f"scenario {self.scenario.name} played ({self.scenario.duration_s:g} s)")
+            if self.p["exit_after_scenario"]:
+                self.stop.event.set()
+        self.pub_torque.publish(C.float64_msg(cmd.primary_torque_Nm))
+        if cmd.load_torque_Nm is not None:
+            self.pub_load.publish(C.float64_msg(cmd.load_torque_Nm))
         self.pub_pp.publish(C.pressure_msg(cmd.primary_pressure_Pa, t))
         self.pub_ps.publish(C.pressure_msg(cmd.secondary_pressure_Pa, t))
-        self.pub_status.publish(C.tcu_status_to_msg(C.Record(t, {
-            "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
-            "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,
-            "load_torque_Nm": load if load is not None else float("nan"),
-            "primary_pressure_Pa": cmd.primary_pressure_Pa, "secondary_pressure_Pa": cmd.secondary_pressure_Pa,
-            "thrust_ratio_feedforward": cmd.thrust_ratio_feedforward,
-            "thrust_ratio_command": cmd.thrust_ratio_command, "integrator": cmd.integrator,
-            "primary_radius_m": rp, "saturated": float(cmd.saturated), "scenario_time_s": ts,
-            "scenario_active": active})))
+        self.pub_status.publish(C.tcu_status_to_msg(C.Record(t, cmd.status)))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -40,13 +40,13 @@
     ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
     safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
     min_clamp_force: 2000.0          # N
-    kp: 300.0                        # thrust ratio per unit ratio error (a 3 % band: self-locking wedge)
-    ki: 50.0                         # 1/s (inside a 0.03 ratio-error zone)
-    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward), measured with this
-    # controller on physical_involute (linear_implicit_2d) at 20 N m and 50-120 rad/s, each ratio
-    # approached by a shift (README, ROS 2 section); the self-locking wedge holds a band around them
+    kp: 100.0                        # thrust ratio per unit ratio error (a 1 % error: 1 of kappa; lubricated plant, valve-limited)
+    ki: 20.0                         # 1/s (inside a 0.03 ratio-error zone): trims the feed-forward's error
+    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward): measured at Table 5's friction;
+    # on the lubricated plant the integrator trims it (kappa held 1.3 at 0.94 in the offline ratio_step run,
+    # docs "Shifting"); not re-measured at 0.8 and 1.0
     thrust_ratio.ratios: [0.8, 1.0, 1.3]
     thrust_ratio.values: [1.17, 1.0, 1.0]
-    thrust_ratio.limits: [0.1, 10.0]
+    thrust_ratio.limits: [0.3, 3.0]  # the shift speed grows with |kappa - kappa*|; the valves' flow caps it
     pressure.limits: [1.0e5, 6.0e6]  # Pa
     pressure.rate_limit: 5.0e7       # Pa/s

@@ -1,0 +1,97 @@
+"""The mock transmission controller's law, ROS-free: one update per control period from a plant status.
+
+``tcu_node`` (ROS) and ``cvt-sim run --scenario`` (software in the loop, one process) both run
+this class, so they are the same controller code.  Per update, from the plant's status values
+(the ``status`` topic's fields; only the ones named in :data:`STATUS_INPUTS` are read) and the
+simulated time: the scenario's setpoints (or the fixed ones), the input-torque demand, the
+dynamometer load (``load_torque + load_damping * omega_s``, scenarios with load channels), the
+secondary clamp from the clamping rule and the primary pressure from the ratio controller
+(:mod:`cvt_sim.control`), and the ``tcu/status`` record.  Pure Python on plain numbers: the
+same sequence of calls gives bit-identical commands.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping
+
+from .control import ClampRule, RatioController, RatioControllerParams
+from .params import Config
+from .scenario import Scenario
+
+# the plant status fields the law reads (names of the ``status`` topic, cvt_msgs_py.convert.STATUS_FIELDS)
+STATUS_INPUTS = ("ratio_geometric", "ratio_speed", "running_radius_primary_m", "contact_radius_primary_m",
+                 "pulley_speed_secondary_rad_per_s", "primary_pressure_Pa", "secondary_pressure_Pa")
+RATIO_FEEDBACKS = ("geometric", "speed")
+MIN_RADIUS_M = 1e-3          # the clamp rule's radius when the plant reports none (no pin in contact yet)
+
+
+@dataclass(frozen=True)
+class TcuCommand:
+    """The commands of one update and the ``tcu/status`` record (``cvt_msgs_py.convert.TCU_STATUS_FIELDS``)."""
+
+    primary_torque_Nm: float
+    load_torque_Nm: float | None            # None: the scenario has no load channels (the load is not commanded)
+    primary_pressure_Pa: float
+    secondary_pressure_Pa: float
+    status: dict[str, float]
+    scenario_finished: bool                 # True on the first update after the scenario's last row
+
+
+class TcuLaw:
+    """Setpoints, clamp rule and ratio controller of the mock TCU (see the module doc)."""
+
+    def __init__(self, cfg: Config, rule: ClampRule, params: RatioControllerParams, *,
+                 scenario: Scenario | None = None, ratio: float = 1.0, torque_demand: float = 0.0,
+                 ratio_feedback: str = "geometric"):
+        if ratio_feedback not in RATIO_FEEDBACKS:
+            raise ValueError(f"ratio_feedback must be one of {RATIO_FEEDBACKS}, got {ratio_feedback!r}")
+        self.cfg = cfg
+        self.ctl = RatioController(rule, params)
+        self.scenario = scenario
+        self.ratio_feedback = ratio_feedback
+        self.ratio_set = float(ratio)
+        self.torque_set = float(torque_demand)
+        self.t_start: float | None = None
+        self.done = False
+
+    def reset(self) -> None:
+        """Plant time went back: controller and scenario restart at the next update."""
+        self.ctl.reset()
+        self.t_start = None
+        self.done = False
+
+    def update(self, t: float, v: Mapping[str, float], dt: float) -> TcuCommand:
+        """One control period at plant time ``t`` [s] with status values ``v``; ``dt`` [s] since the last one."""
+        if self.t_start is None:
+            self.t_start = t
+            if self.ctl.last is None:
+                self.ctl.reset(v["primary_pressure_Pa"], v["secondary_pressure_Pa"])
+        ts = t - self.t_start
+        load = None
+        active = 0.0
+        finished = False
+        if self.scenario is not None:
+            s = self.scenario.at(ts)
+            self.ratio_set = s.get("ratio", self.ratio_set)
+            self.torque_set = s.get("input_torque", self.torque_set)
+            if "load_torque" in s or "load_damping" in s:
+                load = s.get("load_torque", 0.0) + s.get("load_damping", 0.0) * v["pulley_speed_secondary_rad_per_s"]
+            active = 1.0 if ts <= self.scenario.duration_s else 0.0
+            if not active and not self.done:
+                self.done = finished = True
+        r_meas = v["ratio_geometric"] if self.ratio_feedback == "geometric" else v["ratio_speed"]
+        rp = v["running_radius_primary_m"] or v["contact_radius_primary_m"]
+        if not (r_meas > 0 and rp > 0):
+            r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], MIN_RADIUS_M)
+        cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp)
+        status = {
+            "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
+            "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,
+            "load_torque_Nm": load if load is not None else math.nan,
+            "primary_pressure_Pa": cmd.primary_pressure_Pa, "secondary_pressure_Pa": cmd.secondary_pressure_Pa,
+            "thrust_ratio_feedforward": cmd.thrust_ratio_feedforward,
+            "thrust_ratio_command": cmd.thrust_ratio_command, "integrator": cmd.integrator,
+            "primary_radius_m": rp, "saturated": float(cmd.saturated), "scenario_time_s": ts,
+            "scenario_active": active}
+        return TcuCommand(self.torque_set, load, cmd.primary_pressure_Pa, cmd.secondary_pressure_Pa, status, finished)
