@@ -291,4 +291,8 @@ def wrapped_state(model: ChainModel, ratio: float | None = None, chain_speed: fl
     st.y[o["pulley_rate"]] = -v0 / wr.joint_radius_m[0]
     st.y[o["pulley_rate"] + 1] = -v0 / wr.joint_radius_m[1]
     st.y[o["sheave"]:o["sheave"] + 2] = initial_sheave_travel(model, wr)
+    # clamp hydraulics at rest at the configured pressures (valve and cylinder; unused by the ideal source)
+    pp, ps = cfg.drive.primary_pressure_Pa, cfg.drive.secondary_pressure_Pa
+    st.y[o["hyd"] + L.H_VALVE:o["hyd"] + L.H_VALVE + 2] = (pp, ps)
+    st.y[o["hyd"] + L.H_CYL:o["hyd"] + L.H_CYL + 2] = (pp, ps)
     return st

@@ -74,6 +74,16 @@ class ChainModel:
         p[L.P_AS] = s.piston_area_secondary_m2
         p[L.P_KW] = d.speed_gain_Nms_per_rad
         p[L.P_KI] = d.speed_integral_gain_Nm_per_rad
+        h = cfg.hydraulics
+        p[L.P_FV] = h.valve_bandwidth_Hz
+        p[L.P_CDV] = h.discharge_coefficient
+        p[L.P_AV] = h.valve_area_m2
+        p[L.P_RHO] = h.oil_density_kg_per_m3
+        p[L.P_BULK] = h.bulk_modulus_Pa
+        p[L.P_V0] = h.dead_volume_m3
+        p[L.P_PS] = h.supply_pressure_Pa
+        p[L.P_QMAX] = h.max_flow_m3_per_s
+        p[L.P_DPLAM] = h.laminar_pressure_Pa
         ip = np.zeros(L.NI, dtype=np.int64)
         ip[L.I_CONTACT] = L.CONTACT_CODES[k.law]
         ip[L.I_FRICTION] = L.FRICTION_CODES[f.law]
@@ -82,13 +92,14 @@ class ChainModel:
         ip[L.I_CONTACT_ON] = 1
         ip[L.I_PULLEY_KINEMATIC] = 0
         ip[L.I_SHEAVE_HOLD] = 0
+        ip[L.I_HYD] = L.HYD_CODES[h.mode]
         n = c.n_elements
         return cls(cfg, n, _ro(p), _ro(ip), _ro(np.ones(n, dtype=np.int64)), _ro(np.zeros((n, 3))))
 
     def fixture(self, *, n: int | None = None, open_chain: bool | None = None, contact: bool | None = None,
                 kinematic_pulleys: bool | None = None, free: np.ndarray | None = None,
                 ext: np.ndarray | None = None, contact_law: int | None = None, friction_law: int | None = None,
-                sheave_mode: int | None = None, sheave_hold: int | None = None,
+                sheave_mode: int | None = None, sheave_hold: int | None = None, hydraulics: int | None = None,
                 **param_overrides: float) -> "ChainModel":
         """A variant of this model for validation fixtures and tests (same kernel, other switches).
 
@@ -110,7 +121,7 @@ class ChainModel:
         if kinematic_pulleys is not None:
             ip[L.I_PULLEY_KINEMATIC] = int(kinematic_pulleys)
         for idx, code in ((L.I_CONTACT, contact_law), (L.I_FRICTION, friction_law), (L.I_SHEAVE, sheave_mode),
-                          (L.I_SHEAVE_HOLD, sheave_hold)):
+                          (L.I_SHEAVE_HOLD, sheave_hold), (L.I_HYD, hydraulics)):
             if code is not None:
                 ip[idx] = int(code)
         nn = self.n if n is None else n
@@ -250,6 +261,8 @@ class ChainState:
     sheave_rate_m_per_s = property(lambda s: s._blk("sheave_rate", 2))
     anchors_m = property(lambda s: s._blk("anchor", 2 * s.n).reshape(s.n, 2))
     energy_accumulators_J = property(lambda s: s._blk("acc", L.NACC))
+    valve_pressure_Pa = property(lambda s: s._blk("hyd", L.NHYD)[L.H_VALVE:L.H_VALVE + 2])
+    cylinder_pressure_Pa = property(lambda s: s._blk("hyd", L.NHYD)[L.H_CYL:L.H_CYL + 2])
 
     def set_poses(self, poses: np.ndarray, velocities: np.ndarray | None = None) -> None:
         n = self.n

@@ -22,6 +22,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 CONTACT_LAWS = ("linear", "hertz", "hertz_series")
 FRICTION_LAWS = ("coulomb", "karnopp", "leine", "elastoplastic")
 SHEAVE_MODES = ("fixed", "pressure")
+HYDRAULIC_MODES = ("ideal", "valve")
 DRIVE_MODES = ("torque", "speed")
 INTEGRATORS = ("rk4", "semi_implicit", "linear_implicit", "linear_implicit_stick", "linear_implicit_synced",
                "linear_implicit_2", "linear_implicit_2d")
@@ -54,7 +55,10 @@ UNITS: dict[str, tuple[str, float]] = {
     "N*m": ("TQ", 1.0),
     "N*m*s/rad": ("TQ*T", 1.0),
     "N*m/rad": ("TQ/ANG", 1.0),
-    "1/s": ("1/T", 1.0),
+    "1/s": ("1/T", 1.0), "Hz": ("1/T", 1.0),
+    "kg/m^3": ("M/L3", 1.0),
+    "m^3": ("L3", 1.0), "cm^3": ("L3", 1e-6), "L": ("L3", 1e-3),
+    "m^3/s": ("L3/T", 1.0), "L/min": ("L3/T", 1e-3 / 60.0),
 }
 """Units accepted in configuration and scenario files: unit -> (dimension, factor to SI).
 
@@ -136,6 +140,25 @@ class SheaveParams:
 
 
 @dataclass(frozen=True)
+class HydraulicsParams:
+    """Clamp actuation of each movable sheave (model-spec §11): ``ideal`` applies the commanded
+    pressure on the piston at once (model-spec §6, the validation cases); ``valve`` puts a
+    proportional valve (first-order lag of bandwidth ``f_v``) and an orifice-fed, flow-limited,
+    compressible cylinder between the command and the piston.  Both pulleys alike."""
+
+    mode: str = "ideal"
+    valve_bandwidth_Hz: float = 20.0              # f_v: tau_v = 1 / (2 pi f_v)
+    discharge_coefficient: float = 0.65           # C_d
+    valve_area_m2: float = 5.0e-6                 # A_v, fully open metering edge
+    oil_density_kg_per_m3: float = 850.0          # rho
+    bulk_modulus_Pa: float = 1.0e9                # beta_e, effective
+    dead_volume_m3: float = 75.0e-6               # V_0: chamber volume with the sheave at travel_max (open)
+    supply_pressure_Pa: float = 6.5e6             # p_s
+    max_flow_m3_per_s: float = 10.0e-3 / 60.0     # Q_max per pulley
+    laminar_pressure_Pa: float = 5.0e4            # below this drop the orifice law is linearised
+
+
+@dataclass(frozen=True)
 class DriveParams:
     """Default operating point: the inputs the run starts with (they can change every step)."""
 
@@ -186,6 +209,7 @@ class Config:
     initial: InitialParams
     integrator: IntegratorParams
     source_file: str = ""
+    hydraulics: HydraulicsParams = HydraulicsParams()
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "Config":
         """Return a copy with ``section.field`` overrides (SI values) applied and re-validated."""
@@ -207,8 +231,11 @@ class Config:
 _SECTIONS: dict[str, type] = {
     "chain": ChainParams, "pulleys": PulleyParams, "contact": ContactParams,
     "friction": FrictionParams, "sheaves": SheaveParams, "drive": DriveParams,
-    "initial": InitialParams, "integrator": IntegratorParams,
+    "initial": InitialParams, "integrator": IntegratorParams, "hydraulics": HydraulicsParams,
 }
+# sections that may be left out of a file (their dataclass defaults apply): hydraulics came later,
+# and a set without it keeps the ideal pressure source of model-spec §6
+_OPTIONAL_SECTIONS = {"hydraulics"}
 
 # YAML key -> (dataclass field, expected dimension or a python type for plain values)
 _KEYS: dict[str, dict[str, tuple[str, Any]]] = {
@@ -258,6 +285,13 @@ _KEYS: dict[str, dict[str, tuple[str, Any]]] = {
     },
     "integrator": {
         "method": ("method", INTEGRATORS), "dt": ("dt_s", "T|auto"), "step_safety": ("step_safety", "1"),
+    },
+    "hydraulics": {
+        "mode": ("mode", HYDRAULIC_MODES), "valve_bandwidth": ("valve_bandwidth_Hz", "1/T"),
+        "discharge_coefficient": ("discharge_coefficient", "1"), "valve_area": ("valve_area_m2", "L2"),
+        "oil_density": ("oil_density_kg_per_m3", "M/L3"), "bulk_modulus": ("bulk_modulus_Pa", "P"),
+        "dead_volume": ("dead_volume_m3", "L3"), "supply_pressure": ("supply_pressure_Pa", "P"),
+        "max_flow": ("max_flow_m3_per_s", "L3/T"), "laminar_pressure": ("laminar_pressure_Pa", "P"),
     },
 }
 
@@ -343,7 +377,10 @@ def _section(path: str, name: str, raw: Any) -> Any:
     unknown = set(raw) - set(spec)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {', '.join(spec)}")
-    missing = set(spec) - set(raw) - _OPTIONAL_KEYS.get(name, set())
+    optional = _OPTIONAL_KEYS.get(name, set())
+    if name == "hydraulics" and raw.get("mode") != "valve":   # the ideal source needs no valve data
+        optional = set(spec) - {"mode"}
+    missing = set(spec) - set(raw) - optional
     if missing:
         raise ConfigError(f"{where}: missing key(s) {sorted(missing)}")
     kw: dict[str, Any] = {}
@@ -428,6 +465,26 @@ def validate(cfg: Config, where: str | None = None) -> None:
     _check(0 < i.settle_tolerance < 1, f"{w}: initial.settle_tolerance", "must lie in (0, 1)")
     _check(i.settle_max_time_s >= i.settle_time_s, f"{w}: initial.settle_max_time", "must be >= settle_time")
     _check(g.dt_s is None or g.dt_s > 0, f"{w}: integrator.dt", "must be > 0 or 'auto'")
+    h = cfg.hydraulics
+    _check(h.mode in HYDRAULIC_MODES, f"{w}: hydraulics.mode", f"{h.mode!r} is not one of {', '.join(HYDRAULIC_MODES)}")
+    for key, name, unit, scale in (("valve_bandwidth", "valve_bandwidth_Hz", "Hz", 1.0),
+                                   ("valve_area", "valve_area_m2", "mm^2", 1e6),
+                                   ("oil_density", "oil_density_kg_per_m3", "kg/m^3", 1.0),
+                                   ("bulk_modulus", "bulk_modulus_Pa", "GPa", 1e-9),
+                                   ("dead_volume", "dead_volume_m3", "cm^3", 1e6),
+                                   ("supply_pressure", "supply_pressure_Pa", "MPa", 1e-6),
+                                   ("max_flow", "max_flow_m3_per_s", "L/min", 6e4),
+                                   ("laminar_pressure", "laminar_pressure_Pa", "MPa", 1e-6)):
+        v = getattr(h, name)
+        _check(v > 0, f"{w}: hydraulics.{key}", f"must be > 0, got {v * scale:.6g} {unit}")
+    _check(0 < h.discharge_coefficient <= 1, f"{w}: hydraulics.discharge_coefficient",
+           f"must lie in (0, 1], got {h.discharge_coefficient:g}")
+    if h.mode == "valve" and s.mode == "pressure":
+        for key, val in (("drive.primary_pressure", d.primary_pressure_Pa),
+                         ("drive.secondary_pressure", d.secondary_pressure_Pa)):
+            _check(val <= h.supply_pressure_Pa, f"{w}: hydraulics.supply_pressure",
+                   f"{h.supply_pressure_Pa / 1e6:.4g} MPa is below the commanded {key} "
+                   f"{val / 1e6:.4g} MPa: the valve cannot reach it")
     _check(0 < g.step_safety <= 1, f"{w}: integrator.step_safety", "must lie in (0, 1]")
 
 
@@ -479,10 +536,10 @@ def load_config(name_or_path: str | Path, overrides: Mapping[str, Any] | None = 
     unknown = set(raw) - allowed
     if unknown:
         raise ConfigError(f"{where}: unknown top-level key(s) {sorted(unknown)}; allowed: {', '.join(sorted(allowed))}")
-    missing = set(_SECTIONS) - set(raw)
+    missing = set(_SECTIONS) - set(raw) - _OPTIONAL_SECTIONS
     if missing:
         raise ConfigError(f"{where}: missing section(s) {sorted(missing)}")
-    sections = {name: _section(where, name, raw[name]) for name in _SECTIONS}
+    sections = {name: _section(where, name, raw[name]) for name in _SECTIONS if name in raw}
     cfg = Config(name=str(raw.get("name", path.stem)), description=str(raw.get("description", "")),
                  source_file=where, **sections)
     validate(cfg, where)
@@ -508,7 +565,7 @@ def parse_set_args(items: list[str] | None) -> dict[str, str]:
 
 __all__ = [
     "ChainParams", "PulleyParams", "ContactParams", "FrictionParams", "SheaveParams", "DriveParams",
-    "InitialParams", "IntegratorParams", "Config", "ConfigError", "load_config", "validate",
+    "InitialParams", "IntegratorParams", "HydraulicsParams", "Config", "ConfigError", "load_config", "validate",
     "shipped_configs", "resolve_config_path", "parse_set_args", "CONFIG_DIR",
 ]
 

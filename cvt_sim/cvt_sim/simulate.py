@@ -79,6 +79,7 @@ class Outputs:
     # E_in + E_pressure - E_out - losses - E_numerical = change of E_kin + E_pot for every integrator
     energy_J: dict[str, float]
     efficiency: float                   # cumulative E_out / E_in since t = 0 (nan before any input)
+    cylinder_pressure_Pa: np.ndarray    # (2,) pressure acting on each clamp piston (the command with the ideal source)
 
     def status_record(self) -> dict[str, float]:
         """Flat dict of the scalar outputs (``status`` topic, run summaries)."""
@@ -90,6 +91,8 @@ class Outputs:
             "clamp_force_secondary_N": float(self.clamp_force_N[1]),
             "sheave_travel_primary_m": float(self.sheave_travel_m[0]),
             "sheave_travel_secondary_m": float(self.sheave_travel_m[1]),
+            "cylinder_pressure_primary_Pa": float(self.cylinder_pressure_Pa[0]),
+            "cylinder_pressure_secondary_Pa": float(self.cylinder_pressure_Pa[1]),
             "chain_speed_m_per_s": self.chain_speed_m_per_s,
             "chain_slip_m_per_s": float(np.mean(self.slip_m_per_s[self.pulley > 0])) if np.any(self.pulley > 0) else 0.0,
             **{f"P_{k}_W": v for k, v in self.power_W.items()},
@@ -282,7 +285,7 @@ class Simulator:
             chain_speed_m_per_s=float(r[R.R_CHAIN_SPEED]),
             power_W={k: float(v) for k, v in zip(R.POWER_NAMES, r[R.R_POWER:R.R_POWER + len(R.POWER_NAMES)])},
             energy_J={k: float(v) for k, v in zip(R.ENERGY_NAMES, r[R.R_ENERGY:R.R_ENERGY + len(R.ENERGY_NAMES)])},
-            efficiency=float(r[R.R_EFFICIENCY]),
+            efficiency=float(r[R.R_EFFICIENCY]), cylinder_pressure_Pa=pair(R.R_CYL_PRESSURE),
         )
 
     def _scalar_fields_reference(self) -> dict[str, object]:
@@ -324,6 +327,7 @@ class Simulator:
             ratio_geometric=float(cr[1] / cr[0]) if np.all(np.isfinite(cr)) else float("nan"),
             ratio_speed=float(om[0] / om[1]) if om[1] != 0 else float("nan"),
             chain_speed_m_per_s=v_chain, power_W=power, energy_J=energy, efficiency=eff,
+            cylinder_pressure_Pa=gl[[L.G_PC_P, L.G_PC_S]].copy(),
         )
 
     def current_step_limit(self, methods: tuple[str, ...] | None = None) -> StepLimit:

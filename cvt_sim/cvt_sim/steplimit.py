@@ -22,6 +22,7 @@ from .model import ChainModel, ChainState, Inputs
 
 FD_STEP_COORD = 1e-9      # m or rad: far below contact approaches (um) yet well above round-off
 FD_STEP_RATE = 1e-6       # m/s or rad/s
+FD_STEP_PRESSURE = 1.0    # Pa: 1e-6 of a working clamp pressure, far below the orifice law's 5e4 Pa linear zone
 OMEGA_FLOOR = 1.0         # rad/s: slower modes never limit the step
 
 
@@ -49,30 +50,33 @@ class StepTooLargeError(ValueError):
 
 
 def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray:
-    """Central-difference Jacobian of the state derivative (energy accumulators excluded)."""
+    """Central-difference Jacobian of the state derivative (energy accumulators excluded; the clamp
+    hydraulics' valve and cylinder pressures included after the mechanical states)."""
     n = model.n
     o = L.state_offsets(n)
-    ny = o["acc"]
+    idx = np.r_[np.arange(o["acc"]), np.arange(o["hyd"], o["hyd"] + L.NHYD)]
+    ny = idx.size
     y0 = state.y.copy()
     dy_p = np.zeros(state.y.size)
     dy_m = np.zeros(state.y.size)
     el = np.zeros((n, L.NEL))
     gl = np.zeros(L.NG)
     ws = np.zeros((n, L.NWS))
-    rate = np.zeros(ny, dtype=bool)
-    rate[3 * n:6 * n] = True
-    rate[o["pulley_rate"]:o["pulley_rate"] + 2] = True
-    rate[o["sheave_rate"]:o["sheave_rate"] + 2] = True
+    step = np.full(state.y.size, FD_STEP_COORD)
+    step[3 * n:6 * n] = FD_STEP_RATE
+    step[o["pulley_rate"]:o["pulley_rate"] + 2] = FD_STEP_RATE
+    step[o["sheave_rate"]:o["sheave_rate"] + 2] = FD_STEP_RATE
+    step[o["hyd"]:o["hyd"] + L.NHYD] = FD_STEP_PRESSURE
     jac = np.zeros((ny, ny))
-    for a in range(ny):
-        h = FD_STEP_RATE if rate[a] else FD_STEP_COORD
+    for col, a in enumerate(idx):
+        h = step[a]
         yp = y0.copy()
         yp[a] += h
         deriv(model.p, model.ip, model.free, model.ext, yp, state.mode.copy(), inputs.u, False, dy_p, el, gl, ws)
         ym = y0.copy()
         ym[a] -= h
         deriv(model.p, model.ip, model.free, model.ext, ym, state.mode.copy(), inputs.u, False, dy_m, el, gl, ws)
-        jac[:, a] = (dy_p[:ny] - dy_m[:ny]) / (2 * h)
+        jac[:, col] = (dy_p[idx] - dy_m[idx]) / (2 * h)
     return jac
 
 

@@ -53,7 +53,7 @@ def _run_stages(model, y, mode, u, decide):
                                                            z0dd1, clamp0, clamp1)
     e_kin, vgradv, vsum = S.bodies(mk, y, ws, dy)
     e_kin, vgradv = S.pulleys(mk, y, dy, om_p0, om_p1, t_app0, e0, t_app1, e1, tq0, tq1, e_kin, vgradv)
-    fp0, fp1 = S.piston_forces(mk, y, u)
+    fp0, fp1 = S.actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1)
     e_kin, e_pot, p_press, p_sheave, vgradv = S.sheaves(mk, y, dy, zs0, zs1, zd0, zd1, clamp0, clamp1, fp0, fp1,
                                                         e_kin, e_pot, vgradv)
     S.energy(mk, y, dy, gl, om_p0, om_p1, t_app0, t_app1, tq0, tq1, clamp0, clamp1, nc0, nc1, e_kin, e_pot, vgradv,
@@ -65,7 +65,9 @@ def _run_stages(model, y, mode, u, decide):
                                           L.FRICTION_ELASTOPLASTIC])
 def test_stages_in_order_reproduce_deriv(settled_physical, physical, friction_law):
     _, state = settled_physical
-    model = physical.fixture(friction_law=friction_law)
+    # ideal clamp source: with the valve the piston force nearly cancels the pins' (the sheave's net
+    # force is ~1e-4 of either), and this block-relative tolerance is not about that cancellation
+    model = physical.fixture(friction_law=friction_law, hydraulics=L.HYD_IDEAL)
     u = np.zeros(L.NU)
     u[L.U_T_IN], u[L.U_T_LOAD] = 20.0, 20.0
     u[L.U_P_PRIMARY], u[L.U_P_SECONDARY] = 2e6, 1.5e6
@@ -211,7 +213,7 @@ def test_friction_stage_coulomb_opposes_slip_and_loads_the_pulley(physical):
 
 def test_bodies_pulleys_sheaves_and_energy_stages(physical):
     model = physical.fixture(n=2, open_chain=True, contact=False, sheave_mode=L.SHEAVE_PRESSURE,
-                             free=np.array([1, 0]))
+                             free=np.array([1, 0]), hydraulics=L.HYD_IDEAL)     # the valve: test_hydraulics
     mk = unpack_model(model.p, model.ip, model.free, model.ext)
     p = model.p
     n = 2
@@ -259,4 +261,5 @@ def test_layout_offsets_are_one_definition():
     for n in (1, 2, 75):
         o = L.state_offsets(n)
         assert o["pulley_angle"] == L.o_glob(n) and o["anchor"] == L.o_anchor(n) and o["acc"] == L.o_acc(n)
-        assert o["size"] == L.state_size(n) == L.o_acc(n) + L.NACC
+        assert o["hyd"] == L.o_hyd(n) == L.o_acc(n) + L.NACC
+        assert o["size"] == L.state_size(n) == L.o_hyd(n) + L.NHYD

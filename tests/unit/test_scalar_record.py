@@ -40,6 +40,7 @@ def _record_matches(sim: Simulator, same) -> None:
     flat["chain_slip_m_per_s"] = float(np.mean(out.slip_m_per_s[pul > 0])) if np.any(pul > 0) else 0.0
     flat["pressure_primary_Pa"] = sim.inputs.primary_pressure_Pa
     flat["pressure_secondary_Pa"] = sim.inputs.secondary_pressure_Pa
+    flat["cylinder_pressure_primary_Pa"], flat["cylinder_pressure_secondary_Pa"] = ref["cylinder_pressure_Pa"]
     assert set(flat) == set(SCALAR_RECORD_FIELDS)
     for name, v in flat.items():
         assert _bits(rec[SCALAR_RECORD_INDEX[name]]) == _bits(v), name

@@ -40,7 +40,7 @@ def _expected_parameters(cfg) -> dict[str, float]:
     Written from the configuration's meaning (model-spec §8 and the dataclass docs), not copied
     from ``ChainModel.from_config``.
     """
-    c, pu, k, f, s, d = cfg.chain, cfg.pulleys, cfg.contact, cfg.friction, cfg.sheaves, cfg.drive
+    c, pu, k, f, s, d, h = cfg.chain, cfg.pulleys, cfg.contact, cfg.friction, cfg.sheaves, cfg.drive, cfg.hydraulics
     return {
         "P_M": c.mass_kg, "P_I": c.inertia_kgm2,
         "P_AX": c.rear_contact_m[0], "P_AY": c.rear_contact_m[1],
@@ -57,6 +57,9 @@ def _expected_parameters(cfg) -> dict[str, float]:
         "P_MS": s.mass_kg, "P_CS": s.damping_Ns_per_m, "P_ZMIN": s.travel_min_m, "P_ZMAX": s.travel_max_m,
         "P_KSTOP": s.stop_stiffness_N_per_m, "P_AP": s.piston_area_primary_m2, "P_AS": s.piston_area_secondary_m2,
         "P_KW": d.speed_gain_Nms_per_rad, "P_KI": d.speed_integral_gain_Nm_per_rad,
+        "P_FV": h.valve_bandwidth_Hz, "P_CDV": h.discharge_coefficient, "P_AV": h.valve_area_m2,
+        "P_RHO": h.oil_density_kg_per_m3, "P_BULK": h.bulk_modulus_Pa, "P_V0": h.dead_volume_m3,
+        "P_PS": h.supply_pressure_Pa, "P_QMAX": h.max_flow_m3_per_s, "P_DPLAM": h.laminar_pressure_Pa,
     }
 
 
@@ -64,6 +67,7 @@ def _expected_parameters(cfg) -> dict[str, float]:
 NOT_KERNEL_PARAMETERS = {
     "chain.n_elements": "array sizes", "chain.pitch_m": "checked against |B_b - A_b| and the wrap",
     "contact.law": "ip[I_CONTACT]", "friction.law": "ip[I_FRICTION]", "sheaves.mode": "ip[I_SHEAVE]",
+    "hydraulics.mode": "ip[I_HYD]",
     "contact.pin_modulus_Pa": "P_KPIN = E A / L", "contact.pin_area_m2": "P_KPIN",
     "contact.pin_length_m": "P_KPIN",
     "drive.primary_mode": "inputs", "drive.secondary_mode": "inputs", "drive.primary_torque_Nm": "inputs",
@@ -106,7 +110,8 @@ def test_a_changed_configuration_value_changes_the_kernel_parameter():
     for key, slot in (("friction.stick_velocity_m_per_s", L.P_DV), ("friction.tangential_stiffness_N_per_m", L.P_KT),
                       ("friction.mu_dynamic", L.P_MUD), ("sheaves.stop_stiffness_N_per_m", L.P_KSTOP),
                       ("sheaves.piston_area_primary_m2", L.P_AP), ("contact.damping_Ns_per_m", L.P_CN),
-                      ("chain.joint_damping_Ns_per_m", L.P_C), ("pulleys.bearing_damping_Nms_per_rad", L.P_BP)):
+                      ("chain.joint_damping_Ns_per_m", L.P_C), ("pulleys.bearing_damping_Nms_per_rad", L.P_BP),
+                      ("hydraulics.max_flow_m3_per_s", L.P_QMAX), ("hydraulics.valve_bandwidth_Hz", L.P_FV)):
         section, _, fld = key.partition(".")
         v = getattr(getattr(base_cfg, section), fld)
         p = ChainModel.from_config(base_cfg.with_overrides({key: 0.5 * v})).p
@@ -123,10 +128,11 @@ STOP_RUN_S = 0.02             # 20 ms: ~26 periods of the 1.3 kHz stop mode, ~40
 
 
 def _lone_sheave_sim(travel: float):
-    """One held element, no contact: the movable sheaves alone under zero pressure, pressure mode."""
+    """One held element, no contact: the movable sheaves alone under zero pressure, pressure mode; the ideal
+    source (a valve's closed oil column would hold the sheave by itself: the stop is tested alone)."""
     cfg = load_config("physical_involute")
     model = ChainModel.from_config(cfg).fixture(n=1, free=np.array([0]), contact=False, kinematic_pulleys=True,
-                                                sheave_mode=L.SHEAVE_PRESSURE)
+                                                sheave_mode=L.SHEAVE_PRESSURE, hydraulics=L.HYD_IDEAL)
     st = ChainState(1)
     st.set_poses(np.array([[0.0, 0.2, 0.0]]))
     o = L.state_offsets(1)

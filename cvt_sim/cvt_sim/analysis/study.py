@@ -52,7 +52,7 @@ def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.
     """The configuration of one V8 run, the primary speed set-point and the overrides applied.
 
     The friction is set explicitly (default Table 5's, as the thesis's runs): the physical sets'
-    own friction is the lubricated one.
+    own friction is the lubricated one; so is the clamp (the ideal pressure source, no valve).
     """
     if not (math.isfinite(speed_m_per_s) and speed_m_per_s > 0):
         raise ValueError(f"chain speed must be positive, got {speed_m_per_s!r}")
@@ -60,7 +60,8 @@ def operating_point_config(variant: str, speed_m_per_s: float, ratio: float = 1.
         raise ValueError(f"clamp must be 'pressure' or 'fixed', got {clamp!r}")
     base = {"drive.load_torque_Nm": 0.0, "drive.primary_mode": "speed", "drive.secondary_mode": "torque",
             "initial.chain_speed_m_per_s": speed_m_per_s, "initial.ratio": ratio,
-            "friction.mu_static": float(mu_static), "friction.mu_dynamic": float(mu_dynamic)}
+            "friction.mu_static": float(mu_static), "friction.mu_dynamic": float(mu_dynamic),
+            "hydraulics.mode": "ideal"}      # the thesis's clamp: the configured pressure acts at once
     if clamp == "fixed":
         base["sheaves.mode"] = "fixed"
     base.update(overrides or {})

@@ -48,6 +48,21 @@ sheaves:
   stop_stiffness: {value: 1.0e8, unit: N/m, assumption: "stiff end stops"}
   piston_area_primary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
   piston_area_secondary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
+hydraulics:
+  # Clamp actuation per pulley (model-spec §11): proportional valve (first-order lag), orifice-fed and
+  # flow-limited filling from the supply, compressible cylinder.  Not in the thesis: typical values of
+  # chain-CVT hydraulics (model-spec §11), stated as assumptions.  mode: ideal applies the commanded
+  # pressure at once (model-spec §6; the validation cases and V8 use it).
+  mode: valve
+  valve_bandwidth: {value: 20, unit: Hz, assumption: "proportional pressure valve, typical 10-50 Hz (model-spec §11); tau_v = 8 ms"}
+  discharge_coefficient: {value: 0.65, unit: "-", assumption: "sharp-edged metering orifice, typical 0.6-0.7 (model-spec §11)"}
+  valve_area: {value: 5, unit: "mm^2", assumption: "fully open metering area: passes the rated 10 L/min at about a 1 MPa drop"}
+  oil_density: {value: 850, unit: "kg/m^3", assumption: "ATF / CVT fluid (model-spec §11)"}
+  bulk_modulus: {value: 1.0, unit: GPa, assumption: "effective, with entrained air and hoses, typical 0.7-1.5 GPa (model-spec §11)"}
+  dead_volume: {value: 75, unit: "cm^3", assumption: "cylinder and line volume with the sheave at its open stop, typical 50-100 cm^3 (model-spec §11)"}
+  supply_pressure: {value: 6.5, unit: MPa, assumption: "line pressure of chain CVTs, about 60-70 bar (model-spec §11); above the commanded 243 psi and the TCU's 6 MPa limit"}
+  max_flow: {value: 10, unit: "L/min", assumption: "valve flow available for shifting per pulley, typical 5-15 L/min (model-spec §11): 28 mm/s of sheave speed on 60 cm^2"}
+  laminar_pressure: {value: 0.05, unit: MPa, assumption: "numerical: the orifice law is linearised below this pressure drop (finite slope at zero drop; flow within 2.5 % of the orifice law at 1 MPa)"}
 drive:
   primary_mode: speed
   secondary_mode: torque

@@ -46,6 +46,9 @@ sheaves:
   stop_stiffness: {value: 1.0e8, unit: N/m, assumption: "stiff end stops"}
   piston_area_primary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
   piston_area_secondary: {value: 60, unit: "cm^2", assumption: "not in the thesis; 243 psi x 60 cm^2 = 10 kN clamp"}
+hydraulics:
+  # The thesis has no hydraulics: the commanded pressure acts on the piston at once (model-spec §6).
+  mode: ideal
 drive:
   primary_mode: speed
   secondary_mode: torque

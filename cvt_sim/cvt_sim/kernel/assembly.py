@@ -19,7 +19,7 @@ from __future__ import annotations
 from numba import njit
 
 from .kmodel import unpack_model
-from .stages import (applied_pulley_torque, bodies, contact, energy, friction, joints, kinematics,  # noqa: F401
+from .stages import (actuators, applied_pulley_torque, bodies, contact, energy, friction, joints, kinematics,  # noqa: F401
                      piston_forces, pulley_drive, pulley_rates, pulleys, sheave_motion, sheaves, stick_frame_accel, stop_force)
 from .util import FASTMATH
 
@@ -52,7 +52,7 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws):
                                                          z0dd1, clamp0, clamp1)
     e_kin, vgradv, vsum = bodies(mk, y, ws, dy)
     e_kin, vgradv = pulleys(mk, y, dy, om_p0, om_p1, t_app0, e0, t_app1, e1, tq0, tq1, e_kin, vgradv)
-    fp0, fp1 = piston_forces(mk, y, u)         # the actuator stage: the clamp force's one source
+    fp0, fp1 = actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1)   # the actuator stage: the clamp force's one source
     e_kin, e_pot, p_press, p_sheave, vgradv = sheaves(mk, y, dy, zs0, zs1, zd0, zd1, clamp0, clamp1, fp0, fp1,
                                                       e_kin, e_pot, vgradv)
     energy(mk, y, dy, gl, om_p0, om_p1, t_app0, t_app1, tq0, tq1, clamp0, clamp1, nc0, nc1, e_kin, e_pot, vgradv, vsum,

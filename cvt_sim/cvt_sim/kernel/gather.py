@@ -46,7 +46,8 @@ RECORD_FIELDS: tuple[str, ...] = (
     "efficiency",
     "pins_stick", "pins_slip", "pins_in_contact",
     "chain_slip_m_per_s",                 # mean pin slip speed over the pins in contact (0 with none)
-    *_pair("pressure", "Pa"),             # the clamp pressures in use (inputs)
+    *_pair("pressure", "Pa"),             # the commanded clamp pressures (inputs)
+    *_pair("cylinder_pressure", "Pa"),    # the pressures acting on the pistons (= the commands with the ideal source)
 )
 NREC = len(RECORD_FIELDS)
 RECORD_INDEX = {name: i for i, name in enumerate(RECORD_FIELDS)}
@@ -71,6 +72,7 @@ R_PINS_SLIP = RECORD_INDEX["pins_slip"]
 R_PINS_IN_CONTACT = RECORD_INDEX["pins_in_contact"]
 R_CHAIN_SLIP = RECORD_INDEX["chain_slip_m_per_s"]
 R_PRESSURE = RECORD_INDEX["pressure_primary_Pa"]
+R_CYL_PRESSURE = RECORD_INDEX["cylinder_pressure_primary_Pa"]
 
 _G_POWER = np.array([L.G_P_IN, L.G_P_OUT, L.G_P_PRESSURE, L.G_P_FRICTION, L.G_P_DAMP_JOINT, L.G_P_DAMP_CONTACT,
                      L.G_P_BEARING, L.G_P_SHEAVE, L.G_P_STICK], dtype=np.int64)
@@ -233,6 +235,8 @@ def gather_scalars(y, el, gl, u, n, t, e_ref, rec, buf):
     rec[R_CHAIN_SLIP] = np_sum(buf, m) / m if m > 0 else 0.0
     rec[R_PRESSURE] = u[L.U_P_PRIMARY]
     rec[R_PRESSURE + 1] = u[L.U_P_SECONDARY]
+    rec[R_CYL_PRESSURE] = gl[L.G_PC_P]
+    rec[R_CYL_PRESSURE + 1] = gl[L.G_PC_S]
     return finite
 
 

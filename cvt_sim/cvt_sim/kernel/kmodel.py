@@ -18,7 +18,7 @@ from .util import FASTMATH
 
 from .layout import (
     FRICTION_KARNOPP, FRICTION_LEINE, I_CONTACT, I_CONTACT_ON, I_FRICTION, I_OPEN, I_PULLEY_KINEMATIC,
-    I_SHEAVE, I_SHEAVE_HOLD, P_AP, P_AS, P_AX, P_AY, P_BETA, P_BP, P_BX, P_BY, P_C, P_CD, P_CN, P_CS, P_CT,
+    I_HYD, I_SHEAVE, I_SHEAVE_HOLD, P_AP, P_AV, P_BULK, P_CDV, P_DPLAM, P_FV, P_PS, P_QMAX, P_RHO, P_V0, P_AS, P_AX, P_AY, P_BETA, P_BP, P_BX, P_BY, P_C, P_CD, P_CN, P_CS, P_CT,
     P_CX, P_CY, P_DV, P_I, P_JP, P_K, P_KH, P_KI, P_KLIN, P_KPIN, P_KSTOP, P_KT, P_KW, P_M, P_MS, P_MUD,
     P_MUS, P_RB, P_TAUS, P_W, P_Z0REF, P_ZMAX, P_ZMIN, SHEAVE_PRESSURE,
 )
@@ -37,6 +37,8 @@ KernelModel = namedtuple("KernelModel", (
     "mus", "mud", "dv", "taus", "kt", "ct",
     # sheaves (§6)
     "ms", "cs", "zmin", "zmax", "kstop", "area_p", "area_s",
+    # clamp actuators (§11): mode, 2 pi f_v, supply, C_d A_v, density, Q_max, laminar drop, beta_e, V_0
+    "hyd", "two_pi_fv", "p_supply", "cd_av", "rho", "q_max", "dp_lam", "bulk", "v0",
     # per element: 1 = integrates, 0 = held; constant external force x, y and moment z
     "free", "ext",
 ))
@@ -63,5 +65,7 @@ def unpack_model(p, ip, free, ext):
         p[P_KLIN], p[P_KH], p[P_KPIN], p[P_CN], k13, k13 * k13,
         p[P_MUS], p[P_MUD], p[P_DV], p[P_TAUS], p[P_KT], p[P_CT],
         p[P_MS], p[P_CS], p[P_ZMIN], p[P_ZMAX], p[P_KSTOP], p[P_AP], p[P_AS],
+        ip[I_HYD], 2.0 * math.pi * p[P_FV], p[P_PS], p[P_CDV] * p[P_AV], p[P_RHO], p[P_QMAX], p[P_DPLAM],
+        p[P_BULK], p[P_V0],
         free, ext,
     )

@@ -25,10 +25,12 @@ from numba import njit
  P_KLIN, P_KH, P_KPIN, P_CN,
  P_MUS, P_MUD, P_DV, P_TAUS, P_KT, P_CT,
  P_MS, P_CS, P_ZMIN, P_ZMAX, P_KSTOP, P_AP, P_AS,
- P_KW, P_KI, NP) = range(37)
+ P_KW, P_KI,
+ P_FV, P_CDV, P_AV, P_RHO, P_BULK, P_V0, P_PS, P_QMAX, P_DPLAM, NP) = range(46)
+# P_FV .. P_DPLAM: the clamp actuators' valve and cylinder (model-spec §11; hydraulics.* of the configuration)
 
 # ---- integer switches -------------------------------------------------------
-I_CONTACT, I_FRICTION, I_SHEAVE, I_OPEN, I_CONTACT_ON, I_PULLEY_KINEMATIC, I_SHEAVE_HOLD, NI = range(8)
+I_CONTACT, I_FRICTION, I_SHEAVE, I_OPEN, I_CONTACT_ON, I_PULLEY_KINEMATIC, I_SHEAVE_HOLD, I_HYD, NI = range(9)
 # I_SHEAVE_HOLD (pressure mode): bit 0 holds the primary sheave at its travel, bit 1 the secondary
 
 CONTACT_LINEAR, CONTACT_HERTZ, CONTACT_HERTZ_SERIES = 0, 1, 2
@@ -39,6 +41,8 @@ CONTACT_CODES = {"linear": CONTACT_LINEAR, "hertz": CONTACT_HERTZ, "hertz_series
 FRICTION_CODES = {"coulomb": FRICTION_COULOMB, "karnopp": FRICTION_KARNOPP, "leine": FRICTION_LEINE,
                   "elastoplastic": FRICTION_ELASTOPLASTIC}
 SHEAVE_CODES = {"fixed": SHEAVE_FIXED, "pressure": SHEAVE_PRESSURE}
+HYD_IDEAL, HYD_VALVE = 0, 1         # clamp actuation: ideal pressure source | valve + cylinder (model-spec §11)
+HYD_CODES = {"ideal": HYD_IDEAL, "valve": HYD_VALVE}
 
 # friction / contact mode per element (also the published "stick" field)
 MODE_FREE, MODE_SLIP, MODE_STICK, MODE_TRANSITION = 0, 1, 2, 3
@@ -71,7 +75,9 @@ DRIVE_TORQUE, DRIVE_SPEED = 0, 1
 (G_TQ_CHAIN_P, G_TQ_CHAIN_S, G_TQ_APPLIED_P, G_TQ_APPLIED_S, G_CLAMP_P, G_CLAMP_S,
  G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_FRICTION, G_P_DAMP_JOINT, G_P_DAMP_CONTACT,
  G_P_BEARING, G_P_SHEAVE, G_E_KIN, G_E_POT, G_N_CONTACT_P, G_N_CONTACT_S,
- G_V_CHAIN, G_VGRADV, G_P_STICK, NG) = range(22)
+ G_V_CHAIN, G_VGRADV, G_P_STICK, G_Q_P, G_Q_S, G_PC_P, G_PC_S, NG) = range(26)
+# G_Q_P / G_Q_S: oil flow into each clamp cylinder [m^3/s] (valve mode; 0 with the ideal source);
+# G_PC_P / G_PC_S: the pressure acting on each piston [Pa] (the cylinder's; the command with the ideal source)
 
 # energy accumulators integrated as part of the state (same order as the powers)
 # (E_friction is all friction work, E_stick the part of it done at stuck contacts: stick-spring
@@ -79,6 +85,9 @@ DRIVE_TORQUE, DRIVE_SPEED = 0, 1
 ACC_NAMES = ("E_in", "E_out", "E_pressure", "E_friction", "E_damp_joint", "E_damp_contact",
              "E_bearing", "E_sheave", "E_stick")
 NACC = len(ACC_NAMES)
+# clamp hydraulics (valve mode), after the accumulators: valve pressure primary, secondary, then cylinder
+# pressure primary, secondary [Pa] (held at the command in the ideal mode)
+H_VALVE, H_CYL, NHYD = 0, 2, 4
 
 
 @njit(cache=True, inline="always")
@@ -99,15 +108,22 @@ def o_acc(n):
     return NB * n + NS + NANCHOR * n
 
 
+@njit(cache=True, inline="always")
+def o_hyd(n):
+    """Offset of the clamp hydraulics: valve pressures at ``o_hyd + H_VALVE + k``, cylinder at ``+ H_CYL + k``."""
+    return NB * n + NS + NANCHOR * n + NACC
+
+
 def state_offsets(n: int) -> dict[str, int]:
     """Offsets of each block in the state vector ``y`` for ``n`` elements."""
     o = {"x": B_X * n, "y": B_Y * n, "th": B_TH * n, "vx": B_VX * n, "vy": B_VY * n, "om": B_OM * n}
     b = NB * n
     o.update(pulley_angle=b + S_PULLEY_ANGLE, pulley_rate=b + S_PULLEY_RATE, sheave=b + S_SHEAVE,
              sheave_rate=b + S_SHEAVE_RATE, pi_int=b + S_PI_INT, anchor=b + NS, acc=b + NS + NANCHOR * n)
-    o["size"] = o["acc"] + NACC
+    o["hyd"] = o["acc"] + NACC
+    o["size"] = o["hyd"] + NHYD
     return o
 
 
 def state_size(n: int) -> int:
-    return (NB + NANCHOR) * n + NS + NACC
+    return (NB + NANCHOR) * n + NS + NACC + NHYD

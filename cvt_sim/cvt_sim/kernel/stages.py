@@ -35,7 +35,9 @@ from .layout import (
     S_PULLEY_RATE, S_SHEAVE, S_SHEAVE_RATE, U_MODE_PRIMARY, U_MODE_SECONDARY, U_P_PRIMARY, U_P_SECONDARY,
     U_T_IN, U_T_LOAD, U_W_PRIMARY, U_W_SECONDARY, W_AC, W_AG, W_AWX, W_AWY, W_BWX, W_BWY, W_COS, W_FX,
     W_FY, W_G11, W_G12, W_G22, W_SIN, W_TZ, o_acc, o_anchor, o_glob,
+    G_PC_P, G_PC_S, G_Q_P, G_Q_S, H_CYL, H_VALVE, HYD_IDEAL, NHYD, o_hyd,
 )
+from .actuator import valve_cylinder
 from .util import FASTMATH
 from .util import norm2 as _norm2
 
@@ -174,9 +176,48 @@ def piston_forces(mk, y, u):
     """Axial force of each actuator on its movable sheave, pushing the halves together ``(fp0, fp1)`` [N].
 
     The one place the sheave stage (and the stick laws' sheave acceleration) take the clamping
-    actuators' force from: today the commanded pressure times the piston area.
+    actuators' force from: the commanded pressure times the piston area (ideal source), or the
+    cylinder pressure times it (valve mode, model-spec §11; no tension in the oil).
     """
-    return u[U_P_PRIMARY] * mk.area_p, u[U_P_SECONDARY] * mk.area_s
+    if mk.hyd == HYD_IDEAL:
+        return u[U_P_PRIMARY] * mk.area_p, u[U_P_SECONDARY] * mk.area_s
+    oh = o_hyd(mk.n) + H_CYL
+    pc0 = y[oh]
+    pc1 = y[oh + 1]
+    return (mk.area_p * pc0 if pc0 > 0.0 else 0.0), (mk.area_s * pc1 if pc1 > 0.0 else 0.0)
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1):
+    """The actuator stage: piston forces ``(fp0, fp1)`` and the rates of the valve and cylinder pressures.
+
+    Ideal source: the pressures are the commands (rates 0).  Valve mode (``kernel.actuator``): first-order
+    valve, orifice-fed flow-limited filling, compressible cylinder; the flows go to ``gl[G_Q_P/S]``.
+    """
+    oh = o_hyd(mk.n)
+    if mk.hyd == HYD_IDEAL or not mk.pressure_mode:
+        for k in range(NHYD):
+            dy[oh + k] = 0.0
+        gl[G_Q_P] = 0.0
+        gl[G_Q_S] = 0.0
+        gl[G_PC_P] = u[U_P_PRIMARY]
+        gl[G_PC_S] = u[U_P_SECONDARY]
+        return piston_forces(mk, y, u)
+    f0, dpv0, dpc0, q0 = valve_cylinder(u[U_P_PRIMARY], mk.area_p, zs0, zd0, y[oh + H_VALVE], y[oh + H_CYL],
+                                        mk.two_pi_fv, mk.p_supply, mk.cd_av, mk.rho, mk.q_max, mk.dp_lam, mk.bulk,
+                                        mk.v0, mk.zmax)
+    f1, dpv1, dpc1, q1 = valve_cylinder(u[U_P_SECONDARY], mk.area_s, zs1, zd1, y[oh + H_VALVE + 1],
+                                        y[oh + H_CYL + 1], mk.two_pi_fv, mk.p_supply, mk.cd_av, mk.rho, mk.q_max,
+                                        mk.dp_lam, mk.bulk, mk.v0, mk.zmax)
+    dy[oh + H_VALVE] = dpv0
+    dy[oh + H_VALVE + 1] = dpv1
+    dy[oh + H_CYL] = dpc0
+    dy[oh + H_CYL + 1] = dpc1
+    gl[G_Q_P] = q0
+    gl[G_Q_S] = q1
+    gl[G_PC_P] = y[oh + H_CYL]
+    gl[G_PC_S] = y[oh + H_CYL + 1]
+    return f0, f1
 
 
 # ---- contact -----------------------------------------------------------------------------------------

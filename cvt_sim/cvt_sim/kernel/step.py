@@ -20,6 +20,8 @@ from .util import FASTMATH
 
 from .assembly import applied_pulley_torque, deriv
 from .friction import elastoplastic_project
+from .actuator import cylinder_volume
+from .layout import G_Q_P, G_Q_S, H_CYL, HYD_VALVE, I_HYD, P_AP, P_AS, P_BULK, P_V0, P_ZMAX
 from .layout import (G_P_BEARING, G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT,
                      G_P_PRESSURE, G_P_SHEAVE, G_P_STICK, NACC)
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
@@ -96,8 +98,14 @@ def _kick_others(ip, y, k1, dt, n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
-    """Drift: every coordinate (and the friction anchors) with the new rates."""
+def _drift(p, ip, free, y, k1, u, dt, el, gl, n, exact=False):
+    """Drift: every coordinate (and the friction anchors) with the new rates.
+
+    The clamp cylinders' pressures (valve mode) drift like coordinates too: their oil-spring term
+    ``beta_e A z_s' / V`` takes the new sheave rate (the flow ``Q`` is the step's explicit one),
+    so the sheave on its oil column is stepped as symplectic Euler steps a spring, not as explicit
+    Euler (which gains energy every step).
+    """
     b = 6 * n
     oanc = b + 10
     oacc = oanc + 2 * n
@@ -140,8 +148,16 @@ def _drift(p, ip, free, y, k1, u, dt, el, n, exact=False):
         ug = (ety * vpx - etx * vpy) * cos_b - z0d * sin_b
         y[oanc + 2 * i] += dt * uc
         y[oanc + 2 * i + 1] += dt * ug
-    for a in range(oacc, y.shape[0]):
+    oh = oacc + NACC
+    for a in range(oacc, oh + H_CYL):          # accumulators, valve pressures
         y[a] += dt * k1[a]
+    if pressure and ip[I_HYD] == HYD_VALVE:
+        for k in range(2):
+            area = p[P_AP] if k == 0 else p[P_AS]
+            zs_old = y[b + 4 + k] - dt * y[b + 6 + k]
+            v = cylinder_volume(p[P_V0], p[P_ZMAX], area, zs_old)
+            q = gl[G_Q_P] if k == 0 else gl[G_Q_S]
+            y[oh + H_CYL + k] += dt * p[P_BULK] / v * (q + area * y[b + 6 + k])
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -191,7 +207,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, n)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, n)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -307,7 +323,7 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, n, trap)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, n, trap)
 
 
 @njit(cache=True, fastmath=FASTMATH)
