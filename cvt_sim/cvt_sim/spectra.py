@@ -51,9 +51,9 @@ def span_force_spectrum(res: Result, pitch_m: float, x_obs_m: float = 0.0, t_sta
     spec = np.abs(np.fft.rfft((sig - sig.mean()) * win)) * 2.0 / win.sum()
     freq = np.fft.rfftfreq(sig.size, dt[0])
     from dataclasses import replace
-    from .params import load_config
-    from .analysis.io import Run
-    from .analysis.polygonal import Geometry, polygonal_frequency, window
+    from ..params import load_config
+    from .io import Run
+    from .polygonal import Geometry, polygonal_frequency, window
     g = replace(Geometry.from_config(load_config(res.config)), pitch_m=pitch_m)
     w = window(Run("<result>", res.t, res.series, dict(res.meta)), t_start_s)
     return SpanSpectrum(freq, spec, polygonal_frequency(w, g).f_p_Hz, sig, t)
@@ -71,6 +71,6 @@ def order_amplitude(s: SpanSpectrum, order: int, band: float = 0.03) -> tuple[fl
 
 def torque_ripple(res: Result, pulley: int = 1, t_start_s: float = 0.0, cutoff_Hz: float = 2000.0) -> float:
     """Low-passed (``cutoff_Hz``) peak-to-peak chain torque on a pulley (0 primary, 1 secondary) [N m]."""
-    from .analysis.io import Run
-    from .analysis.polygonal import torque_ripple as _ripple, window
+    from .io import Run
+    from .polygonal import torque_ripple as _ripple, window
     return _ripple(window(Run("<result>", res.t, res.series, dict(res.meta)), t_start_s), pulley, cutoff_Hz).pp_lowpass_Nm
