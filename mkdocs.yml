@@ -19,6 +19,7 @@ nav:
   - User guide:
       - The model: model.md
       - Integrators and accuracy: integrators.md
+      - "Shifting: friction, actuation, TCU": shifting.md
       - ROS 2: ros.md
       - Telemetry and the main job: telemetry.md
       - Sweeps and maps: sweeps.md
