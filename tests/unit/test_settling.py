@@ -12,7 +12,9 @@ CONTINUE_S = 0.1             # run on after settling with the set's own integrat
 # 100 ms block means, plus the open-loop ratio creep (0.015 /s) and the default integrator's own
 # steady state (linear-implicit tensions differ from RK4's by a few %: see README, Speed)
 SETTLED_TENSION_REL_TOL = 0.05
-TRANSIENT_TENSION_RATIO = 0.5   # the wrapped chain starts slack: its spans carry far less than settled
+TRANSIENT_TENSION_RATIO = 0.75  # the wrapped chain starts with unloaded joints: its spans carry less than settled
+                                # (first 50 ms window 0.61 of the settled tension since the pins start at p A exactly;
+                                # below 0.5 with the former per-pin pre-travel)
 
 
 @pytest.fixture(scope="module")
