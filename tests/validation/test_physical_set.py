@@ -126,14 +126,16 @@ def test_power_balance_exercises_every_term(balance_run):
 
 
 def test_sheave_axial_force_balance_against_the_clamp_pressure(settled_physical):
-    """Impulse of (pins' axial force - p A - c_s z') on each sheave = its momentum change (RK4 run)."""
+    """Impulse of (pins' axial force - p_c A - c_s z') on each sheave = its momentum change (RK4 run).
+
+    ``p_c`` is the pressure acting on the piston (the cylinder's with the valve, the command with the
+    ideal source; ``Outputs.cylinder_pressure_Pa``), recorded at every step."""
     from scipy.integrate import simpson
     cfg, st = settled_physical
     sim = Simulator.from_config(cfg, settled=st, method="rk4")
     sh, beta = cfg.sheaves, cfg.pulleys.half_angle_rad
-    p_area = np.array([sim.inputs.primary_pressure_Pa * sh.piston_area_primary_m2,
-                       sim.inputs.secondary_pressure_Pa * sh.piston_area_secondary_m2])
-    t, f_ax, f_fric, z, zd = [], [], [], [], []
+    areas = np.array([sh.piston_area_primary_m2, sh.piston_area_secondary_m2])
+    t, f_ax, f_fric, z, zd, f_p = [], [], [], [], [], []
     for _ in range(SHEAVE_STEPS + 1):
         o = sim.outputs()
         row, fr_row = [], []
@@ -148,12 +150,14 @@ def test_sheave_axial_force_balance_against_the_clamp_pressure(settled_physical)
         f_fric.append(fr_row)
         z.append(o.sheave_travel_m.copy())
         zd.append(sim.state.sheave_rate_m_per_s.copy())
+        f_p.append(o.cylinder_pressure_Pa * areas)
         assert np.all((sh.travel_min_m < o.sheave_travel_m) & (o.sheave_travel_m < sh.travel_max_m))
         sim.advance(1)
-    t, f_ax, f_fric, z, zd = map(np.asarray, (t, f_ax, f_fric, z, zd))
+    t, f_ax, f_fric, z, zd, f_p = map(np.asarray, (t, f_ax, f_fric, z, zd, f_p))
     span = t[-1] - t[0]
+    p_area = f_p.mean(axis=0)
     for k, name in enumerate(("primary", "secondary")):
-        impulse = simpson(f_ax[:, k] - p_area[k], x=t) - sh.damping_Ns_per_m * (z[-1, k] - z[0, k])
+        impulse = simpson(f_ax[:, k] - f_p[:, k], x=t) - sh.damping_Ns_per_m * (z[-1, k] - z[0, k])
         momentum = sh.mass_kg * (zd[-1, k] - zd[0, k])
         assert abs(impulse - momentum) <= SHEAVE_IMPULSE_REL_TOL * p_area[k] * span, (
             f"{name}: impulse {impulse:.6g} N s vs momentum change {momentum:.6g} N s (p A T = {p_area[k] * span:.4g})")
