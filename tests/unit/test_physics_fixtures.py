@@ -395,7 +395,9 @@ RING_DISPLACEMENT_M = np.array([1e-7, -0.6e-7])
 @pytest.fixture(scope="module")
 def ring():
     cfg = load_config("physical_involute")
-    model = ChainModel.from_config(cfg).fixture(contact=False, kinematic_pulleys=True)
+    # the ring alone: no contact, and the ideal clamp source at the zero inputs (a valve's cylinders,
+    # initialised at the configured pressures, would drive the free sheaves into their stops)
+    model = ChainModel.from_config(cfg).fixture(contact=False, kinematic_pulleys=True, hydraulics=L.HYD_IDEAL)
     return model, wrapped_state(model, chain_speed=0.0)
 
 
