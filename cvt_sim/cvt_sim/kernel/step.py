@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .util import FASTMATH
@@ -22,11 +23,19 @@ from .util import FASTMATH
 from .assembly import deriv
 from .friction import elastoplastic_project
 from .stages import applied_pulley_torque
+from .actuator import cylinder_volume
+from .layout import G_Q_P, G_Q_S, H_CYL, HYD_VALVE, I_HYD, P_AP, P_AS, P_BULK, P_V0, P_ZMAX
+from .layout import (G_P_BEARING, G_P_DAMP_CONTACT, G_P_DAMP_JOINT, G_P_FRICTION, G_P_IN, G_P_OUT,
+                     G_P_PRESSURE, G_P_SHEAVE, G_P_STICK, NACC)
 from .layout import (E_ETX, E_ETY, E_FN, E_INC, E_LX, E_LY, E_PULLEY, E_RHO, E_UC, E_UG, FRICTION_ELASTOPLASTIC,
                      G_E_KIN, G_E_POT, G_V_CHAIN, I_FRICTION, I_OPEN, I_SHEAVE, MODE_FREE, MODE_STICK, P_BETA, P_C,
                      P_CD, P_CT, P_CX, P_CY, P_I, P_K, P_KI, P_KT, P_KW, P_M, P_MUD, P_MUS, SHEAVE_PRESSURE,
                      B_OM, B_TH, B_VX, B_VY, S_PI_INT, S_PULLEY_ANGLE, S_PULLEY_RATE, S_SHEAVE, S_SHEAVE_RATE,
                      o_acc, o_anchor, o_glob, W_AWX, W_AWY, W_BWX, W_BWY, W_COS, W_SIN)
+
+# accumulator k's power output (layout: powers and accumulators in the same order)
+_G_POWER_OF_ACC = np.array([G_P_IN, G_P_OUT, G_P_PRESSURE, G_P_FRICTION, G_P_DAMP_JOINT, G_P_DAMP_CONTACT,
+                            G_P_BEARING, G_P_SHEAVE, G_P_STICK], dtype=np.int64)
 
 METHOD_RK4 = 0
 METHOD_SEMI_IMPLICIT = 1
@@ -95,8 +104,14 @@ def _kick_others(ip, y, k1, dt, n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _drift(p, ip, free, y, k1, u, dt, el, ws, n, exact=False):
-    """Drift: every coordinate (and the friction anchors) with the new rates."""
+def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, exact=False):
+    """Drift: every coordinate (and the friction anchors) with the new rates.
+
+    The clamp cylinders' pressures (valve mode) drift like coordinates too: their oil-spring term
+    ``beta_e A z_s' / V`` takes the new sheave rate (the flow ``Q`` is the step's explicit one),
+    so the sheave on its oil column is stepped as symplectic Euler steps a spring, not as explicit
+    Euler (which gains energy every step).
+    """
     b = o_glob(n)
     oanc = o_anchor(n)
     oacc = o_acc(n)
@@ -139,8 +154,16 @@ def _drift(p, ip, free, y, k1, u, dt, el, ws, n, exact=False):
         ug = (ety * vpx - etx * vpy) * cos_b - z0d * sin_b
         y[oanc + 2 * i] += dt * uc
         y[oanc + 2 * i + 1] += dt * ug
-    for a in range(oacc, y.shape[0]):
+    oh = oacc + NACC
+    for a in range(oacc, oh + H_CYL):          # accumulators, valve pressures
         y[a] += dt * k1[a]
+    if pressure and ip[I_HYD] == HYD_VALVE:
+        for k in range(2):
+            area = p[P_AP] if k == 0 else p[P_AS]
+            zs_old = y[b + S_SHEAVE + k] - dt * y[b + S_SHEAVE_RATE + k]
+            v = cylinder_volume(p[P_V0], p[P_ZMAX], area, zs_old)
+            q = gl[G_Q_P] if k == 0 else gl[G_Q_S]
+            y[oh + H_CYL + k] += dt * p[P_BULK] / v * (q + area * y[b + S_SHEAVE_RATE + k])
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -209,7 +232,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, ws, n)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -256,7 +279,7 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
         if p[P_K] > 0.0 or p[P_C] > 0.0:
             _solve_joint_ring(wb, wr, _n_joints(ip, n))
         _joint_rates(p, ip, free, dt, ws, wy, wb, wr)
-    _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap)
+    _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap)
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -602,7 +625,7 @@ def _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap):
+def _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap):
     """Element rates ``v + dv`` from the solution in ``wr[:, :, 0]``, the explicit kick of the pulley and
     sheave rates, then the drift of every coordinate."""
     n = free.shape[0]
@@ -614,7 +637,7 @@ def _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap):
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, ws, n, trap)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, trap)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -811,6 +834,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     only its arrays), so another Python thread (the ROS node's publisher) runs meanwhile.
     """
     n = free.shape[0]
+    oacc = o_acc(n)
     done = 0
     trig = False           # ws holds the rotations of y (left there by the exact anchor drift)
     for _ in range(n_steps):
@@ -838,6 +862,28 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
         if not (math.isfinite(gl[G_E_KIN]) and math.isfinite(gl[G_E_POT])) or gl[G_V_CHAIN] > V_CHAIN_DIVERGED:
             break
         done += 1
+    # the power outputs are the rates the accumulators grew at over the last step (the forces the
+    # step used: synchronised rates, RK4's stage mean), not a re-evaluation at the returned state
+    if done > 0:
+        step_power_rates(method, wy, oacc)
     deriv(p, ip, free, ext, y, mode, u, False, wy[5], el, gl, ws, trig)
+    if done > 0:
+        for k in range(NACC):
+            gl[_G_POWER_OF_ACC[k]] = wy[4, oacc + k]
     return done
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_power_rates(method, wy, oacc):
+    """Rate of each energy accumulator over the step just taken, into ``wy[4, oacc:oacc + NACC]``.
+
+    RK4 adds ``h (k1 + 2 k2 + 2 k3 + k4) / 6``; every other method ``h k1`` (its force evaluation).
+    ``wy[4]`` is scratch between steps (RK4's stage state, the synchronised rates).
+    """
+    for k in range(NACC):
+        a = oacc + k
+        if method == METHOD_RK4:
+            wy[4, a] = (wy[0, a] + 2.0 * wy[1, a] + 2.0 * wy[2, a] + wy[3, a]) / 6.0
+        else:
+            wy[4, a] = wy[0, a]
 
