@@ -253,6 +253,7 @@ def initial_sheave_travel(model: ChainModel, wrap: Wrap) -> tuple[float, float]:
     forces fall monotonically as the sheave opens; outside the travel stops it is clipped.
     Fixed sheaves: 0.
     """
+    from scipy.optimize import brentq      # (see _march)
     cfg = model.config
     if cfg.sheaves.mode != "pressure":
         return 0.0, 0.0

@@ -21,7 +21,7 @@ import numpy as np
 from .control import ClampRule
 from .model import Inputs
 from .params import Config, load_config, parse_set_args
-from .simulate import SimulationDiverged, Simulator, settle_with_inputs
+from .simulate import SimulationDiverged, Simulator, settle
 
 DEFAULT_KAPPAS = (0.1, 0.3, 0.6, 1.5, 3.0, 10.0)
 DEFAULT_SPEED_RAD_PER_S = 100.0
@@ -75,7 +75,7 @@ def measure(cfg: Config, kappas=DEFAULT_KAPPAS, *, speed_rad_per_s: float = DEFA
     """Settle once at the operating point, then step each thrust ratio from that state."""
     op = operating_config(cfg, speed_rad_per_s, torque_Nm, ratio)
     t0 = time.perf_counter()
-    state, balanced = settle_with_inputs(op)
+    state, balanced, _ = settle(op)
     info = {"settle_wall_s": time.perf_counter() - t0, "config": cfg.name, "speed_rad_per_s": speed_rad_per_s,
             "torque_Nm": torque_Nm, "ratio": ratio}
     rule = ClampRule.from_config(op)

@@ -30,7 +30,7 @@ def test_the_key_follows_the_configuration_the_overrides_the_ratio_and_the_code(
     k = cache.settled_key(cfg)
     assert cache.settled_key(load_config("physical_involute")) == k                 # same inputs, same key
     assert cache.settled_key(cfg, ratio=1.2) != k
-    other = cfg.with_overrides({"friction.mu_dynamic": float(np.nextafter(cfg.friction.mu_dynamic, 1.0))})
+    other = cfg.with_overrides({"friction.mu_dynamic": float(np.nextafter(cfg.friction.mu_dynamic, 0.0))})
     assert cache.settled_key(other) != k                                             # the last bits count
     monkeypatch.setattr(cache, "_code_digest", "another version of the model's code")
     assert cache.settled_key(cfg) != k

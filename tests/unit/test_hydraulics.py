@@ -117,9 +117,9 @@ MAX_SHIFT_RATE_PER_S = 3.0    # production kickdowns peak at 1-3 /s, limited by 
 @pytest.fixture(scope="module")
 def settled_100():
     from cvt_sim.shifting import operating_config
-    from cvt_sim.simulate import settle_with_inputs
+    from cvt_sim.simulate import settle
     cfg = operating_config(_valve_cfg(), 100.0, 20.0, 1.0)
-    state, balanced = settle_with_inputs(cfg)
+    state, balanced, _ = settle(cfg)
     return cfg, state, balanced
 
 
