@@ -33,6 +33,7 @@ FMI_UNITS: dict[str, dict[str, int] | None] = {
     "N.m": {"kg": 1, "m": 2, "s": -2}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "1/s": {"s": -1},
     "W": {"kg": 1, "m": 2, "s": -3}, "J": {"kg": 1, "m": 2, "s": -2},
+    "kg/m3": {"kg": 1, "m": -3}, "m3": {"m": 3}, "m3/s": {"m": 3, "s": -1},
 }
 
 # the configuration reader's dimensions (params._UNITS / params._KEYS) -> FMI unit
@@ -40,6 +41,7 @@ DIMENSION_UNITS: dict[str, str] = {
     "1": "1", "L": "m", "L2vec": "m", "M": "kg", "ML2": "kg.m2", "F/L": "N/m", "F/L1.5": "N/m1.5",
     "F*T/L": "N.s/m", "F": "N", "ANG": "rad", "P": "Pa", "L2": "m2", "T": "s", "T|auto": "s", "V": "m/s",
     "W": "rad/s", "TQ": "N.m", "TQ*T": "N.m.s/rad", "TQ/ANG": "N.m/rad", "1/T": "1/s",
+    "M/L3": "kg/m3", "L3": "m3", "L3/T": "m3/s",
 }
 
 # the record's unit suffixes (longest first wins) -> FMI unit
