@@ -18,16 +18,11 @@ from .control import ClampRule, RatioControllerParams
 from .params import Config
 from .scenario import Scenario
 from .simulate import Simulator
+from .period import steps_per_period
 from .tcu import TcuLaw
 
 DEFAULT_PERIOD_S = 0.001
-STEP_HEADROOM = 0.02        # as sim_node: the step that divides the period stays 2 % under the limit
 SETTLE_EXCLUDE_S = 1.0      # tracking figures leave out the spin-up
-
-
-def steps_per_period(period: float, dt_limit: float) -> int:
-    """Steps per control period, within ``1 - STEP_HEADROOM`` of the step limit (``sim_node``'s rule)."""
-    return max(1, math.ceil(period / (dt_limit * (1.0 - STEP_HEADROOM)) * (1 - 1e-12)))
 
 
 def status_inputs(sim: Simulator) -> dict[str, float]:
@@ -78,7 +73,7 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
     t0 = time.perf_counter()
     if sim is None:
         sim = Simulator.from_config(cfg, method=method)
-    n = steps_per_period(period_s, sim.limit.dt_limit_s[sim.integrator.name] if sim.limit else sim.dt)
+    n = steps_per_period(period_s, sim.dt)             # sim_node's rule (auto dt: its step, less the headroom)
     sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, period_s / n, sim.limit)
     sim.inputs.primary_mode = "torque"
     sim.inputs.primary_torque_Nm = 0.0

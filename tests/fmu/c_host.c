@@ -29,7 +29,9 @@ int main(int argc, char **argv) {
     }
     fmi3GetFloat64(c, &vr, 1, &v, 1);
     printf("t = %g s, output %u = %.10g\n", t, vr, v);
-    fmi3Terminate(c);
+    printf("terminate: %d\n", (int)fmi3Terminate(c));
+    fflush(stdout);                 /* the lines above reach the test even if the teardown below aborts */
     fmi3FreeInstance(c);
+    printf("freed\n");
     return 0;
 }

@@ -15,6 +15,7 @@ from cvt_sim.control import ClampRule, RatioController
 from cvt_sim.model import ChainModel, ChainState, Inputs
 from cvt_sim.params import load_config
 from cvt_sim.scenario import load_scenario
+from cvt_sim.period import steps_per_period
 from cvt_sim.simulate import SCALAR_RECORD_FIELDS, SCALAR_RECORD_INDEX as RI, Simulator
 
 H = 1e-3                 # communication step: the ROS node's control period
@@ -61,12 +62,11 @@ def _direct_run(cfg, fmu_data, meta, dt: float, steps: int):
     """The same plant through the core's API: the exported settled state and inputs, the FMU's plant step."""
     model = ChainModel.from_config(cfg)
     state = ChainState.load(fmu_data / "settled.npz", model)
-    # the plant step: h / n with the least n that keeps it within the core's step (the stored stability limit)
+    # the plant step: h / n with sim_node's rule (cvt_sim.period) on the core's step (the stored stability limit)
     limit = meta["step_limit"]["dt_limit_s"][cfg.integrator.method]
     n = round(H / dt)
     assert abs(n * dt - H) <= 1e-15, "plant step does not divide the communication step"
-    assert dt <= limit * (1 + LIMIT_REL) and (n == 1 or H / (n - 1) > limit * (1 - LIMIT_REL)), \
-        f"plant step {dt} is not the largest h/n within the limit {limit}"
+    assert n == steps_per_period(H, limit), f"plant step {dt} ({n} a step) is not sim_node's rule on the limit {limit}"
     sim = Simulator(model, state, Inputs(np.array(meta["settled_inputs"])), cfg.integrator.method, dt)
     tcu = Tcu(cfg)
     recs = [sim.scalar_record()]       # the record does not depend on the step

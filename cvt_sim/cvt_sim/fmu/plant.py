@@ -36,6 +36,7 @@ from .. import __version__, cache
 from ..model import ChainModel, ChainState, Inputs
 from ..params import ConfigError, load_config, read_yaml_mapping
 from ..simulate import SCALAR_RECORD_FIELDS, SimulationDiverged, Simulator
+from ..period import steps_per_period
 from ..steplimit import StepLimit
 from . import variables as V
 
@@ -253,9 +254,7 @@ class CvtPlantSlave(Fmi3Slave):
             return self._refuse(f"input {'; '.join(bad)} at t = {current_time:.9g} s: step refused, plant state "
                                 "unchanged")
         if self._dt is None:
-            n = max(1, math.ceil(h / self._dt_max))
-            while h / n > self._dt_max:
-                n += 1
+            n = steps_per_period(h, self._dt_max)        # sim_node's rule: the same plant step at the same period
             sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, h / n, sim.limit)
             self.sim, self._dt, self._h0 = sim, h / n, h
             k = n

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+from ...period import STEP_HEADROOM, steps_per_period  # noqa: F401  (the node's rule is the core's)
 from ..realtime import MAX_PRIORITY, check_cpu, check_priority
 from .paramspec import interval, non_negative, one_of, params_file_spec, ParamSpec, positive
 
@@ -18,8 +19,6 @@ RATE_PARAMS = ("rate_joint_states", "rate_ratio", "rate_status", "rate_chain")
 LIMIT_PARAMS = {"primary_torque": "limits.primary_torque", "load_torque": "limits.load_torque",
                 "primary_pressure": "limits.primary_pressure", "secondary_pressure": "limits.secondary_pressure"}
 
-STEP_HEADROOM = 0.05           # auto dt: at most 0.95 x the settled state's limit, room for the stiffer contacts of
-                               # higher clamp pressures (the mock TCU's 10x lowers the limit by 3 %, measured)
 RATE_ROUND_REL = 1e-9          # a rate within this of a whole number of periods is not "rounded"
 MAX_RATIO = 3.0                # geometric ratios the wrap can hold lie well inside (0, 3]
 MAX_DT_S = 1e-3                # no explicit or implicit integrator of the model is stable above this
@@ -99,12 +98,6 @@ def specs() -> list[ParamSpec]:
         ParamSpec("step_limit_recheck", 0.5, "recheck the step limit when a pressure changed by more than this "
                   "fraction since the last check (0 = never)", non_negative, range=(0.0, 100.0)),
     ]
-
-
-def steps_per_period(period: float, dt_limit: float, dt_requested: float = 0.0) -> int:
-    """Steps per control period: ``dt_requested`` if > 0, else within ``(1 - STEP_HEADROOM)`` of the limit."""
-    dt = dt_requested if dt_requested > 0 else dt_limit * (1.0 - STEP_HEADROOM)
-    return max(1, math.ceil(period / dt * (1 - 1e-12)))
 
 
 def rate_error(rate: float, period: float) -> str | None:
