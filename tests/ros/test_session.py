@@ -57,14 +57,24 @@ def _verify(env, path):
     return p.returncode, p.stdout + p.stderr
 
 
+# the logger's subscriptions match the plant's writers topic by topic (DDS discovery: up to seconds apart under load,
+# and the plant does not wait for its readers), so the test interrupts once the bar shows this much simulated time
+# recorded, not at the first sign of it
+INTERRUPT_AFTER_SIM_S = 0.2
+
+
 def _advanced(text: str) -> bool:
     import re
-    return any(float(x) > 0.05 for x in re.findall(r"\| ([0-9.]+)/", text))
+    return any(float(x) >= INTERRUPT_AFTER_SIM_S for x in re.findall(r"\| ([0-9.]+)/", text))
 
 
-def _cmd(tmp_path, rrd, *extra):
+# the interrupted run: the same scenario held for long enough that the interrupt lands mid-run at real time
+LONG_SCENARIO = SCENARIO + "  - [3.0,  1.05, 30.0, 0.0, 0.25]\n"
+
+
+def _cmd(tmp_path, rrd, *extra, scenario: str = SCENARIO):
     sc = tmp_path / "short.yaml"
-    sc.write_text(SCENARIO)
+    sc.write_text(scenario)
     return [sys.executable, "-m", "cvt_sim.cli", "session", "--scenario", str(sc), "--rrd", str(rrd), *extra]
 
 
@@ -92,17 +102,22 @@ def test_main_job_ctrl_c_keeps_the_recording_valid(tmp_path, env):
     rrd = tmp_path / "stopped.rrd"
     log = tmp_path / "session.err"
     with open(log, "w") as err:
-        proc = subprocess.Popen(_cmd(tmp_path, rrd, "--json"), env=env, stdout=subprocess.PIPE, stderr=err,
+        proc = subprocess.Popen(_cmd(tmp_path, rrd, "--json", scenario=LONG_SCENARIO), env=env, stdout=subprocess.PIPE, stderr=err,
                                 text=True, start_new_session=True)
         deadline = time.monotonic() + SESSION_TIMEOUT_S
         # wait until the bar shows simulated time going (settling the plant comes first)
         while not _advanced(log.read_text()) and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.2)
+        if proc.poll() is not None:
+            out, _ = proc.communicate()
+            pytest.fail(f"the session ended (status {proc.returncode}) before the test could interrupt it: "
+                        f"{log.read_text()[-3000:]}")
         os.kill(proc.pid, signal.SIGINT)
         try:
             out, _ = proc.communicate(timeout=120)
         except subprocess.TimeoutExpired:
             os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
             raise
     assert proc.returncode == 130, log.read_text()[-3000:]
     assert _verify(env, rrd)[0] == 0

@@ -63,6 +63,8 @@ def _run_while_publishing(pubs, args: list[str], publish: bool = True) -> subpro
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+        for pipe in (proc.stdout, proc.stderr):     # closed on every path (communicate closes them too)
+            pipe.close()
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
