@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import ClampRule, RatioControllerParams
 from .params import Config
 from .scenario import Scenario
 from .simulate import Simulator
@@ -78,15 +77,7 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
     sim.inputs.primary_mode = "torque"
     sim.inputs.primary_torque_Nm = 0.0
     sim.inputs.load_torque_Nm = 0.0
-    rule = ClampRule.from_config(cfg, safety_factor=tcu["safety_factor"], min_force_N=tcu["min_clamp_force"])
-    cp = RatioControllerParams(
-        kp=tcu["kp"], ki_per_s=tcu["ki"], thrust_ratio_ratios=tuple(tcu["thrust_ratio.ratios"]),
-        thrust_ratio_values=tuple(tcu["thrust_ratio.values"]),
-        thrust_ratio_min=tcu["thrust_ratio.limits"][0], thrust_ratio_max=tcu["thrust_ratio.limits"][1],
-        pressure_min_Pa=tcu["pressure.limits"][0], pressure_max_Pa=tcu["pressure.limits"][1],
-        pressure_rate_Pa_per_s=tcu["pressure.rate_limit"])
-    law = TcuLaw(cfg, rule, cp, scenario=scenario, ratio=tcu.get("ratio", 1.0),
-                 torque_demand=tcu.get("torque_demand", 0.0), ratio_feedback=tcu.get("ratio_feedback", "geometric"))
+    law = TcuLaw.from_parameters(cfg, tcu, scenario)         # what tcu_node builds from the same names
     dur = scenario.duration_s if duration_s is None else duration_s
     k_end = int(round(dur / period_s))
     rows = {k: np.empty(k_end + 1) for k in SERIES}

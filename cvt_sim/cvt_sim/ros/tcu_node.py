@@ -71,7 +71,6 @@ def _specs() -> list[ParamSpec]:
 
 class Tcu:
     def __init__(self, node, p: dict, stop: StopFlag):
-        from ..control import ClampRule, RatioControllerParams
         from ..params import ConfigError, load_config, parse_set_args
         from ..scenario import load_scenario
         from ..tcu import TcuLaw
@@ -82,16 +81,8 @@ class Tcu:
         try:
             cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
             scenario = load_scenario(p["scenario"]) if p["scenario"] else None
-            rule = ClampRule.from_config(cfg, safety_factor=p["safety_factor"], min_force_N=p["min_clamp_force"])
-            cp = RatioControllerParams(
-                kp=p["kp"], ki_per_s=p["ki"], thrust_ratio_ratios=tuple(p["thrust_ratio.ratios"]),
-                thrust_ratio_values=tuple(p["thrust_ratio.values"]),
-                thrust_ratio_min=p["thrust_ratio.limits"][0], thrust_ratio_max=p["thrust_ratio.limits"][1],
-                pressure_min_Pa=p["pressure.limits"][0], pressure_max_Pa=p["pressure.limits"][1],
-                pressure_rate_Pa_per_s=p["pressure.rate_limit"])
             # the control law itself is ROS-free (cvt_sim.tcu): the same code runs in `cvt-sim run --scenario`
-            self.law = TcuLaw(cfg, rule, cp, scenario=scenario, ratio=float(p["ratio"]),
-                              torque_demand=float(p["torque_demand"]), ratio_feedback=p["ratio_feedback"])
+            self.law = TcuLaw.from_parameters(cfg, p, scenario)
         except (ConfigError, ValueError) as exc:
             raise StartupError(" ".join(str(exc).split())) from None
         self.cfg = cfg
