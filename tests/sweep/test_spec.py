@@ -74,7 +74,7 @@ def test_point_key_covers_every_input_but_not_the_file_path(tmp_path):
     a = spec().points[0]
     assert point_key(a) == a["point_id"]
     assert spec().points[0]["point_id"] == a["point_id"]                       # stable
-    assert spec(set={"friction.mu_dynamic": 0.19}).points[0]["point_id"] != a["point_id"]   # config value
+    assert spec(set={"friction.mu_dynamic": 0.08}).points[0]["point_id"] != a["point_id"]   # config value
     assert spec(protocol={"warmup_s": 0.02, "window_s": 0.02}).points[0]["point_id"] != a["point_id"]
     assert spec(clamp={"strategy": "rule"}).points[0]["point_id"] != a["point_id"]
     # the same configuration from a copied file: same values, same key
