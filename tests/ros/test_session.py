@@ -68,7 +68,9 @@ def _advanced(text: str) -> bool:
     return any(float(x) >= INTERRUPT_AFTER_SIM_S for x in re.findall(r"\| ([0-9.]+)/", text))
 
 
-# the interrupted run: the same scenario held for long enough that the interrupt lands mid-run at real time
+# the same scenario held to 3 s: the logger's subscriptions match the plant's writers topic by topic (DDS discovery,
+# seconds apart under load, and the plant does not wait for its readers), so a 0.4 s realtime run could end before
+# the logger received anything (seen in a fresh-clone CI run); the interrupted run needs the time to land mid-run
 LONG_SCENARIO = SCENARIO + "  - [3.0,  1.05, 30.0, 0.0, 0.25]\n"
 
 
@@ -80,7 +82,7 @@ def _cmd(tmp_path, rrd, *extra, scenario: str = SCENARIO):
 
 def test_main_job_end_to_end(tmp_path, env):
     rrd = tmp_path / "session.rrd"
-    p = subprocess.run(_cmd(tmp_path, rrd, "--json", "--quiet"), env=env, capture_output=True, text=True,
+    p = subprocess.run(_cmd(tmp_path, rrd, "--json", "--quiet", scenario=LONG_SCENARIO), env=env, capture_output=True, text=True,
                        timeout=SESSION_TIMEOUT_S, start_new_session=True)
     assert p.returncode == 0, p.stderr[-3000:]
     sm = json.loads(p.stdout)

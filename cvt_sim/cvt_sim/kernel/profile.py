@@ -148,11 +148,11 @@ def _loop_joint_solve(p, ip, free, dt, ws, wy, wb, wr, wr0, n_calls):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _loop_update(p, ip, free, y, y0, mode, u, dt, el, ws, wy, wr, trap, n_calls):
+def _loop_update(p, ip, free, y, y0, mode, u, dt, el, gl, ws, wy, wr, trap, n_calls):
     n = free.shape[0]
     for _ in range(n_calls):
         y[:] = y0
-        _implicit_update(p, ip, free, y, u, dt, el, ws, wy, wr, trap)
+        _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap)
         _post_step(p, ip, y, mode, el, n)
 
 
@@ -231,7 +231,7 @@ def stage_costs(sim, n_calls: int = 20000, repeats: int = 5) -> dict[str, float]
               rho_inf)
             t("solve_element_space", _loop_solve, wb_e, wr_e, wr_e.copy(), wk, extra=t_copy_r)
         t_copy_y = _per_call(_loop_copy, n_calls, repeats, y.copy(), y) - over
-        t("update", _loop_update, p, ip, free, y.copy(), y, mode.copy(), u, sim.dt, el, ws.copy(), wy, wr,
+        t("update", _loop_update, p, ip, free, y.copy(), y, mode.copy(), u, sim.dt, el, gl.copy(), ws.copy(), wy, wr,
           rho_inf >= 0.0,
           extra=t_copy_y)
     return us
