@@ -223,7 +223,10 @@ def run(cmds: list[list[str]], out=sys.stderr) -> int:
                 break
             time.sleep(0.1)
     finally:
-        rc = _stop_all(procs, out) or rc
+        # the node that ended first decides the status: stopping the others may end one with a signal (a node
+        # SIGTERMed in its interpreter's start-up, before its handler exists), which must not hide the failure
+        stop_rc = _stop_all(procs, out)
+        rc = rc or stop_rc
         for s, h in old.items():
             signal.signal(s, h)
     return rc
