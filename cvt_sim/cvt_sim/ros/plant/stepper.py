@@ -340,6 +340,10 @@ def build(p: dict, log, progress=None) -> Built:
             sim = Simulator.from_config(cfg, ratio=ratio, method=method, progress=progress)
             sim.state.pulley_angle_rad[:] = 0.0
             cache.store_settled(key, sim.state, sim.inputs, sim.limit)
+            # go on exactly as a warm start does (the same constructor from the settled state, no workspace carried
+            # over from settling), so that the first start and the later ones give the same bits
+            sim = Simulator.from_config(cfg, method=method, settled=sim.state.copy(), inputs=sim.inputs,
+                                        limit=sim.limit)
             from_cache = False
         period = p["control_period"]
         n = steps_per_period(period, sim.dt, p["dt"])
