@@ -140,10 +140,46 @@ def lockstep(request, tmp_path_factory):
     assert not alive, alive
 
 
+def test_take_pending_runs_every_received_sample_in_order_without_an_executor():
+    """What the plant's cmd/ready callback relies on: every command sample DDS holds is taken, oldest first
+    (the executor alone may run ready before a command published and received ahead of it)."""
+    from std_msgs.msg import Float64
+    from cvt_msgs_py import topics as T
+    from cvt_sim.ros.runtime import take_pending
+    pub_side, sub_side = Client("take_pending_pub"), Client("take_pending_sub")
+    try:
+        got: list[float] = []
+        sub = sub_side.node.create_subscription(Float64, "take_pending_probe", lambda m: got.append(m.data),
+                                                T.COMMAND_QOS)
+        pub = pub_side.node.create_publisher(Float64, "take_pending_probe", T.COMMAND_QOS)
+        pub_side.spin_until(lambda: pub.get_subscription_count() >= 1, what="the probe subscription to match")
+        sent = [float(k) for k in range(5)]
+        for v in sent:
+            pub.publish(Float64(data=v))
+        end = time.monotonic() + WALL_TIMEOUT_S
+        while len(got) < len(sent) and time.monotonic() < end:
+            take_pending([sub])             # the subscription's node is never spun: only this takes
+            time.sleep(0.01)
+        assert got == sent
+        assert take_pending([sub]) == 0
+    finally:
+        pub_side.close()
+        sub_side.close()
+
+
 def _reset(client, ctl):
     from std_srvs.srv import Trigger
     ctl.clear()
     assert client.call(Trigger, "/cvt/sim_node/reset", Trigger.Request()).success
+
+
+def _differing(x: np.ndarray, y: np.ndarray) -> str:
+    """The fields (or the first indices) in which two records differ, with both values."""
+    if x.dtype.names:
+        return ", ".join(f"{n}: {x[n].ravel()[:3]} vs {y[n].ravel()[:3]}" for n in x.dtype.names
+                         if x[n].tobytes() != y[n].tobytes())
+    i = np.flatnonzero(x.ravel() != y.ravel())[:5]
+    return f"indices {i.tolist()}: {x.ravel()[i]} vs {y.ravel()[i]}"
 
 
 def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
@@ -158,8 +194,9 @@ def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
     assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 5)]   # CHAIN_HZ
     for key in ("status", "joints", "elements"):
         assert sorted(a[key]) == sorted(b[key])
-        for t in a[key]:
-            assert a[key][t].tobytes() == b[key][t].tobytes(), f"{key} differs at t = {t * 1e-9} s"
+        for t in sorted(a[key]):
+            assert a[key][t].tobytes() == b[key][t].tobytes(), \
+                f"{key} differs at t = {t * 1e-9} s: {_differing(a[key][t], b[key][t])}"
     # the run did something: the commanded torque spun the chain up
     v0 = a["joints"][0][2]
     v1 = a["joints"][N_PERIODS * PERIOD_NS][2]
@@ -211,6 +248,7 @@ def test_the_output_process_publishes_the_states_the_stepping_thread_does(tmp_pa
     b = _one_run("process", tmp_path / "process.log")
     for key in ("status", "joints", "elements"):
         assert sorted(a[key]) == sorted(b[key])
-        for t in a[key]:
-            assert a[key][t].tobytes() == b[key][t].tobytes(), f"{key} differs at t = {t * 1e-9} s"
+        for t in sorted(a[key]):
+            assert a[key][t].tobytes() == b[key][t].tobytes(), \
+                f"{key} differs at t = {t * 1e-9} s: {_differing(a[key][t], b[key][t])}"
     assert sorted(set(a["clock"])) == sorted(set(b["clock"]))     # (a period re-published while waiting repeats)

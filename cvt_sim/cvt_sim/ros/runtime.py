@@ -187,6 +187,27 @@ def shutdown_ros(executor, node) -> None:
         rclpy.try_shutdown()
 
 
+def take_pending(subscriptions) -> int:
+    """Run the callback of every sample already received by ``subscriptions``, oldest first, in this
+    (the executor's) thread; the number of samples taken.
+
+    rclpy's executor takes one sample per subscription per wait, in creation order of the entities its wait
+    saw ready; a callback that must see everything published before its own message (lockstep's
+    ``cmd/ready`` after the period's commands) drains the others first.  The executor's later take of a
+    drained subscription finds nothing and runs no callback."""
+    from rclpy.subscription import Subscription
+    n = 0
+    for sub in subscriptions:
+        with sub.handle:
+            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    sub.callback(got[0])
+                else:
+                    sub.callback(*got)
+                n += 1
+    return n
+
+
 def _descriptor(spec: ParamSpec, declared: dict):
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)

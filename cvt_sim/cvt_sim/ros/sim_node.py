@@ -60,20 +60,29 @@ class SimNode:
         from std_msgs.msg import Float64, Float64MultiArray, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
-        from .runtime import coerce_doubles
+        from .runtime import coerce_doubles, take_pending
         T, nd, pl = self.T, self.node, self.plant
         self.C = C
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
-        # command subscriptions first: when a command and cmd/ready are ready together, the executor
-        # runs the callbacks in creation order, so the commands of a period land before its ready
+        # Lockstep: the commands a controller published before its cmd/ready must be applied in that period.
+        # The executor takes one sample per subscription per wait, and a wait can see ready before a
+        # command that DDS had already received (measured: a pressure received 3.6 us before its ready was
+        # run after it), so the ready callback first takes every command sample waiting in DDS.
+        commands = []
         for topic, typ, name, field in ((T.CMD_PRIMARY_TORQUE, Float64, "primary_torque", "data"),
                                         (T.CMD_LOAD_TORQUE, Float64, "load_torque", "data"),
                                         (T.CMD_PRIMARY_PRESSURE, FluidPressure, "primary_pressure", "fluid_pressure"),
                                         (T.CMD_SECONDARY_PRESSURE, FluidPressure, "secondary_pressure",
                                          "fluid_pressure")):
-            nd.create_subscription(typ, topic, lambda m, n=name, f=field: pl.offer(n, getattr(m, f)), T.COMMAND_QOS)
-        nd.create_subscription(Float64MultiArray, T.CMD_ACTUATORS, lambda m: pl.offer_actuators(m.data), T.COMMAND_QOS)
-        nd.create_subscription(Header, T.CMD_READY, lambda m: pl.on_ready(C.stamp_to_ns(m.stamp)), T.COMMAND_QOS)
+            commands.append(nd.create_subscription(typ, topic, lambda m, n=name, f=field: pl.offer(n, getattr(m, f)),
+                                                   T.COMMAND_QOS))
+        commands.append(nd.create_subscription(Float64MultiArray, T.CMD_ACTUATORS, lambda m: pl.offer_actuators(m.data),
+                                               T.COMMAND_QOS))
+
+        def on_ready(m) -> None:
+            take_pending(commands)
+            pl.on_ready(C.stamp_to_ns(m.stamp))
+        nd.create_subscription(Header, T.CMD_READY, on_ready, T.COMMAND_QOS)
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         specs = list(self.specs.values())
@@ -293,3 +302,4 @@ def _spin(executor, stop) -> None:
 
 if __name__ == "__main__":
     sys.exit(main())
+
