@@ -114,3 +114,29 @@ def store_settled(key: str, state, inputs, limit) -> Path | None:
         return p
     except OSError:
         return None
+
+
+def settled_simulator(cfg, *, ratio: float | None = None, method: str | None = None, progress=None,
+                      log=None):
+    """``(Simulator, from_cache)``: the settled plant of ``cfg`` at ``ratio`` from the cache, else wrapped,
+    settled (``progress(frac)``; ``log(text)`` says so first) and stored, the pulley angles from 0 (bookkeeping:
+    no force depends on them, so joint positions read from 0 after a reset too).
+
+    Either way the simulator is built by the same constructor from the settled state, with no workspace
+    carried over from settling, so a first start and the later ones give the same bits (the ROS node, the
+    FMU and the ROS-free software-in-the-loop run all start here)."""
+    from .simulate import Simulator
+    key = settled_key(cfg, ratio=ratio)
+    hit = load_settled(key)
+    if hit is not None:
+        state, inputs, limit = hit
+        return Simulator.from_config(cfg, method=method, settled=state, inputs=inputs, limit=limit), True
+    if log is not None:
+        log(f"{cfg.name}: wrapping and settling the chain (first start of this configuration: the settled "
+            "state is cached for the next starts)")
+    sim = Simulator.from_config(cfg, ratio=ratio, method=method, progress=progress)
+    sim.state.pulley_angle_rad[:] = 0.0
+    store_settled(key, sim.state, sim.inputs, sim.limit)
+    fresh = Simulator.from_config(cfg, method=method, settled=sim.state.copy(), inputs=sim.inputs, limit=sim.limit)
+    fresh.settle_report = sim.settle_report      # how the settling went (stationary or not) stays known
+    return fresh, False

@@ -75,14 +75,14 @@ def cmd_run_scenario(a: argparse.Namespace) -> int:
     """``cvt-sim run --scenario NAME``: plant and the mock TCU's law in one process (cvt_sim.sil)."""
     from .scenario import load_scenario
     from .sil import run_scenario, tcu_parameters
-    cfg = load_config(a.config, parse_set_args(a.set))
+    tcu = tcu_parameters({k: _tcu_value(v) for k, v in parse_set_args(a.tcu_set).items()})
+    cfg = load_config(a.config or tcu["config"], parse_set_args(a.set))
     scenario = load_scenario(a.scenario)
     if not (a.period > 0 and math.isfinite(a.period)):
         return _err(f"--period must be positive, got {a.period}")
     if a.rrd:
         return _err("--rrd is not written by --scenario runs yet: record to --out FILE.npz")
     out = _writable(a.out, ".npz", "--out") if a.out else None
-    tcu = tcu_parameters({k: _tcu_value(v) for k, v in parse_set_args(a.tcu_set).items()})
     res = run_scenario(cfg, scenario, tcu, period_s=a.period, method=a.method,
                        duration_s=a.duration)
     if out is not None:
@@ -122,7 +122,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     from .simulate import Simulator
     from .telemetry.offline import NPZ_MAX_BYTES, NpzSink, StopFlag, npz_bytes_estimate, record, run_units
     from .telemetry.recording import check_writable
-    cfg = load_config(a.config, parse_set_args(a.set))
+    cfg = load_config(a.config or "thesis_involute", parse_set_args(a.set))
     if a.duration <= 0 or not math.isfinite(a.duration):
         return _err(f"--duration must be positive, got {a.duration}")
     if a.out is None and a.rrd is None:
@@ -319,7 +319,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, metavar="SUBCOMMAND")
 
     r = sub.add_parser("run", help="headless simulation written to .npz (units in the metadata)")
-    r.add_argument("--config", default="thesis_involute", help="shipped set name or YAML file")
+    r.add_argument("--config", default=None, help="shipped set name or YAML file (default: thesis_involute; "
+                                                   "with --scenario the controller's plant, tcu_node's config)")
     r.add_argument("--duration", type=float, default=None,
                    help="simulated time [s] after settling (default 0.05; with --scenario: the scenario's length)")
     r.add_argument("--ratio", type=float, default=None, help="geometric ratio to wrap at (default: config)")

@@ -71,7 +71,8 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
     """Play ``scenario`` with the TCU law (parameters ``tcu``: the tcu_node parameter names) on the plant."""
     t0 = time.perf_counter()
     if sim is None:
-        sim = Simulator.from_config(cfg, method=method)
+        from .cache import settled_simulator
+        sim, _ = settled_simulator(cfg, method=method)          # as sim_node starts (same cache, same bits)
     n = steps_per_period(period_s, sim.dt)             # sim_node's rule (auto dt: its step, less the headroom)
     sim = Simulator(sim.model, sim.state, sim.inputs, sim.integrator, period_s / n, sim.limit)
     sim.inputs.primary_mode = "torque"

@@ -52,15 +52,9 @@ PLANT_STEP_OUTPUT = "plant_step_s"
 def settled_simulator(cfg, progress=None) -> tuple[Simulator, str]:
     """The settled plant of ``cfg`` from the settled-state cache the ROS node uses (:mod:`cvt_sim.cache`), else
     wrapped and settled and stored there as the node stores it (pulley angles from 0); and how it was got."""
-    key = cache.settled_key(cfg)
-    hit = cache.load_settled(key)
-    if hit is not None:
-        state, inputs, limit = hit
-        return (Simulator.from_config(cfg, settled=state, inputs=inputs, limit=limit),
-                f"settled state from the cache ({key})")
-    sim = Simulator.from_config(cfg, progress=progress)
-    sim.state.pulley_angle_rad[:] = 0.0          # bookkeeping only: no force depends on them
-    cache.store_settled(key, sim.state, sim.inputs, sim.limit)
+    sim, from_cache = cache.settled_simulator(cfg, progress=progress)
+    if from_cache:
+        return sim, f"settled state from the cache ({cache.settled_key(cfg)})"
     return sim, sim.settle_report.summary() if sim.settle_report else "settled"
 
 

@@ -328,23 +328,8 @@ def build(p: dict, log, progress=None) -> Built:
     try:
         cfg = load_config(p["config"], parse_set_args(list(p["overrides"])))
         ratio, method = p["ratio"] or None, p["method"] or None
-        key = cache.settled_key(cfg, ratio=ratio)
-        hit = cache.load_settled(key)
-        if hit is not None:
-            state, inputs, limit = hit
-            sim = Simulator.from_config(cfg, method=method, settled=state, inputs=inputs, limit=limit)
-            from_cache = True
-        else:
-            log.info(f"{cfg.name}: wrapping and settling the chain (first start of this configuration: the "
-                     "compiled kernel and the settled state are cached for the next starts)")
-            sim = Simulator.from_config(cfg, ratio=ratio, method=method, progress=progress)
-            sim.state.pulley_angle_rad[:] = 0.0
-            cache.store_settled(key, sim.state, sim.inputs, sim.limit)
-            # go on exactly as a warm start does (the same constructor from the settled state, no workspace carried
-            # over from settling), so that the first start and the later ones give the same bits
-            sim = Simulator.from_config(cfg, method=method, settled=sim.state.copy(), inputs=sim.inputs,
-                                        limit=sim.limit)
-            from_cache = False
+        sim, from_cache = cache.settled_simulator(cfg, ratio=ratio, method=method, progress=progress,
+                                                  log=log.info)
         period = p["control_period"]
         n = steps_per_period(period, sim.dt, p["dt"])
         # same model, state and inputs; a step that divides the period exactly, checked against the limit
