@@ -392,6 +392,7 @@ def main(argv: list[str] | None = None) -> int:
     from .steplimit import StepTooLargeError
     ap = build_parser()
     a = ap.parse_args(argv)
+    a.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return int(a.func(a) or 0)
     except (ConfigError, WrapError, StepTooLargeError, SimulationDiverged) as exc:

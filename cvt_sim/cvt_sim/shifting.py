@@ -54,13 +54,23 @@ def thrust_pressures(rule: ClampRule, kappa: float, torque_Nm: float, primary_ra
     return f_p / rule.piston_area_primary_m2, f_s / rule.piston_area_secondary_m2
 
 
-def operating_config(cfg: Config, speed_rad_per_s: float, torque_Nm: float, ratio: float) -> Config:
-    """The configuration at the operating point: primary speed-held, secondary loaded."""
+def operating_config(cfg: Config, speed_rad_per_s: float, torque_Nm: float, ratio: float, *,
+                     rule: ClampRule | None = None) -> Config:
+    """The configuration at the operating point: primary speed-held, secondary loaded.
+
+    With ``rule``, the secondary is clamped at the rule's force for ``torque_Nm`` while settling (as the
+    TCU holds it), so settling balances the primary against the clamp the thrust-ratio steps start from;
+    without it, at the configuration's pressures.
+    """
     r_p = _joint_radius_guess(cfg, ratio)
-    return cfg.with_overrides({"drive.primary_mode": "speed", "drive.secondary_mode": "torque",
-                               "drive.primary_speed_rad_per_s": speed_rad_per_s,
-                               "drive.load_torque_Nm": torque_Nm * ratio, "initial.ratio": ratio,
-                               "initial.chain_speed_m_per_s": speed_rad_per_s * r_p})
+    over = {"drive.primary_mode": "speed", "drive.secondary_mode": "torque",
+            "drive.primary_speed_rad_per_s": speed_rad_per_s,
+            "drive.load_torque_Nm": torque_Nm * ratio, "initial.ratio": ratio,
+            "initial.chain_speed_m_per_s": speed_rad_per_s * r_p}
+    if rule is not None:
+        r_pin = r_p + (cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1])
+        over["drive.secondary_pressure_Pa"] = rule.secondary_pressure_Pa(torque_Nm, r_pin)
+    return cfg.with_overrides(over)
 
 
 def _joint_radius_guess(cfg: Config, ratio: float) -> float:
@@ -71,17 +81,39 @@ def _joint_radius_guess(cfg: Config, ratio: float) -> float:
 
 def measure(cfg: Config, kappas=DEFAULT_KAPPAS, *, speed_rad_per_s: float = DEFAULT_SPEED_RAD_PER_S,
             torque_Nm: float = DEFAULT_TORQUE_NM, ratio: float = 1.0, duration_s: float = DEFAULT_DURATION_S,
-            method: str | None = None) -> tuple[list[ShiftRate], dict]:
-    """Settle once at the operating point, then step each thrust ratio from that state."""
-    op = operating_config(cfg, speed_rad_per_s, torque_Nm, ratio)
+            method: str | None = None, settle_at_rule: bool = False, release: bool = True,
+            rule: ClampRule | None = None) -> tuple[list[ShiftRate], dict]:
+    """Settle once at the operating point, then step each thrust ratio from that state.
+
+    ``settle_at_rule``: settle with the secondary at the clamping rule's force (``operating_config``).
+    ``release=False``: settle only with the primary sheave held (phase 1 of :func:`settle`), so every step
+    starts at the wrapped ratio exactly, with the valves and cylinders at the balanced pressures (the
+    ratio-holding thrust ratio ``info["kappa_hold"]``); with ``release`` both sheaves settle free too, and
+    the ratio may creep away from ``ratio`` while they do (no self-locking below tan beta).
+    ``rule``: the clamping rule (default: the configuration's friction, the default safety factor).
+    ``info`` carries the settle report (``settle_report``) and the settled pressures.
+    """
+    from .kernel import layout as L
+    rule = rule or ClampRule.from_config(cfg)
+    op = operating_config(cfg, speed_rad_per_s, torque_Nm, ratio, rule=rule if settle_at_rule else None)
     t0 = time.perf_counter()
-    state, balanced, _ = settle(op)
+    state, balanced, report = settle(op, release_primary=release)
+    pp0, ps0 = balanced.primary_pressure_Pa, balanced.secondary_pressure_Pa
+    if not release:          # the TCU held the balance: valves and cylinders at the balanced pressures
+        o = L.state_offsets(state.n)
+        state.y[o["hyd"] + L.H_VALVE:o["hyd"] + L.H_VALVE + 2] = (pp0, ps0)
+        state.y[o["hyd"] + L.H_CYL:o["hyd"] + L.H_CYL + 2] = (pp0, ps0)
     info = {"settle_wall_s": time.perf_counter() - t0, "config": cfg.name, "speed_rad_per_s": speed_rad_per_s,
-            "torque_Nm": torque_Nm, "ratio": ratio}
-    rule = ClampRule.from_config(op)
+            "torque_Nm": torque_Nm, "ratio": ratio, "settle_report": report, "settled_pressures_Pa": (pp0, ps0),
+            "rule_force_N": rule.secondary_force_N(torque_Nm, _joint_radius_guess(cfg, ratio)
+                                                   + (cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1])),
+            "kappa_hold": (pp0 * op.sheaves.piston_area_primary_m2) / (ps0 * op.sheaves.piston_area_secondary_m2)}
     out = []
+    limit = None
     for kappa in kappas:
-        sim = Simulator.from_config(op, settled=state, inputs=balanced, method=method)
+        # the step limit of the settled state (the same for every step): computed once
+        sim = Simulator.from_config(op, settled=state, inputs=balanced, method=method, limit=limit)
+        limit = sim.limit
         info["method"], info["dt_s"] = sim.integrator.name, sim.dt
         r_p = float(sim.outputs().running_radius_m[0])
         p_p, p_s = thrust_pressures(rule, kappa, torque_Nm, r_p)

@@ -486,7 +486,7 @@ class Settled(NamedTuple):
 
 
 def settle(cfg: Config, *, ratio: float | None = None,
-           progress: Callable[[float], None] | None = None) -> Settled:
+           progress: Callable[[float], None] | None = None, release_primary: bool = True) -> Settled:
     """Wrap and settle until stationary; ``t`` and energies reset.  Returns state, inputs and a report.
 
     The one settling procedure (``Simulator.from_config``, the benchmarks, the validation cases and the
@@ -504,6 +504,8 @@ def settle(cfg: Config, *, ratio: float | None = None,
     primary pressure that holds the ratio, ``p_p = F_p / A_p``.  Phase 2 lets both sheaves move
     under that pressure pair until stationary again.  The returned inputs carry that pressure.
     Settling steps with semi-implicit Euler at 0.8 of the unsettled state's explicit limit.
+    ``release_primary=False`` stops after phase 1: the state is at the wrapped ratio exactly, the primary
+    sheave at rest there, and the inputs carry the balanced pressure (the shift-speed map steps from it).
     """
     ini = cfg.initial
     model = ChainModel.from_config(cfg, extra_joint_damping=ini.settle_damping_Ns_per_m)
@@ -525,9 +527,10 @@ def settle(cfg: Config, *, ratio: float | None = None,
                 balanced = ph["held_primary_force_N"] / cfg.sheaves.piston_area_primary_m2
                 inputs.primary_pressure_Pa = balanced
             state = sim.state
-            sim = Simulator(model, state, inputs, "semi_implicit", dt)
-            phases.append(_settle_phase(sim, "both sheaves free", 0.0, ini.settle_max_time_s, False,
-                                        progress, ph["time_s"], t_total))
+            if release_primary:
+                sim = Simulator(model, state, inputs, "semi_implicit", dt)
+                phases.append(_settle_phase(sim, "both sheaves free", 0.0, ini.settle_max_time_s, False,
+                                            progress, ph["time_s"], t_total))
         else:
             sim = Simulator(model, state, inputs, "semi_implicit", dt)
             phases.append(_settle_phase(sim, "settling", ini.settle_time_s, ini.settle_max_time_s, False,

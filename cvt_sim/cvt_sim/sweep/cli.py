@@ -58,6 +58,25 @@ def _run(spec, a: argparse.Namespace):
             signal.signal(signal.SIGTERM, previous)
 
 
+def _run_points_cli(points, point_fn, out: Path, a: argparse.Namespace, *, warm=None, desc: str = "sweep"):
+    """``run_points`` with the executor options, SIGTERM as Ctrl-C and an unreachable scheduler as one line."""
+    from .engine import run_points
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:
+        previous = None
+    try:
+        return run_points(points, point_fn, out, scheduler=a.scheduler, workers=a.workers, serial=a.serial,
+                          warm=warm, progress=not a.quiet, desc=desc, connect_timeout_s=a.connect_timeout)
+    except OSError as exc:
+        if a.scheduler:
+            raise ValueError(f"--scheduler {a.scheduler}: cannot reach the Dask scheduler ({exc})") from None
+        raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
 def _summary(run, out: Path, label: str) -> dict:
     from .sweep import status_counts
     t = run.table
@@ -167,6 +186,12 @@ def add_parser(subparsers) -> None:
     add_map_arguments(m)
     _executor_args(m)
     m.set_defaults(func=cmd_map)
+    from .shiftmap import add_shiftmap_arguments, cmd_shiftmap
+    sm = subparsers.add_parser("shiftmap", help="shift-speed map dr/dt over thrust ratio x ratio x speed x torque, "
+                               "the reduced-order ratio model fitted to it, and the TCU's kappa* map")
+    add_shiftmap_arguments(sm)
+    _executor_args(sm)
+    sm.set_defaults(func=cmd_shiftmap)
     b = subparsers.add_parser("sweep-bench", help="points/min serial vs LocalCluster, per-point Dask overhead")
     b.add_argument("--points", type=int, default=8, help="physical points per run (default 8)")
     b.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: one per core)")
