@@ -9,13 +9,14 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "tests"]),
-    package_data={PACKAGE: ["configs/*.yaml", "configs/scenarios/*.yaml", "configs/ros/*.yaml"]},
+    package_data={PACKAGE: ["configs/*.yaml", "configs/scenarios/*.yaml", "configs/ros/*.yaml", "configs/tcu/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml", "rosdep.yaml"]),
         (f"share/{PACKAGE}/configs", glob("cvt_sim/configs/*.yaml")),
         (f"share/{PACKAGE}/configs/ros", glob("cvt_sim/configs/ros/*.yaml")),
         (f"share/{PACKAGE}/configs/scenarios", glob("cvt_sim/configs/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/configs/tcu", glob("cvt_sim/configs/tcu/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.xml")),
     ],
     # every third-party import of the package (checked by tests/unit/test_declared_dependencies.py); the

@@ -83,6 +83,14 @@ def cmd_run_scenario(a: argparse.Namespace) -> int:
     if a.rrd:
         return _err("--rrd is not written by --scenario runs yet: record to --out FILE.npz")
     out = _writable(a.out, ".npz", "--out") if a.out else None
+    from .kappa_map import AUTO, KappaMapError, load_kappa_map, resolve_map_path
+    try:                             # the TCU's thrust_ratio.map, missing or malformed: stop before settling
+        map_path = resolve_map_path(tcu.get("thrust_ratio.map", AUTO), cfg.name)
+        if map_path is not None:
+            load_kappa_map(map_path)
+    except KappaMapError as exc:
+        print(f"cvt-sim run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     res = run_scenario(cfg, scenario, tcu, period_s=a.period, method=a.method,
                        duration_s=a.duration)
     if out is not None:

@@ -131,6 +131,9 @@ class RatioControllerParams:
     pressure_min_Pa: float = DEFAULT_PRESSURE_RANGE_PA[0]
     pressure_max_Pa: float = DEFAULT_PRESSURE_RANGE_PA[1]
     pressure_rate_Pa_per_s: float = DEFAULT_PRESSURE_RATE_PA_PER_S
+    # kappa*(ratio, torque) map (cvt_sim.kappa_map.KappaMap, an object with ``at(ratio, torque)``): the
+    # feed-forward when given; None = the 1-D table above
+    thrust_ratio_map: object | None = None
 
     def __post_init__(self) -> None:
         steady_state_thrust_ratio(1.0, self.thrust_ratio_ratios, self.thrust_ratio_values)
@@ -160,7 +163,8 @@ class RatioCommand:
 class RatioController:
     """Clamp pressures of a ratio-controlled chain CVT: the commanded thrust ratio kappa = F_p / F_s
     comes from a PI on the ratio error (setpoint - measured) with feed-forward from the steady-state
-    thrust ratio; the secondary gets the clamping rule's force (:class:`ClampRule`) and the primary
+    thrust ratio (the 1-D table kappa*(r), or the map kappa*(r, |T|) of :mod:`cvt_sim.kappa_map`, bilinear and
+    clamped at its edges); the secondary gets the clamping rule's force (:class:`ClampRule`) and the primary
     kappa times that -- or, when kappa < 1, the primary gets the rule's force and the secondary 1/kappa
     times it, so neither pulley is ever clamped below the slip-safe force.
 
@@ -211,7 +215,8 @@ class RatioController:
             if not math.isfinite(v):
                 raise ValueError(f"{name} must be finite, got {v}")
         last_p, last_s = self.last if self.last is not None else (None, None)
-        kff = steady_state_thrust_ratio(ratio_setpoint, q.thrust_ratio_ratios, q.thrust_ratio_values)
+        kff = (q.thrust_ratio_map.at(ratio_setpoint, torque_Nm) if q.thrust_ratio_map is not None
+               else steady_state_thrust_ratio(ratio_setpoint, q.thrust_ratio_ratios, q.thrust_ratio_values))
         err = ratio_setpoint - ratio_measured
         # a higher ratio needs a lower primary thrust: the PI acts with a negative sign
         trial_i = self.integrator + (q.ki_per_s * err * dt if abs(err) <= q.integral_zone else 0.0)

@@ -49,8 +49,8 @@ class KappaMap:
         _check_axis(self.ratios, "axes.ratio.values", self.source)
         _check_axis(self.torques_Nm, "axes.input_torque.values", self.source)
         if len(self.values) != len(self.ratios) or any(len(r) != len(self.torques_Nm) for r in self.values):
-            raise KappaMapError(f"{self.source}: kappa_star has shape {_shape(self.values)}, expected "
-                                f"[{len(self.ratios)}, {len(self.torques_Nm)}] (ratio x input_torque)")
+            raise KappaMapError(f"{self.source}: kappa_star has {_shape(self.values)}, expected "
+                                f"{len(self.ratios)} rows (ratios) of {len(self.torques_Nm)} values (input torques)")
         for i, row in enumerate(self.values):
             for j, v in enumerate(row):
                 if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
@@ -70,7 +70,7 @@ class KappaMap:
 
 def _shape(values) -> str:
     try:
-        return f"[{len(values)}, {', '.join(str(len(r)) for r in values)}]" if values else "[0]"
+        return f"{len(values)} rows of {'/'.join(str(len(r)) for r in values)} values" if values else "no rows"
     except TypeError:
         return "not a list of lists"
 

@@ -59,13 +59,18 @@ class TcuLaw:
     def from_parameters(cls, cfg: Config, p: Mapping, scenario: Scenario | None = None) -> "TcuLaw":
         """The law from ``tcu_node``'s parameters by their names (``configs/ros/default.yaml``): the node and the
         ROS-free run (:mod:`cvt_sim.sil`) build it here, so both run the same controller."""
+        from .kappa_map import AUTO, load_kappa_map, resolve_map_path
         rule = ClampRule.from_config(cfg, safety_factor=p["safety_factor"], min_force_N=p["min_clamp_force"])
+        # thrust_ratio.map: the kappa*(ratio, torque) feed-forward ('auto': the configuration's shipped map, if
+        # any; '': the 1-D table); a missing or malformed file is a KappaMapError (a ConfigError: one line)
+        map_path = resolve_map_path(p.get("thrust_ratio.map", AUTO), cfg.name)
+        kmap = load_kappa_map(map_path) if map_path is not None else None
         cp = RatioControllerParams(
             kp=p["kp"], ki_per_s=p["ki"], thrust_ratio_ratios=tuple(p["thrust_ratio.ratios"]),
             thrust_ratio_values=tuple(p["thrust_ratio.values"]),
             thrust_ratio_min=p["thrust_ratio.limits"][0], thrust_ratio_max=p["thrust_ratio.limits"][1],
             pressure_min_Pa=p["pressure.limits"][0], pressure_max_Pa=p["pressure.limits"][1],
-            pressure_rate_Pa_per_s=p["pressure.rate_limit"])
+            pressure_rate_Pa_per_s=p["pressure.rate_limit"], thrust_ratio_map=kmap)
         return cls(cfg, rule, cp, scenario=scenario, ratio=float(p.get("ratio", 1.0)),
                    torque_demand=float(p.get("torque_demand", 0.0)),
                    ratio_feedback=p.get("ratio_feedback", "geometric"))

@@ -59,6 +59,9 @@ def _specs() -> list[ParamSpec]:
                   type_name="double_array"),
         ParamSpec("thrust_ratio.values", [1.0], "F_p / F_s holding each ratio (feed-forward)", read_only=True,
                   type_name="double_array"),
+        ParamSpec("thrust_ratio.map", "auto", "kappa*(ratio, torque) feed-forward map (cvt-sim shiftmap "
+                  "--write-kappa-map): a YAML file or shipped map name; 'auto' = the shipped map of 'config' if "
+                  "one ships, else the table; '' = the thrust_ratio.ratios/values table", read_only=True),
         ParamSpec("thrust_ratio.limits", list(DEFAULT_THRUST_RATIO_RANGE), "commanded F_p / F_s range", interval,
                   read_only=True),
         ParamSpec("pressure.limits", list(DEFAULT_PRESSURE_RANGE_PA), "commanded pressure range [Pa]", interval,

@@ -47,6 +47,10 @@
     # docs "Shifting"); not re-measured at 0.8 and 1.0
     thrust_ratio.ratios: [0.8, 1.0, 1.3]
     thrust_ratio.values: [1.17, 1.0, 1.0]
+    # kappa*(ratio, torque) map identified from the chain model (cvt-sim shiftmap --write-kappa-map; docs
+    # "Shifting"): auto = configs/tcu/kappa_star_<config>.yaml if it ships (physical_involute), else the table
+    # above; '' = the table; or a file / shipped map name
+    thrust_ratio.map: auto
     thrust_ratio.limits: [0.3, 3.0]  # the shift speed grows with |kappa - kappa*|; the valves' flow caps it
     pressure.limits: [1.0e5, 6.0e6]  # Pa
     pressure.rate_limit: 5.0e7       # Pa/s
