@@ -162,7 +162,7 @@ def write_kappa_map(path: str | Path, fit, *, form: str, quality: Mapping[str, A
     """
     import yaml
     import numpy as np
-    f = fit[np.isfinite(fit["kappa_star"])]
+    f = fit[np.isfinite(fit["kappa_star"]) & (fit["kappa_star"] > 0)]
     ratios = sorted(f["ratio"].unique())
     torques = sorted(f["input_torque_Nm"].unique())
     if not ratios or not torques:

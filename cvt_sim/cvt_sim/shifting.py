@@ -96,6 +96,8 @@ def measure(cfg: Config, kappas=DEFAULT_KAPPAS, *, speed_rad_per_s: float = DEFA
     from .kernel import layout as L
     rule = rule or ClampRule.from_config(cfg)
     op = operating_config(cfg, speed_rad_per_s, torque_Nm, ratio, rule=rule if settle_at_rule else None)
+    # the pin radius of the wrap: the clamp rule's radius for settling (settle_at_rule) and for the steps then
+    r_pin_wrap = _joint_radius_guess(cfg, ratio) + (cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1])
     t0 = time.perf_counter()
     state, balanced, report = settle(op, release_primary=release)
     pp0, ps0 = balanced.primary_pressure_Pa, balanced.secondary_pressure_Pa
@@ -105,8 +107,7 @@ def measure(cfg: Config, kappas=DEFAULT_KAPPAS, *, speed_rad_per_s: float = DEFA
         state.y[o["hyd"] + L.H_CYL:o["hyd"] + L.H_CYL + 2] = (pp0, ps0)
     info = {"settle_wall_s": time.perf_counter() - t0, "config": cfg.name, "speed_rad_per_s": speed_rad_per_s,
             "torque_Nm": torque_Nm, "ratio": ratio, "settle_report": report, "settled_pressures_Pa": (pp0, ps0),
-            "rule_force_N": rule.secondary_force_N(torque_Nm, _joint_radius_guess(cfg, ratio)
-                                                   + (cfg.chain.pulley_contact_m[1] - cfg.chain.rear_contact_m[1])),
+            "rule_force_N": rule.secondary_force_N(torque_Nm, r_pin_wrap),
             "kappa_hold": (pp0 * op.sheaves.piston_area_primary_m2) / (ps0 * op.sheaves.piston_area_secondary_m2)}
     out = []
     limit = None
@@ -115,7 +116,9 @@ def measure(cfg: Config, kappas=DEFAULT_KAPPAS, *, speed_rad_per_s: float = DEFA
         sim = Simulator.from_config(op, settled=state, inputs=balanced, method=method, limit=limit)
         limit = sim.limit
         info["method"], info["dt_s"] = sim.integrator.name, sim.dt
-        r_p = float(sim.outputs().running_radius_m[0])
+        # the rule's radius: the wrap's pin radius with settle_at_rule (the running radius of a held, just-settled
+        # chain is not a radius at ratio 2: v_chain / omega of a slipping chain), else the running radius
+        r_p = r_pin_wrap if settle_at_rule else float(sim.outputs().running_radius_m[0])
         p_p, p_s = thrust_pressures(rule, kappa, torque_Nm, r_p)
         sim.inputs.primary_pressure_Pa = p_p
         sim.inputs.secondary_pressure_Pa = p_s

@@ -47,7 +47,13 @@ from .spec import SpecError, config_fingerprint
 DEFAULT_RATIOS = (0.5, 0.7, 1.0, 1.4, 2.0)
 DEFAULT_SPEEDS = (100.0, 200.0)
 DEFAULT_TORQUES = (20.0, 50.0, 80.0)
-DEFAULT_KAPPAS = (0.2, 0.5, 0.8, 1.0, 1.25, 2.0, 5.0)
+DEFAULT_KAPPAS = (0.2, 0.5, 0.8, 1.0, 1.25, 1.6, 2.0, 5.0)
+DEFAULT_FIT_KAPPA_RANGE = (0.5, 2.0)   # the small-signal band: beyond it the valves' flow cap saturates the rate
+                                       # (at kappa 0.2 and 5 the rate is 1-4 /s whatever the ratio), which no
+                                       # form linear in its two parameters follows; those steps are measured and
+                                       # shown, not fitted
+DEFAULT_SETTLE_MAX_S = 2.0    # the held-sheave settle: 1 s (the configuration's) left a third of the points
+                              # 1-3 % from stationary
 DEFAULT_DURATION_S = 0.08     # 0.02 s past the valve lag (8 ms) + 60 ms fit window: 1.5 periods of the
                               # 25 Hz span-tension oscillation, and short enough that a 2 /s shift moves r by < 0.12
 FIT_FORMS = ("force", "log", "linear")
@@ -76,6 +82,12 @@ def add_shiftmap_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"thrust ratios F_p/F_s stepped from each point, increasing (default {j(DEFAULT_KAPPAS)})")
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION_S,
                    help=f"simulated time after each step [s] (default {DEFAULT_DURATION_S:g}; the rate is fitted from 0.02 s)")
+    p.add_argument("--fit-kappa-range", default=j(DEFAULT_FIT_KAPPA_RANGE), metavar="LO,HI",
+                   help=f"thrust ratios used by the fit (default {j(DEFAULT_FIT_KAPPA_RANGE)}: the steps beyond are "
+                   "flow-limited)")
+    p.add_argument("--settle-max-time", type=float, default=DEFAULT_SETTLE_MAX_S,
+                   help=f"longest held-sheave settle per point [s] (default {DEFAULT_SETTLE_MAX_S:g}; "
+                   "initial.settle_max_time for these runs)")
     p.add_argument("--safety-factor", type=float, default=DEFAULT_SAFETY_FACTOR,
                    help=f"clamp safety factor of the rule (default {DEFAULT_SAFETY_FACTOR})")
     p.add_argument("--min-clamp-force", type=float, default=DEFAULT_MIN_CLAMP_FORCE_N,
@@ -96,6 +108,11 @@ def build_points(a: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str,
     kappas = _floats(a.kappa, "--kappa")
     if not (a.duration > 0.03 and math.isfinite(a.duration)):
         raise SpecError(f"--duration must be > 0.03 s (the rate is fitted from 0.02 s), got {a.duration}")
+    fit_range = _floats(a.fit_kappa_range, "--fit-kappa-range")
+    if len(fit_range) != 2:
+        raise SpecError(f"--fit-kappa-range: give LO,HI, got {a.fit_kappa_range!r}")
+    if not (a.settle_max_time > 0 and math.isfinite(a.settle_max_time)):
+        raise SpecError(f"--settle-max-time must be > 0, got {a.settle_max_time}")
     if not a.safety_factor >= 1:
         raise SpecError(f"--safety-factor must be >= 1, got {a.safety_factor}")
     if not a.min_clamp_force >= 0:
@@ -115,7 +132,8 @@ def build_points(a: argparse.Namespace) -> tuple[list[dict[str, Any]], dict[str,
             raise SpecError(f"--ratio {r:g}: the chain cannot be wrapped there ({exc})") from None
     digest = config_fingerprint(cfg)
     proto = {"method": a.method, "duration_s": float(a.duration), "safety_factor": float(a.safety_factor),
-             "min_force_N": float(a.min_clamp_force), "kappas": kappas}
+             "min_force_N": float(a.min_clamp_force), "kappas": kappas,
+             "settle_max_time_s": float(a.settle_max_time), "fit_kappa_range": fit_range}
     points = [{"config": a.config, "config_name": cfg.name, "config_digest": digest, "set": dict(over),
                "ratio": r, "primary_speed_rad_per_s": w, "input_torque_Nm": t, "protocol": proto}
               for r in ratios for w in speeds for t in torques]
@@ -137,7 +155,8 @@ def shift_point(point: Mapping[str, Any]) -> dict[str, Any]:
     row: dict[str, Any] = {"point_id": point["point_id"], "status": STATUS_ERROR, "message": ""}
     try:
         with threadpool_limits(limits=1, user_api="blas"):      # bit-identical on any worker (see sweep.point)
-            cfg = load_config(point["config"], point["set"])
+            cfg = load_config(point["config"], dict(point["set"],
+                                                    **{"initial.settle_max_time_s": proto["settle_max_time_s"]}))
             rule = ClampRule.from_config(cfg, safety_factor=proto["safety_factor"], min_force_N=proto["min_force_N"])
             rows, info = measure(cfg, tuple(proto["kappas"]), speed_rad_per_s=point["primary_speed_rad_per_s"],
                                  torque_Nm=point["input_torque_Nm"], ratio=point["ratio"],
@@ -209,10 +228,16 @@ def model_rate(form: str, d: pd.DataFrame, k: float, kappa_star: float) -> np.nd
     return k * x1 + b * x2
 
 
-def fit_shift_model(long: pd.DataFrame, form: str, by_speed: bool = False) -> pd.DataFrame:
-    """Per (ratio, torque) [and speed]: kappa*, k and the residuals of ``form``; samples that hit a stop are out."""
+def fit_shift_model(long: pd.DataFrame, form: str, by_speed: bool = False,
+                    kappa_range: tuple[float, float] | None = None) -> pd.DataFrame:
+    """Per (ratio, torque) [and speed]: kappa*, k and the residuals of ``form``; samples of points not ``ok``,
+    that hit a stop, above the supply pressure or outside ``kappa_range`` are left out."""
     keys = ["ratio", "input_torque_Nm"] + (["primary_speed_rad_per_s"] if by_speed else [])
     use = long[(long["status"] == STATUS_OK) & ~long["hit_stop"] & np.isfinite(long["rate_per_s"])]
+    if kappa_range is not None:
+        use = use[(use["kappa"] >= kappa_range[0]) & (use["kappa"] <= kappa_range[1])]
+    if "above_supply" in use:
+        use = use[~use["above_supply"]]
     out = []
     for key, g in use.groupby(keys, sort=True):
         rec = dict(zip(keys, key))
@@ -228,10 +253,11 @@ def fit_shift_model(long: pd.DataFrame, form: str, by_speed: bool = False) -> pd
                        rms_rate_per_s=float(np.sqrt(np.mean(y ** 2))),
                        max_abs_residual_per_s=float(np.max(np.abs(res))))
             # the bracketing thrust ratios: where the measured rate changes sign
-            gs = g.sort_values("kappa")
-            sgn = np.sign(gs["rate_per_s"].to_numpy())
+            # (of the rate averaged over the speeds at each kappa)
+            gs = g.groupby("kappa", sort=True)["rate_per_s"].mean()
+            sgn = np.sign(gs.to_numpy())
             idx = np.nonzero(np.diff(sgn) < 0)[0]
-            rec["kappa_sign_change"] = ([float(gs["kappa"].iloc[idx[0]]), float(gs["kappa"].iloc[idx[0] + 1])]
+            rec["kappa_sign_change"] = ([float(gs.index[idx[0]]), float(gs.index[idx[0] + 1])]
                                         if len(idx) else None)
         else:
             rec.update(k=math.nan, kappa_star=math.nan, rms_residual_per_s=math.nan, rms_rate_per_s=math.nan,
@@ -251,9 +277,9 @@ def fit_summary(fit: pd.DataFrame) -> dict[str, float]:
             "worst_group_relative_rms_residual": float((f["rms_residual_per_s"] / f["rms_rate_per_s"]).max())}
 
 
-def speed_scaling(long: pd.DataFrame, form: str) -> dict[str, Any]:
+def speed_scaling(long: pd.DataFrame, form: str, kappa_range=None) -> dict[str, Any]:
     """Does the rate scale with omega_p? k fitted per speed (same ratio, torque): the ratios k(w) / k(w_min)."""
-    per = fit_shift_model(long, form, by_speed=True)
+    per = fit_shift_model(long, form, by_speed=True, kappa_range=kappa_range)
     per = per[np.isfinite(per["k"])]
     speeds = sorted(per["primary_speed_rad_per_s"].unique())
     if len(speeds) < 2:
@@ -277,9 +303,17 @@ def write_outputs(table: pd.DataFrame, meta: dict[str, Any], out: Path, *, fit_f
     """shift_rates.csv, shiftmap_lookup.json, shift_map.png (+ the kappa* map); returns files and the fit doc."""
     from .map import integrator_statement
     long = long_table(table)
+    cfg = meta["config"]
+    if not long.empty:
+        # a step whose commanded pressure exceeds the supply cannot be delivered by the valve (and the TCU's
+        # pressure limit stops short of it): its rate is supply-limited, not the thrust ratio's; left out of the fit
+        p_cmd = np.maximum(long["force_primary_N"] / cfg.sheaves.piston_area_primary_m2,
+                           long["force_secondary_N"] / cfg.sheaves.piston_area_secondary_m2)
+        long["above_supply"] = (p_cmd > cfg.hydraulics.supply_pressure_Pa) if cfg.hydraulics.mode == "valve" else False
     files = [out / "shift_rates.csv"]
     long.to_csv(files[0], index=False)
-    fits = {f: fit_shift_model(long, f) if not long.empty else pd.DataFrame() for f in FIT_FORMS}
+    kr = tuple(meta["protocol"].get("fit_kappa_range") or (0.0, math.inf))
+    fits = {f: fit_shift_model(long, f, kappa_range=kr) if not long.empty else pd.DataFrame() for f in FIT_FORMS}
     quality = {f: fit_summary(d) if not d.empty else {"relative_rms_residual": math.nan} for f, d in fits.items()}
     best = fit_form or min(FIT_FORMS, key=lambda f: (quality[f]["relative_rms_residual"]
                                                       if math.isfinite(quality[f]["relative_rms_residual"]) else 1e9))
@@ -287,15 +321,15 @@ def write_outputs(table: pd.DataFrame, meta: dict[str, Any], out: Path, *, fit_f
     excluded = [{"ratio": r["ratio"], "primary_speed_rad_per_s": r["primary_speed_rad_per_s"],
                  "input_torque_Nm": r["input_torque_Nm"], "status": r["status"], "message": r["message"]}
                 for _, r in table.iterrows() if r["status"] != STATUS_OK]
-    stops = long[long["hit_stop"]][["ratio", "primary_speed_rad_per_s", "input_torque_Nm", "kappa"]].to_dict("records") \
-        if not long.empty else []
+    cols = ["ratio", "primary_speed_rad_per_s", "input_torque_Nm", "kappa"]
+    stops = long[long["hit_stop"]][cols].to_dict("records") if not long.empty else []
+    above = long[long["above_supply"]][cols].to_dict("records") if not long.empty else []
     g = meta["grid"]
     rate = np.full([len(g[k]) for k in ("ratio", "primary_speed_rad_per_s", "input_torque_Nm", "kappa")], np.nan)
     for _, r in long.iterrows():
         ix = (g["ratio"].index(r["ratio"]), g["primary_speed_rad_per_s"].index(r["primary_speed_rad_per_s"]),
               g["input_torque_Nm"].index(r["input_torque_Nm"]), g["kappa"].index(r["kappa"]))
         rate[ix] = r["rate_per_s"]
-    cfg = meta["config"]
     doc = {
         "format": "cvt_sim shift-speed map, version 1",
         "axes": [{"name": "ratio", "unit": "-", "values": g["ratio"]},
@@ -308,8 +342,9 @@ def write_outputs(table: pd.DataFrame, meta: dict[str, Any], out: Path, *, fit_f
         "fit": {f: {"quality": quality[f], "groups": jsonsafe.loads(d.to_json(orient="records"))}
                 for f, d in fits.items()},
         "fit_form_used": best,
-        "speed_scaling": speed_scaling(long, best) if not long.empty else {},
+        "speed_scaling": speed_scaling(long, best, kr) if not long.empty else {},
         "excluded_points": excluded, "steps_that_hit_a_travel_stop": stops,
+        "steps_above_the_supply_pressure": above,
         "config": {"name": cfg.name, "digest": meta["digest"], "overrides": meta["set"]},
         "protocol": meta["protocol"], "integrator": integ, "command": command,
     }
@@ -367,8 +402,15 @@ def _figure(path: Path, long: pd.DataFrame, fit: pd.DataFrame, form: str, qualit
                                "force_primary_N": np.where(kk >= 1, kk, 1.0) * d["rule_force_N"].iloc[0],
                                "force_secondary_N": np.where(kk >= 1, 1.0, 1.0 / kk) * d["rule_force_N"].iloc[0]})
             a0.plot(kk, model_rate(form, dd, f["k"].iloc[0], f["kappa_star"].iloc[0]), "-", color=c, lw=1)
+    kr = meta["protocol"].get("fit_kappa_range")
+    if kr:
+        a0.axvspan(kr[0], kr[1], color="0.92", zorder=0, label="fitted band")
     a0.axhline(0, color="0.5", lw=0.6)
     a0.set_xscale("log")
+    from matplotlib.ticker import NullFormatter
+    ks_all = sorted(long["kappa"].unique())
+    a0.set_xticks(ks_all, [f"{k:g}" for k in ks_all])
+    a0.xaxis.set_minor_formatter(NullFormatter())
     a0.set_xlabel("thrust ratio kappa = F_p / F_s [-]")
     a0.set_ylabel("dr/dt [1/s]")
     a0.set_title(f"shift rate after a kappa step, {w0:g} rad/s, {t0:g} N m (x: reached a travel stop)", fontsize=9)
