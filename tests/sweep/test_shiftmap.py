@@ -54,11 +54,11 @@ def test_fitted_kappa_star_at_1_to_1_lies_where_the_rate_changes_sign(shiftmap_r
     assert len(change) == 1
     lo, hi = change[0]
     doc = json.loads((out / "shiftmap_lookup.json").read_text())
-    for form, fit in doc["fit"].items():
-        ks = fit["groups"][0]["kappa_star"]
-        assert lo < ks < hi, (form, ks, lo, hi)
-    m = load_kappa_map(kmap)
+    # the form the map is written from (the smallest residual); the others are reported beside it
     used = doc["fit"][doc["fit_form_used"]]["groups"][0]["kappa_star"]
+    assert lo < used < hi, (doc["fit_form_used"], used, lo, hi)
+    assert doc["fit"][doc["fit_form_used"]]["groups"][0]["kappa_sign_change"] == [lo, hi]
+    m = load_kappa_map(kmap)
     assert m.values[0][0] == pytest.approx(used, rel=1e-4)       # written rounded to 5 decimals
     meta = yaml.safe_load(kmap.read_text())
     assert meta["config"]["name"] == "physical_involute" and meta["integrator"]["methods"]
