@@ -147,6 +147,26 @@ def cmd_map(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_shiftmap(a: argparse.Namespace) -> int:
+    import time
+    from .point import warm_kernel
+    from .shiftmap import build_points, report, shift_point
+    bad = _check_executor(a)
+    if bad:
+        return _err(bad)
+    if a.write_kappa_map and not str(a.write_kappa_map).endswith((".yaml", ".yml")):
+        return _err(f"--write-kappa-map {a.write_kappa_map}: expected a .yaml file")
+    points, meta = build_points(a)
+    out = Path(a.out)
+    t0 = time.perf_counter()
+    run = _run_points_cli(points, shift_point, out, a, warm=warm_kernel, desc="shiftmap")
+    if run.interrupted:
+        print(f"cvt-sim: interrupted; the finished points are in {out}: rerun the same command to resume",
+              file=sys.stderr)
+        return 130
+    return report(a, run, meta, out, t0)
+
+
 def cmd_sweep_bench(a: argparse.Namespace) -> int:
     from .bench import print_bench, run_bench
     if a.points < 1 or (a.workers is not None and a.workers < 1):
@@ -186,7 +206,7 @@ def add_parser(subparsers) -> None:
     add_map_arguments(m)
     _executor_args(m)
     m.set_defaults(func=cmd_map)
-    from .shiftmap import add_shiftmap_arguments, cmd_shiftmap
+    from .shiftmap import add_shiftmap_arguments
     sm = subparsers.add_parser("shiftmap", help="shift-speed map dr/dt over thrust ratio x ratio x speed x torque, "
                                "the reduced-order ratio model fitted to it, and the TCU's kappa* map")
     add_shiftmap_arguments(sm)

@@ -435,22 +435,8 @@ def _figure(path: Path, long: pd.DataFrame, fit: pd.DataFrame, form: str, qualit
 
 
 # ---- the command ----------------------------------------------------------------------------------
-def cmd_shiftmap(a: argparse.Namespace) -> int:
-    from .cli import _check_executor, _err, _run_points_cli
-    from .point import warm_kernel
-    bad = _check_executor(a)
-    if bad:
-        return _err(bad)
-    if a.write_kappa_map and not str(a.write_kappa_map).endswith((".yaml", ".yml")):
-        return _err(f"--write-kappa-map {a.write_kappa_map}: expected a .yaml file")
-    points, meta = build_points(a)
-    out = Path(a.out)
-    t0 = time.perf_counter()
-    run = _run_points_cli(points, shift_point, out, a, warm=warm_kernel, desc="shiftmap")
-    if run.interrupted:
-        print(f"cvt-sim: interrupted; the finished points are in {out}: rerun the same command to resume",
-              file=sys.stderr)
-        return 130
+def report(a: argparse.Namespace, run, meta: dict[str, Any], out: Path, t0: float) -> int:
+    """Write the outputs of a finished ``cvt-sim shiftmap`` run and print its summary (``sweep.cli`` runs it)."""
     argv = getattr(a, "argv", None) or sys.argv[1:]
     command = "cvt-sim " + " ".join(shlex.quote(x) for x in argv)
     files, doc = write_outputs(run.table, meta, out, fit_form=a.fit, kappa_map=a.write_kappa_map,
