@@ -80,11 +80,19 @@ def cmd_run_scenario(a: argparse.Namespace) -> int:
     scenario = load_scenario(a.scenario)
     if not (a.period > 0 and math.isfinite(a.period)):
         return _err(f"--period must be positive, got {a.period}")
-    if a.rrd:
-        return _err("--rrd is not written by --scenario runs yet: record to --out FILE.npz")
     out = _writable(a.out, ".npz", "--out") if a.out else None
+    sink_factory = None
+    if a.rrd:
+        rrd = _writable(a.rrd, ".rrd", "--rrd")
+        element_dt = a.element_dt if a.element_dt is not None else RRD_DEFAULT_ELEMENT_DT_S
+        from .telemetry.sil_rrd import sil_sink
+
+        def sink_factory(sim):
+            return sil_sink(rrd, sim, element_every=max(1, int(round(element_dt / a.period))),
+                            meta={"config": cfg.name, "scenario": scenario.name, "period_s": a.period,
+                                  "source": "cvt-sim run --scenario"})
     res = run_scenario(cfg, scenario, tcu, period_s=a.period, method=a.method,
-                       duration_s=a.duration)
+                       duration_s=a.duration, sink_factory=sink_factory)
     if out is not None:
         res.save_npz(out)
     summary = dict(res.meta, **res.summary(), out=str(out) if out else None)
@@ -99,6 +107,8 @@ def cmd_run_scenario(a: argparse.Namespace) -> int:
               f"{summary['thrust_ratio_command_range'][0]:.3g}-{summary['thrust_ratio_command_range'][1]:.3g}")
         if out is not None:
             print(f"  wrote {out}")
+        if a.rrd:
+            print(f"  wrote {a.rrd} (open with 'rerun {a.rrd}')")
     return 0
 
 

@@ -82,18 +82,25 @@ class ClampRule:
 # (ratio R_s / R_p rises), a higher one closes it.  The shift speed grows with |kappa - kappa*|
 # and with the pulley speed, so the controller commands kappa: feed-forward kappa*(r_set) plus a
 # PI on the ratio error, then F_p = kappa F_s and p_p = F_p / A_p, within pressure and rate limits.
-DEFAULT_RATIO_KP = 100.0           # thrust ratio per unit ratio error: a 1 % error moves kappa by 1. Tuned offline
-                                   # (cvt-sim run --scenario ratio_step) on the lubricated, valve-actuated physical set:
-                                   # 1.0 -> 1.3 within 0.1 % in 1.5 s, 1.3 -> 0.8 in about 2 s, held within 0.05 %.
-                                   # (kp 300, tuned for the self-locking wedge of Table 5's friction, made the
-                                   # lubricated plant oscillate between 0.5 and 2.1 with kappa bang-bang at 0.1 / 10)
+DEFAULT_RATIO_KP = 30.0            # thrust ratio per unit ratio error: a 1 % error moves kappa by 0.3. Tuned offline
+                                   # (cvt-sim run --scenario kickdown / default) on the lubricated, valve-actuated
+                                   # physical set to the four TCU figures (docs "Shifting"); kp 100 made the hold at
+                                   # 2:1 (primary near 300 rad/s, where the plant shifts fastest) oscillate by 4 %
 DEFAULT_RATIO_KI = 20.0            # 1/s: integral time kp/ki = 5 s; only trims the feed-forward's error
 DEFAULT_INTEGRAL_ZONE = 0.03       # integrate only within this ratio error: the plant integrates itself, so an
                                    # integrator wound up during a large step would only make it overshoot
-DEFAULT_THRUST_RATIO_RANGE = (0.3, 3.0)       # kappa command limits: the shift speed grows with |kappa - kappa*|
-                                              # and the valves' flow caps it (docs "Shifting")
+DEFAULT_THRUST_RATIO_RANGE = (0.1, 10.0)      # kappa command limits: the shift speed grows with |kappa - kappa*|;
+                                              # a kickdown needs kappa near 0.1, and the valves' flow and the pressure
+                                              # limit cap it (docs "Shifting"); 0.3-3 made a kickdown take 6 s
+DEFAULT_RATE_FEEDFORWARD_S = 8.0              # kappa per unit setpoint rate at 100 rad/s: the 0.3 /s ramps tracked
+                                              # within 3 % (a PI alone lagged by 20 %)
 DEFAULT_PRESSURE_RANGE_PA = (1.0e5, 6.0e6)    # 1-60 bar, typical of CVT clamp hydraulics
 DEFAULT_PRESSURE_RATE_PA_PER_S = 50.0e6       # 50 MPa/s = 25 bar in 50 ms: a fast proportional valve
+RATE_FEEDFORWARD_SPEED_REF = 100.0  # rad/s: rate_feedforward is stated at this primary speed; the shift rate grows
+RATE_FEEDFORWARD_SPEED_MIN = 25.0   # with the primary speed (Ide), so the feed-forward scales with ref / omega_p,
+                                    # the speed floored here (a stopped primary does not shift at all)
+RATE_FEEDFORWARD_MAX_PER_S = 2.0    # a setpoint moving faster than this between updates is a step, not a ramp:
+                                    # no rate feed-forward (one period of a step would slam kappa to a limit)
 
 
 def steady_state_thrust_ratio(ratio: float, ratios: tuple[float, ...], values: tuple[float, ...]) -> float:
@@ -131,6 +138,8 @@ class RatioControllerParams:
     pressure_min_Pa: float = DEFAULT_PRESSURE_RANGE_PA[0]
     pressure_max_Pa: float = DEFAULT_PRESSURE_RANGE_PA[1]
     pressure_rate_Pa_per_s: float = DEFAULT_PRESSURE_RATE_PA_PER_S
+    rate_feedforward_s: float = DEFAULT_RATE_FEEDFORWARD_S      # kappa per unit setpoint rate [s] at RATE_FEEDFORWARD_SPEED_REF: a ramp dr/dt
+                                         # adds -value * dr/dt * ref / omega_p
 
     def __post_init__(self) -> None:
         steady_state_thrust_ratio(1.0, self.thrust_ratio_ratios, self.thrust_ratio_values)
@@ -138,6 +147,7 @@ class RatioControllerParams:
                   (0 < self.thrust_ratio_min < self.thrust_ratio_max, "0 < thrust_ratio_min < thrust_ratio_max"),
                   (0 <= self.pressure_min_Pa < self.pressure_max_Pa, "0 <= pressure_min < pressure_max"),
                   (self.pressure_rate_Pa_per_s > 0, "pressure rate limit > 0"),
+                  (self.rate_feedforward_s >= 0, "rate_feedforward >= 0"),
                   (all(v > 0 for v in self.thrust_ratio_values), "thrust ratios > 0")]
         for ok, what in checks:
             if not ok:
@@ -176,10 +186,12 @@ class RatioController:
         self.params = params or RatioControllerParams()
         self.integrator = 0.0
         self.last: tuple[float, float] | None = None
+        self.last_setpoint: float | None = None
 
     def reset(self, primary_pressure_Pa: float | None = None, secondary_pressure_Pa: float | None = None) -> None:
         """Clear the integrator; the next update's rate limit starts from these pressures (if given)."""
         self.integrator = 0.0
+        self.last_setpoint = None
         self.last = None if primary_pressure_Pa is None else (float(primary_pressure_Pa), float(secondary_pressure_Pa))
 
     def _limit(self, p: float, last: float | None, dt: float) -> tuple[float, bool]:
@@ -194,7 +206,7 @@ class RatioController:
         return out, out != p
 
     def update(self, dt: float, ratio_setpoint: float, ratio_measured: float, torque_Nm: float,
-               primary_radius_m: float) -> RatioCommand:
+               primary_radius_m: float, primary_speed_rad_per_s: float | None = None) -> RatioCommand:
         """Advance by ``dt`` [s] and return the pressures.
 
         Parameters
@@ -202,6 +214,7 @@ class RatioController:
         ratio_setpoint, ratio_measured : R_secondary / R_primary [-]
         torque_Nm : input torque the clamps must transmit [N m] (sign ignored)
         primary_radius_m : primary running radius R_p [m] for the clamp rule
+        primary_speed_rad_per_s : scales the setpoint-rate feed-forward (None: as at the reference speed)
         """
         q = self.params
         if not (dt > 0 and math.isfinite(dt)):
@@ -215,13 +228,30 @@ class RatioController:
         err = ratio_setpoint - ratio_measured
         # a higher ratio needs a lower primary thrust: the PI acts with a negative sign
         trial_i = self.integrator + (q.ki_per_s * err * dt if abs(err) <= q.integral_zone else 0.0)
-        k_raw = kff - q.kp * err - trial_i
+        # setpoint-rate feed-forward: the shift is an integrator (dr/dt grows with |kappa - kappa*|), so a ramp
+        # needs kappa off kappa* by its rate's worth; a PI alone would track it with a lag
+        rate = 0.0 if self.last_setpoint is None else (ratio_setpoint - self.last_setpoint) / dt
+        self.last_setpoint = ratio_setpoint
+        speed = RATE_FEEDFORWARD_SPEED_REF if primary_speed_rad_per_s is None or not math.isfinite(primary_speed_rad_per_s) \
+            else max(abs(primary_speed_rad_per_s), RATE_FEEDFORWARD_SPEED_MIN)
+        ramp = (-q.rate_feedforward_s * rate * RATE_FEEDFORWARD_SPEED_REF / speed
+                if abs(rate) <= RATE_FEEDFORWARD_MAX_PER_S else 0.0)
+        k_raw = kff + ramp - q.kp * err - trial_i
         k_cmd = min(max(k_raw, q.thrust_ratio_min), q.thrust_ratio_max)
         # the clamping rule's force transmits the torque on either pulley (the secondary carries T r at
         # R_s = r R_p): the weaker pulley gets it, the other one kappa times more (or 1/kappa times)
         f_min = self.rule.secondary_force_N(torque_Nm, primary_radius_m)
         f_s_want = f_min if k_cmd >= 1.0 else f_min / k_cmd
-        p_s, sat_s = self._limit(f_s_want / self.rule.piston_area_secondary_m2, last_s, dt)
+        p_s_want = f_s_want / self.rule.piston_area_secondary_m2
+        if last_s is not None:
+            # the rate limit moves both pressures by the same fraction of their way, so the thrust ratio holds
+            # through a clamp change (limiting each alone let the primary, with further to go, lag: kappa dipped
+            # and the ratio shifted by 1 % on a 20 -> 80 N m step)
+            p_p_want = k_cmd * f_s_want / self.rule.piston_area_primary_m2
+            step = q.pressure_rate_Pa_per_s * dt
+            frac = min(1.0, step / max(abs(p_s_want - last_s), 1e-300), step / max(abs(p_p_want - last_p), 1e-300))
+            p_s_want = last_s + frac * (p_s_want - last_s)
+        p_s, sat_s = self._limit(p_s_want, last_s, dt)
         f_s = p_s * self.rule.piston_area_secondary_m2
         want_p = k_cmd * f_s / self.rule.piston_area_primary_m2
         p_p, sat_p = self._limit(want_p, last_p, dt)

@@ -21,9 +21,11 @@ File format::
 Channels: ``ratio`` (ratio setpoint R_s / R_p), ``input_torque`` (input-torque
 demand, drive-positive), ``load_torque`` (constant part of the load on the
 secondary), ``load_damping`` (speed-proportional part: the load is
-``load_torque + load_damping * omega_secondary``, a road-load / dynamometer
-model that gives a torque-driven drive line a steady operating point).  Values
-hold after the last row.  Every error names the file and the key or row.
+``load_torque + load_damping * (omega_secondary - load_speed)``: with ``load_speed``
+absent or 0 a road load that gives a torque-driven drive line a steady operating
+point; with a ``load_speed`` a dynamometer in speed mode that holds the secondary
+near that speed with stiffness ``load_damping``, as a test bench holds vehicle speed
+through a kickdown).  Values hold after the last row.  Every error names the file and the key or row.
 """
 from __future__ import annotations
 
@@ -41,7 +43,8 @@ CHANNELS: dict[str, tuple[str, tuple[float, float], str]] = {
     "ratio": ("1", (0.3, 3.0), "ratio setpoint R_secondary / R_primary"),
     "input_torque": ("TQ", (-1e4, 1e4), "input-torque demand on the primary [N m], drive-positive"),
     "load_torque": ("TQ", (-1e4, 1e4), "constant load torque on the secondary [N m], positive resisting"),
-    "load_damping": ("TQ*T", (0.0, 1e3), "speed-proportional load [N m s/rad]: load += value * omega_s"),
+    "load_damping": ("TQ*T", (0.0, 1e3), "speed-proportional load [N m s/rad]: load += value * (omega_s - load_speed)"),
+    "load_speed": ("W", (0.0, 1e4), "dynamometer speed setpoint [rad/s] of the load's speed term (default 0: a road load)"),
 }
 INTERPOLATIONS = ("linear", "step")
 _TIME_UNITS = {"s": 1.0, "ms": 1e-3}

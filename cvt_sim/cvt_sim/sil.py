@@ -59,6 +59,77 @@ class SilResult:
         np.savez(path, meta=json.dumps(self.meta, default=float), **self.series)
 
 
+# The TCU figures of a scenario run (issue "A plant a transmission engineer would trust", item 4)
+STEP_MAX_S = 0.01             # setpoint rows closer than this are a step (the scenarios write steps 1 ms apart)
+RATIO_STEP_MIN = 0.1          # a ratio change this large is a shift worth a settling time
+TORQUE_STEP_MIN_NM = 10.0     # an input-torque change this large is a torque step
+RAMP_MIN_PER_S = 0.05         # a setpoint moving at least this fast between rows is a ramp
+SETTLE_BAND_REL = 0.02        # "settles within 2 %"
+TORQUE_HOLD_MIN_S = 0.5       # a torque step is a hold test only if the ratio setpoint then holds this long
+AFTER_STEP_S = 0.2            # slip and ramp tracking are judged outside the first 0.2 s after a step / ramp start
+
+
+@dataclass(frozen=True)
+class ShiftFigures:
+    """Per event of the scenario: ratio steps (settling time into the 2 % band), ramps (largest relative
+    tracking error after the first 0.2 s; ``judged`` False for a shift that starts in the spin-up), torque
+    steps at a ratio then held for at least 0.5 s (largest relative error until the next change) and the
+    largest speed-vs-geometric ratio difference outside the spin-up and 0.2 s after any step."""
+
+    ratio_steps: tuple[dict, ...]
+    ramps: tuple[dict, ...]
+    torque_steps: tuple[dict, ...]
+    slip_max_rel: float
+
+    def as_dict(self) -> dict:
+        return {"ratio_steps": list(self.ratio_steps), "ramps": list(self.ramps),
+                "torque_steps": list(self.torque_steps), "slip_max_rel": self.slip_max_rel}
+
+
+def shift_figures(series: dict[str, np.ndarray], scenario: Scenario, exclude_s: float = SETTLE_EXCLUDE_S) -> ShiftFigures:
+    """The TCU figures of a run's ``series`` (:data:`SERIES`) on ``scenario`` (times from the scenario's start)."""
+    t, r_set, r = series["t"] - series["t"][0], series["ratio_setpoint"], series["ratio_measured"]
+    ts = np.asarray(scenario.times_s)
+    cols = {c: np.array([row[i] for row in scenario.values]) for i, c in enumerate(scenario.channels)}
+    rat = cols.get("ratio", np.full(len(ts), np.nan))
+    tq = cols.get("input_torque", np.zeros(len(ts)))
+    changes = [i for i in range(1, len(ts)) if rat[i] != rat[i - 1] or tq[i] != tq[i - 1]]
+    def next_change(t0: float) -> float:
+        later = [ts[i - 1] for i in changes if ts[i - 1] >= t0 - 1e-9 and ts[i] > t0 + 1e-9]
+        return min(later + [float(t[-1])])
+    steps, ramps, torques, quiet = [], [], [], t >= exclude_s
+    for i in range(1, len(ts)):
+        dt_row = ts[i] - ts[i - 1]
+        step = dt_row <= STEP_MAX_S
+        if step and (abs(rat[i] - rat[i - 1]) >= RATIO_STEP_MIN or abs(tq[i] - tq[i - 1]) >= TORQUE_STEP_MIN_NM):
+            quiet &= ~((t >= ts[i - 1]) & (t < ts[i] + AFTER_STEP_S))
+        if step and abs(rat[i] - rat[i - 1]) >= RATIO_STEP_MIN:
+            t_end = next_change(ts[i])
+            sel = (t >= ts[i]) & (t <= t_end)
+            out = np.abs(r[sel] / rat[i] - 1.0) > SETTLE_BAND_REL
+            idx = np.flatnonzero(out)
+            settle = (float(t[sel][idx[-1] + 1] - ts[i - 1]) if idx.size and idx[-1] + 1 < sel.sum() else
+                      (math.inf if idx.size else 0.0))
+            steps.append({"t_s": float(ts[i - 1]), "from": float(rat[i - 1]), "to": float(rat[i]),
+                          "settling_time_s": settle, "held_until_s": float(t_end)})
+        elif step and abs(tq[i] - tq[i - 1]) >= TORQUE_STEP_MIN_NM and rat[i] == rat[i - 1]:
+            t_end = next_change(ts[i])
+            if t_end - ts[i] < TORQUE_HOLD_MIN_S:       # the ratio moves on at once (a tip-out with a shift)
+                continue
+            sel = (t >= ts[i - 1]) & (t <= t_end)
+            torques.append({"t_s": float(ts[i - 1]), "from_Nm": float(tq[i - 1]), "to_Nm": float(tq[i]),
+                            "ratio": float(rat[i]), "error_max_rel": float(np.max(np.abs(r[sel] / rat[i] - 1.0)))})
+        elif not step and abs(rat[i] - rat[i - 1]) / dt_row >= RAMP_MIN_PER_S:
+            sel = (t >= ts[i - 1] + AFTER_STEP_S) & (t <= ts[i])
+            err = np.abs(r[sel] / r_set[sel] - 1.0)
+            ramps.append({"t_s": float(ts[i - 1]), "from": float(rat[i - 1]), "to": float(rat[i]),
+                          "rate_per_s": float((rat[i] - rat[i - 1]) / dt_row),
+                          "error_max_rel": float(err.max()) if err.size else math.nan,
+                          "judged": bool(ts[i - 1] >= exclude_s)})      # a shift during the spin-up is not
+    slip = np.abs(series["ratio_speed"][quiet] / series["ratio_geometric"][quiet] - 1.0)
+    return ShiftFigures(tuple(steps), tuple(ramps), tuple(torques), float(slip.max()) if slip.size else math.nan)
+
+
 SERIES = ("t", "ratio_setpoint", "ratio_measured", "ratio_geometric", "ratio_speed", "torque_demand_Nm",
           "load_torque_Nm", "primary_pressure_Pa", "secondary_pressure_Pa", "thrust_ratio_feedforward",
           "thrust_ratio_command", "integrator", "saturated", "pulley_speed_primary_rad_per_s",
@@ -67,8 +138,12 @@ SERIES = ("t", "ratio_setpoint", "ratio_measured", "ratio_geometric", "ratio_spe
 
 def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float = DEFAULT_PERIOD_S,
                  method: str | None = None, duration_s: float | None = None, sim: Simulator | None = None,
-                 progress=None) -> SilResult:
-    """Play ``scenario`` with the TCU law (parameters ``tcu``: the tcu_node parameter names) on the plant."""
+                 progress=None, sink_factory=None) -> SilResult:
+    """Play ``scenario`` with the TCU law (parameters ``tcu``: the tcu_node parameter names) on the plant.
+
+    ``sink_factory(sim)``, if given, returns a sink of :func:`cvt_sim.telemetry.offline.record`'s kind that reads
+    the simulator itself (an ``.rrd`` writer): it gets every period's state (``add_state``) as the run goes and
+    is closed with the run's metadata (also when the run fails)."""
     t0 = time.perf_counter()
     if sim is None:
         from .cache import settled_simulator
@@ -79,15 +154,32 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
     sim.inputs.primary_torque_Nm = 0.0
     sim.inputs.load_torque_Nm = 0.0
     law = TcuLaw.from_parameters(cfg, tcu, scenario)         # what tcu_node builds from the same names
+    sink = sink_factory(sim) if sink_factory is not None else None
     dur = scenario.duration_s if duration_s is None else duration_s
     k_end = int(round(dur / period_s))
     rows = {k: np.empty(k_end + 1) for k in SERIES}
+    try:
+        _loop(sim, law, n, period_s, k_end, rows, sink, progress)
+    finally:
+        if sink is not None:
+            sink.close({"scenario": scenario.name, "wall_s": time.perf_counter() - t0})
+    meta = {"config": cfg.name, "scenario": scenario.name, "period_s": period_s, "dt_s": sim.dt,
+            "integrator": sim.integrator.name, "steps_per_period": n, "wall_s": time.perf_counter() - t0,
+            "tcu": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in tcu.items()}}
+    return SilResult(rows, meta)
+
+
+def _loop(sim: Simulator, law: TcuLaw, n: int, period_s: float, k_end: int, rows: dict, sink, progress) -> None:
     for k in range(k_end + 1):
         t = k * n * sim.dt
+        if sink is not None:
+            sink.add_state(k)
         v = status_inputs(sim)
         cmd = law.update(t, v, period_s)
         o = sim.scalar_outputs()
         st = cmd.status
+        if sink is not None and hasattr(sink, "add_controller"):
+            sink.add_controller(t, st)                  # the tcu/status record of this period
         for name in ("ratio_setpoint", "ratio_measured", "torque_demand_Nm", "load_torque_Nm", "thrust_ratio_feedforward",
                      "thrust_ratio_command", "integrator", "saturated"):
             rows[name][k] = st[name]
@@ -106,10 +198,6 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
         sim.advance(n)
         if progress is not None and k % 100 == 0:
             progress(k / k_end)
-    meta = {"config": cfg.name, "scenario": scenario.name, "period_s": period_s, "dt_s": sim.dt,
-            "integrator": sim.integrator.name, "steps_per_period": n, "wall_s": time.perf_counter() - t0,
-            "tcu": {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in tcu.items()}}
-    return SilResult(rows, meta)
 
 
 def tcu_parameters(overrides: dict | None = None) -> dict:

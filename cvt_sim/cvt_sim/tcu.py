@@ -4,7 +4,7 @@
 this class, so they are the same controller code.  Per update, from the plant's status values
 (the ``status`` topic's fields; only the ones named in :data:`STATUS_INPUTS` are read) and the
 simulated time: the scenario's setpoints (or the fixed ones), the input-torque demand, the
-dynamometer load (``load_torque + load_damping * omega_s``, scenarios with load channels), the
+dynamometer load (``load_torque + load_damping * (omega_s - load_speed)``, scenarios with load channels), the
 secondary clamp from the clamping rule and the primary pressure from the ratio controller
 (:mod:`cvt_sim.control`), and the ``tcu/status`` record.  Pure Python on plain numbers: the
 same sequence of calls gives bit-identical commands.
@@ -65,7 +65,7 @@ class TcuLaw:
             thrust_ratio_values=tuple(p["thrust_ratio.values"]),
             thrust_ratio_min=p["thrust_ratio.limits"][0], thrust_ratio_max=p["thrust_ratio.limits"][1],
             pressure_min_Pa=p["pressure.limits"][0], pressure_max_Pa=p["pressure.limits"][1],
-            pressure_rate_Pa_per_s=p["pressure.rate_limit"])
+            pressure_rate_Pa_per_s=p["pressure.rate_limit"], rate_feedforward_s=p["rate_feedforward"])
         return cls(cfg, rule, cp, scenario=scenario, ratio=float(p.get("ratio", 1.0)),
                    torque_demand=float(p.get("torque_demand", 0.0)),
                    ratio_feedback=p.get("ratio_feedback", "geometric"))
@@ -91,7 +91,8 @@ class TcuLaw:
             self.ratio_set = s.get("ratio", self.ratio_set)
             self.torque_set = s.get("input_torque", self.torque_set)
             if "load_torque" in s or "load_damping" in s:
-                load = s.get("load_torque", 0.0) + s.get("load_damping", 0.0) * v["pulley_speed_secondary_rad_per_s"]
+                load = s.get("load_torque", 0.0) + s.get("load_damping", 0.0) * (
+                    v["pulley_speed_secondary_rad_per_s"] - s.get("load_speed", 0.0))
             active = 1.0 if ts <= self.scenario.duration_s else 0.0
             if not active and not self.done:
                 self.done = finished = True
@@ -99,7 +100,8 @@ class TcuLaw:
         rp = v["running_radius_primary_m"] or v["contact_radius_primary_m"]
         if not (r_meas > 0 and rp > 0):
             r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], MIN_RADIUS_M)
-        cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp)
+        omega_p = v["ratio_speed"] * v["pulley_speed_secondary_rad_per_s"]       # omega_p / omega_s * omega_s
+        cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp, omega_p)
         status = {
             "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
             "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,

@@ -3,7 +3,7 @@
 The step sequence is the same on both sides (the plant step the FMU reports, the same number of steps per
 communication step, inputs applied at the start of each step), so the traces are compared bit for bit.
 The commands close the loop as the mock TCU does: the scenario's ratio set point through the ratio controller
-(clamp pressures), its input torque, and its dynamometer load ``load_torque + load_damping * omega_s``.
+(clamp pressures), its input torque, and its dynamometer load ``load_torque + load_damping * (omega_s - load_speed)``.
 """
 from __future__ import annotations
 
@@ -37,7 +37,8 @@ class Tcu:
         cmd = self.ctl.update(H, s["ratio"], rec[RI["ratio_geometric"]], s["input_torque"],
                               rec[RI["running_radius_primary_m"]])
         return {"primary_torque_Nm": s["input_torque"],
-                "load_torque_Nm": s["load_torque"] + s["load_damping"] * rec[RI["pulley_speed_secondary_rad_per_s"]],
+                "load_torque_Nm": s["load_torque"] + s["load_damping"] * (rec[RI["pulley_speed_secondary_rad_per_s"]]
+                                                                          - s.get("load_speed", 0.0)),
                 "primary_pressure_Pa": cmd.primary_pressure_Pa, "secondary_pressure_Pa": cmd.secondary_pressure_Pa}
 
 

@@ -69,3 +69,4 @@ def test_ratio_step_is_followed_and_held_offline(settled):
     late = s["t"] >= 1.0
     slip = np.abs(s["ratio_speed"][late] / s["ratio_geometric"][late] - 1.0)
     assert np.max(slip) <= GROSS_SLIP_TOL
+

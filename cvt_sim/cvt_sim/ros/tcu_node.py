@@ -6,7 +6,7 @@ torque, the secondary clamp pressure from the clamping rule ``F_s = SF T cos(bet
 (2 mu R_p)`` and the primary pressure from a ratio controller (PI on the ratio error
 with feed-forward from the steady-state thrust ratio, pressure and rate limits) —
 both in :mod:`cvt_sim.control`, ROS-free.  With a scenario that has load channels it
-also commands the load torque (a dynamometer: ``load_torque + load_damping * omega_s``).
+also commands the load torque (a dynamometer: ``load_torque + load_damping * (omega_s - load_speed)``).
 
 It runs on simulated time: each update is triggered by a ``status`` record of the
 plant and uses its stamp, so in ``lockstep`` (``mode: lockstep``, it then answers every
@@ -30,7 +30,8 @@ STAMP_GRID_TOL_NS = 1000        # a status stamp within 1 us of the controller g
 
 def _specs() -> list[ParamSpec]:
     from ..control import (DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_PRESSURE_RANGE_PA, DEFAULT_PRESSURE_RATE_PA_PER_S,
-                           DEFAULT_RATIO_KI, DEFAULT_RATIO_KP, DEFAULT_SAFETY_FACTOR, DEFAULT_THRUST_RATIO_RANGE)
+                           DEFAULT_RATE_FEEDFORWARD_S, DEFAULT_RATIO_KI, DEFAULT_RATIO_KP, DEFAULT_SAFETY_FACTOR,
+                           DEFAULT_THRUST_RATIO_RANGE)
     return [
         params_file_spec(),
         ParamSpec("config", "physical_involute", "plant parameter set the clamp rule is calibrated for "
@@ -55,6 +56,8 @@ def _specs() -> list[ParamSpec]:
                   read_only=True),
         ParamSpec("kp", DEFAULT_RATIO_KP, "thrust ratio per unit ratio error", non_negative, read_only=True),
         ParamSpec("ki", DEFAULT_RATIO_KI, "integral gain [1/s]", non_negative, read_only=True),
+        ParamSpec("rate_feedforward", DEFAULT_RATE_FEEDFORWARD_S, "setpoint-rate feed-forward [s]: kappa per unit "
+                  "ratio rate at 100 rad/s of primary speed (scaled by 100 / omega_p)", non_negative, read_only=True),
         ParamSpec("thrust_ratio.ratios", [1.0], "ratios of the steady-state thrust-ratio table", read_only=True,
                   type_name="double_array"),
         ParamSpec("thrust_ratio.values", [1.0], "F_p / F_s holding each ratio (feed-forward)", read_only=True,

@@ -40,14 +40,17 @@
     ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
     safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
     min_clamp_force: 2000.0          # N
-    kp: 100.0                        # thrust ratio per unit ratio error (a 1 % error: 1 of kappa; lubricated plant, valve-limited)
+    kp: 30.0                         # thrust ratio per unit ratio error (a 1 % error: 0.3 of kappa); tuned offline on
+                                     # the lubricated, valve-actuated plant (docs "Shifting": the four TCU figures)
     ki: 20.0                         # 1/s (inside a 0.03 ratio-error zone): trims the feed-forward's error
-    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward): measured at Table 5's friction;
-    # on the lubricated plant the integrator trims it (kappa held 1.3 at 0.94 in the offline ratio_step run,
-    # docs "Shifting"); not re-measured at 0.8 and 1.0
-    thrust_ratio.ratios: [0.8, 1.0, 1.3]
-    thrust_ratio.values: [1.17, 1.0, 1.0]
-    thrust_ratio.limits: [0.3, 3.0]  # the shift speed grows with |kappa - kappa*|; the valves' flow caps it
+    rate_feedforward: 8.0            # s: kappa per unit setpoint rate at 100 rad/s (scaled by 100 / omega_p): a ramp
+                                     # needs kappa off kappa* by its rate's worth (the shift is an integrator)
+    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward): the kappa held in the offline
+    # kickdown run (0.5: 20 N m, 1.0: 20-80 N m, 2.0: 50 N m); the integrator trims the torque dependence
+    thrust_ratio.ratios: [0.5, 1.0, 2.0]
+    thrust_ratio.values: [2.15, 1.2, 0.85]
+    thrust_ratio.limits: [0.1, 10.0] # a kickdown needs kappa far below kappa*: the valves' flow and the 6 MPa
+                                     # pressure limit cap the shift speed, not these limits
     pressure.limits: [1.0e5, 6.0e6]  # Pa
     pressure.rate_limit: 5.0e7       # Pa/s
 
