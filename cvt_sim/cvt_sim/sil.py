@@ -21,6 +21,7 @@ from .period import steps_per_period
 from .tcu import TcuLaw
 
 DEFAULT_PERIOD_S = 0.001
+NS_PER_S = 1_000_000_000
 SETTLE_EXCLUDE_S = 1.0      # tracking figures leave out the spin-up
 
 
@@ -169,13 +170,25 @@ def run_scenario(cfg: Config, scenario: Scenario, tcu: dict, *, period_s: float 
     return SilResult(rows, meta)
 
 
+def stamped(t: float) -> tuple[int, float]:
+    """A plant time as the ROS path carries it: ``status`` is stamped with ``t`` rounded to the nanosecond and
+    ``tcu_node`` reads the stamp back as seconds (``cvt_msgs_py.convert.stamp_ns`` and ``seconds``, the same
+    arithmetic), so the controller sees the same times here and over ROS."""
+    ns = int(round(float(t) * NS_PER_S))
+    return ns, int(ns // NS_PER_S) + int(ns % NS_PER_S) * 1e-9
+
+
 def _loop(sim: Simulator, law: TcuLaw, n: int, period_s: float, k_end: int, rows: dict, sink, progress) -> None:
+    last_ns = None
     for k in range(k_end + 1):
-        t = k * n * sim.dt
+        ns, t = stamped(sim.state.t)
+        # tcu_node's dt: the configured period first, then the stamps' difference
+        dt = period_s if last_ns is None else (ns - last_ns) * 1e-9
+        last_ns = ns
         if sink is not None:
             sink.add_state(k)
         v = status_inputs(sim)
-        cmd = law.update(t, v, period_s)
+        cmd = law.update(t, v, dt)
         o = sim.scalar_outputs()
         st = cmd.status
         if sink is not None and hasattr(sink, "add_controller"):

@@ -1,7 +1,10 @@
-"""tcu_node + sim_node in lockstep playing the ratio_step scenario: ratio steps 1.0 -> 1.3 -> 0.8
-under a constant 20 N m are followed within 2 % and held for 2 s, without gross slip."""
+"""tcu_node + sim_node in lockstep playing the ``kickdown`` bench scenario (upshift ramp at 0.3 /s, kickdown
+0.5 -> 2.0, back to 1:1, torque step 20 -> 80 N m): the four TCU figures of the offline test
+(``tests/validation/test_tcu_figures.py``) hold over ROS, and the ratio trace is the one of the ROS-free
+software-in-the-loop run (``cvt-sim run --scenario kickdown``: the same controller code and plant)."""
 from __future__ import annotations
 
+import math
 import signal
 
 import numpy as np
@@ -15,17 +18,16 @@ from rosutil import Client, NodeProcess  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
-RATIO_TOL = 0.02                 # issue: steady-state tracking within 2 %
-GROSS_SLIP_TOL = 0.05            # speed ratio within 5 % of the geometric ratio: the chain is not slipping grossly
-                                 # (a slipping pulley in this model runs away by 100 % and more)
-# hold windows of configs/scenarios/ratio_step.yaml: steps at 0.5 s (-> 1.3) and 7 s (-> 0.8), 2 s holds
-# (the plant is within 2 % at about 3.6 s and 13 s: the converged plant shifts at most ~0.1 /s)
-WINDOWS = ((4.5, 6.5, 1.3), (16.5, 18.5, 0.8))
-MIN_SAMPLES = 100                # of 400 status records per window (a slow reader may miss some)
-# A 5 ms control period (200 Hz TCU, a common rate for ratio control) keeps the lockstep round trips,
-# which a loaded machine makes slow, to 2000 for the run; the physics step is unchanged (dt divides it).
-CONTROL_PERIOD_S = 0.005
-RATE_HZ = 1.0 / CONTROL_PERIOD_S
+SCENARIO = "kickdown"
+CONTROL_PERIOD_S = 0.001            # the shipped TCU's period (the offline figures are measured at it)
+RUN_WALL_TIMEOUT_S = 900.0          # 11 000 lockstep round trips on a loaded 2-core machine
+KICKDOWN_SETTLE_MAX_S = 1.5         # issue: 0.5 -> 2.0 within 2 % in <= 1.5 s
+RAMP_TRACK_TOL = 0.03               # issue: a 0.3 /s upshift ramp tracked within 3 %
+TORQUE_HOLD_TOL = 0.01              # issue: held within 1 % through 20 -> 80 N m
+SLIP_TOL = 0.02                     # issue: speed ratio within 2 % of the geometric ratio
+# SIL vs ROS: both run TcuLaw on the same plant code with the same times (sil.stamped) and float64 values
+# carried exactly by DDS, so the traces are expected bit-identical; this bound is what the comparison reports
+SIL_ROS_RATIO_TOL = 0.0
 
 
 @pytest.fixture(scope="module")
@@ -36,13 +38,13 @@ def run(tmp_path_factory):
     from cvt_msgs_py import topics as T
     d = tmp_path_factory.mktemp("tcu")
     sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0,
-                                   "control_period": CONTROL_PERIOD_S, "rate_status": RATE_HZ,
-                                   "rate_joint_states": RATE_HZ, "rate_ratio": RATE_HZ}, log=d / "sim.log")
+                                   "control_period": CONTROL_PERIOD_S}, log=d / "sim.log")
     from cvt_sim.ros import bringup            # the tcu gets the launch file's parameter file
-    _, nodes = bringup.read_launch(bringup.launch_file_path(), {"mode": "lockstep", "scenario": "ratio_step"})
+    _, nodes = bringup.read_launch(bringup.launch_file_path(), {"mode": "lockstep", "scenario": SCENARIO})
     tcu_spec = next(n for n in nodes if n.executable == "tcu_node")
     tcu = NodeProcess("tcu_node", extra=["--params-file", tcu_spec.param_files[0], "-p", "mode:=lockstep",
-                                         "-p", "scenario:=ratio_step", "-p", f"period:={CONTROL_PERIOD_S}"], log=d / "tcu.log")
+                                         "-p", f"scenario:={SCENARIO}", "-p", f"period:={CONTROL_PERIOD_S}"],
+                      log=d / "tcu.log")
     client = Client("tcu_test_observer")
     q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     status: dict[int, dict] = {}
@@ -53,12 +55,14 @@ def run(tmp_path_factory):
     client.node.create_subscription(PointCloud2, T.TCU_STATUS,
                                     lambda m: tcu_status.setdefault(C.stamp_to_ns(m.header.stamp),
                                                                     C.tcu_status_from_msg(m).values), q)
-    end_ns = int(WINDOWS[-1][1] * 1e9)
+    from cvt_sim.scenario import load_scenario
+    sc = load_scenario(SCENARIO)
+    end_ns = C.stamp_ns(sc.duration_s)
     try:
-        client.spin_until(lambda: status and max(status) >= end_ns, timeout=900.0, what="18.5 s of simulated time",
-                          proc=sim)
+        client.spin_until(lambda: tcu_status and max(tcu_status) >= end_ns, timeout=RUN_WALL_TIMEOUT_S,
+                          what=f"{sc.duration_s:g} s of simulated time", proc=sim)
         assert tcu.alive(), tcu.log_text()[-3000:]
-        yield status, tcu_status
+        yield sc, status, tcu_status
     finally:
         client.close()
         rc_tcu = tcu.stop(signal.SIGTERM)
@@ -66,33 +70,77 @@ def run(tmp_path_factory):
         assert rc_tcu == 0 and rc_sim == 0, (rc_tcu, rc_sim, tcu.log_text()[-2000:], sim.log_text()[-2000:])
 
 
-def _window(records: dict[int, dict], t0: float, t1: float) -> list[dict]:
-    return [v for ns, v in sorted(records.items()) if t0 * 1e9 <= ns < t1 * 1e9]
+@pytest.fixture(scope="module")
+def series(run):
+    """The run's traces on the control grid, as the offline run names them (cvt_sim.sil.SERIES)."""
+    sc, status, tcu_status = run
+    ks = sorted(k for k in tcu_status if k in status)
+    missing = sorted(set(tcu_status) - set(status))
+    assert len(ks) >= 0.99 * len(tcu_status), f"{len(missing)} periods without a status record: {missing[:5]}"
+    st = [status[k] for k in ks]
+    tc = [tcu_status[k] for k in ks]
+    return {"t": np.array(ks) * 1e-9, "ratio_setpoint": np.array([v["ratio_setpoint"] for v in tc]),
+            "ratio_measured": np.array([v["ratio_measured"] for v in tc]),
+            "ratio_geometric": np.array([v["ratio_geometric"] for v in st]),
+            "ratio_speed": np.array([v["ratio_speed"] for v in st])}
 
 
-@pytest.mark.parametrize("t0, t1, target", WINDOWS)
-def test_ratio_setpoint_is_followed_within_2_percent_and_held_for_2_s(run, t0, t1, target):
-    status, tcu_status = run
-    w = _window(status, t0, t1)
-    assert len(w) >= MIN_SAMPLES
-    r = np.array([v["ratio_geometric"] for v in w])
-    err = np.abs(r / target - 1)
-    assert err.max() < RATIO_TOL, (r.min(), r.max())
-    slip = np.abs(np.array([v["ratio_speed"] for v in w]) / r - 1)
-    assert slip.max() < GROSS_SLIP_TOL, slip.max()
-    # constant input torque through the window, and the controller saw the same setpoint
-    tw = _window(tcu_status, t0, t1)
-    assert len(tw) >= MIN_SAMPLES
-    assert {v["torque_demand_Nm"] for v in tw} == {20.0} and {v["ratio_setpoint"] for v in tw} == {target}
-    assert all(v["applied_torque_primary_Nm"] == 20.0 for v in w)
+@pytest.fixture(scope="module")
+def figures(run, series):
+    from cvt_sim.sil import shift_figures
+    return shift_figures(series, run[0])
+
+
+def test_every_period_was_answered(run):
+    sc, status, tcu_status = run
+    ks = sorted(tcu_status)
+    assert np.all(np.diff(ks) == int(round(CONTROL_PERIOD_S * 1e9))), "the controller skipped a period"
+
+
+def test_the_kickdown_settles_within_2_percent_in_1_5_s(figures):
+    kd = [s for s in figures.ratio_steps if s["from"] <= 0.5 and s["to"] >= 2.0]
+    assert kd, figures.ratio_steps
+    assert all(s["settling_time_s"] <= KICKDOWN_SETTLE_MAX_S for s in figures.ratio_steps), figures.ratio_steps
+
+
+def test_the_upshift_ramp_is_tracked_within_3_percent(figures):
+    judged = [r for r in figures.ramps if r["judged"]]
+    assert judged, figures.ramps
+    assert all(r["error_max_rel"] <= RAMP_TRACK_TOL for r in judged), judged
+
+
+def test_the_ratio_is_held_within_1_percent_through_the_torque_step(figures):
+    assert figures.torque_steps, "no torque step at a held ratio"
+    assert all(s["error_max_rel"] <= TORQUE_HOLD_TOL for s in figures.torque_steps), figures.torque_steps
+
+
+def test_no_gross_slip(figures):
+    assert figures.slip_max_rel <= SLIP_TOL, figures.slip_max_rel
+
+
+def test_the_ros_session_gives_the_trace_of_the_ros_free_run(run, series):
+    """``cvt-sim run --scenario`` of the same scenario and parameters: the same controller on the same plant."""
+    from cvt_sim.params import load_config
+    from cvt_sim.sil import run_scenario, tcu_parameters
+    sc = run[0]
+    sil = run_scenario(load_config("physical_involute"), sc, tcu_parameters({"period": CONTROL_PERIOD_S}),
+                       period_s=CONTROL_PERIOD_S)
+    t_sil = np.rint(sil.series["t"] * 1e9).astype(np.int64)
+    t_ros = np.rint(series["t"] * 1e9).astype(np.int64)
+    common, i_sil, i_ros = np.intersect1d(t_sil, t_ros, return_indices=True)
+    assert len(common) >= 0.99 * len(t_sil)
+    a, b = sil.series["ratio_geometric"][i_sil], series["ratio_geometric"][i_ros]
+    diff = np.abs(a - b)
+    worst = int(np.argmax(diff))
+    assert diff.max() <= SIL_ROS_RATIO_TOL, (f"ratio differs by {diff.max():.3g} at t = {common[worst] * 1e-9:.3f} s "
+                                             f"(first difference at t = {common[np.argmax(diff > 0)] * 1e-9:.3f} s)")
 
 
 def test_controller_clamps_at_least_the_slip_safe_force(run):
     """Both pulleys are clamped at least with the rule's force F = SF T cos(beta) / (2 mu R_p)."""
-    import math
     from cvt_sim.control import ClampRule
     from cvt_sim.params import load_config
-    status, tcu_status = run
+    _, status, tcu_status = run
     rule = ClampRule.from_config(load_config("physical_involute"))
     for ns, v in sorted(tcu_status.items())[::50]:
         f_min = rule.secondary_force_N(v["clamp_torque_Nm"], v["primary_radius_m"])
