@@ -90,7 +90,9 @@ def test_main_job_end_to_end(tmp_path, env):
     assert sm["sim_time_s"] >= 0.4                          # the whole scenario was played
     for key in ("ratio_error_rms", "ratio_error_max", "efficiency", "pins_slipping_mean", "real_time_factor"):
         assert sm[key] is not None, key
-    assert sm == summarize(rrd)                              # every figure comes from the recording
+    assert {k: v for k, v in sm.items() if k != "mode"} == summarize(rrd)   # every figure comes from the recording
+    rt = sm["realtime"]                                      # held or not, and why, from the plant's diagnostics
+    assert isinstance(rt["held"], bool) and rt["windows"] >= 1 and "reanchors" in rt, rt
     from cvt_sim.telemetry import load_run
     rec = load_run(rrd)                  # the plant's status over the whole scenario (drained at the stop)
     assert rec.t[-1] - rec.t[0] >= 0.4

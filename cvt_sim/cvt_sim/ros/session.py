@@ -28,6 +28,8 @@ from ..telemetry.offline import StopFlag
 LOGGER_READY_S = 120.0        # the logger's first progress file (imports + DDS set-up on a loaded machine)
 STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
+REALTIME_HELD_RTF = 0.99      # "real time held": the run's own real-time factor at least this, and no re-anchor
+DIAG_RTF_WARN = 0.98          # a diagnostics window below this is "behind real time" (the plant's WARN threshold)
 
 
 # sim_node's qos_depth comes from the launch file: with the logger its output writers keep 2000 samples (2 s
@@ -89,7 +91,29 @@ def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
         out["pins_in_contact_mean"] = float(np.mean(pc[:, 2]))
     if "chain_slip_m_per_s" in s:
         out["chain_slip_mean_m_per_s"] = float(np.mean(np.abs(s["chain_slip_m_per_s"])))
+    out["realtime"] = _realtime(s, out.get("real_time_factor"))
     return out
+
+
+def _realtime(s: dict, rtf: float | None) -> dict:
+    """Whether the plant held real time over the run, and why not, from its /diagnostics in the recording."""
+    d = {}
+    if "diag_real_time_factor" in s and len(s["diag_real_time_factor"]):
+        w = s["diag_real_time_factor"][1:]          # the first window follows the start (not judged by the plant)
+        d["windows"] = int(len(w))
+        d["windows_behind"] = int(np.sum(w < DIAG_RTF_WARN))
+    for k in ("reanchors", "overruns", "overrun_episodes"):
+        v = s.get(f"diag_{k}")
+        if v is not None and len(v):
+            d[k] = int(v[-1] - v[0])
+    ws, sw = s.get("diag_wall_s"), s.get("diag_stepping_wall_s")
+    if ws is not None and sw is not None and len(ws) > 1 and ws[-1] > ws[0]:
+        d["stepping_fraction"] = float((sw[-1] - sw[0]) / (ws[-1] - ws[0]))
+    pc = s.get("diag_process_cpu_s")
+    if pc is not None and ws is not None and len(pc) > 1 and ws[-1] > ws[0]:
+        d["plant_cpu_per_wall"] = float((pc[-1] - pc[0]) / (ws[-1] - ws[0]))
+    d["held"] = bool(rtf is not None and rtf >= REALTIME_HELD_RTF and d.get("reanchors", 0) == 0)
+    return d
 
 
 def print_summary(sm: dict, out=sys.stdout) -> None:
@@ -98,7 +122,27 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
         return "n/a" if v is None else format(v, fmt)
     print("cvt-sim session: summary (read back from the recording)", file=out)
     print(f"  simulated {f('sim_time_s', '.3f')} s, {sm.get('status_records')} status records, real-time factor "
-          f"{f('real_time_factor', '.3f')}", file=out)
+          f"{f('real_time_factor', '.3f')} (simulated over wall time from the first status on: start-up not counted)",
+          file=out)
+    rt = sm.get("realtime") or {}
+    if sm.get("mode", "realtime") == "realtime":
+        if rt.get("held"):
+            print(f"  real time: held (real-time factor >= {REALTIME_HELD_RTF:g}, {rt.get('reanchors', 0)} re-anchors, "
+                  f"{rt.get('overruns', 'n/a')} late periods)", file=out)
+        else:
+            why = []
+            if rt.get("windows"):
+                why.append(f"the plant's diagnostics were behind real time (< {DIAG_RTF_WARN:g}) in "
+                           f"{rt['windows_behind']} of {rt['windows']} windows")
+            if rt.get("reanchors"):
+                why.append(f"it re-anchored its clock {rt['reanchors']} times (diagnostics ERROR)")
+            if "stepping_fraction" in rt:
+                why.append(f"the core's stepping took {100 * rt['stepping_fraction']:.0f} % of the wall time, the "
+                           f"plant process {rt.get('plant_cpu_per_wall', float('nan')):.2f} cores"
+                           + ("; the machine is too slow or too loaded for this plant" if rt["stepping_fraction"] > 0.9
+                              else "; the rest went to telemetry and waiting for the CPU"))
+            print("  real time: NOT held" + (": " + "; ".join(why) if why else " (no diagnostics in the recording)"),
+                  file=out)
     print(f"  ratio tracking error: rms {f('ratio_error_rms', '.4f')}, max {f('ratio_error_max', '.4f')} "
           f"(geometric ratio vs the controller's setpoint, spin-up skipped)", file=out)
     print(f"  efficiency: {f('efficiency', '.4f')} cumulative, {f('efficiency_mean_under_load', '.4f')} mean "
@@ -213,6 +257,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
     if not rrd.exists():
         return rc or 1, None
     sm = summarize(rrd)
+    sm["mode"] = mode
     if stop.signum is not None:
         sm["interrupted"] = True
     return rc, sm

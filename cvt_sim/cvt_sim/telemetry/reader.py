@@ -157,6 +157,11 @@ def _load_rrd(p: Path) -> RunData:
             name = f"energy_{ent.rsplit('/', 1)[1]}_J"
             series[name] = v[:, 0]
             units[name] = "J"
+    for ent, comps in temporal.items():          # the plant's /diagnostics (ROS recordings): diag_<key>, _t
+        if ent.startswith(tree.DIAGNOSTICS_PREFIX + "/") and "Scalars:scalars" in comps:
+            t_ns, v = _series(comps["Scalars:scalars"])
+            name = f"diag_{ent.rsplit('/', 1)[1]}"
+            series[name], series[name + "_t"] = v[:, 0], t_ns * 1e-9
     el_t = None
     el: dict[str, np.ndarray] = {}
     if tree.STATE_ENTITY in temporal:
