@@ -153,19 +153,44 @@ class _Sink:
             self.diag = d
 
 
+BENCH_NS = "/cvt_bench"
+
+
+def product_peers(mode: str, log_dir: str, ns: str = BENCH_NS) -> list[list[str]]:
+    """The main job's other processes, from the launch file as ``cvt-sim session`` starts them: ``tcu_node``
+    playing the default scenario in ``mode`` (its four commands every period, and ``cmd/ready`` in lockstep) and
+    ``rerun_logger`` saving a recording (a second reader of every output), in the benchmark's namespace."""
+    from . import bringup
+    cmds = bringup.plan(None, {"mode": mode, "logger": "true", "scenario": "default"})
+    out = []
+    for c in cmds:
+        name = Path(c[0]).name
+        if name == "sim_node":
+            continue
+        c = [a.replace("__ns:=/cvt", f"__ns:={ns}") if a.startswith("__ns:=") else a for a in c]
+        if name == "rerun_logger":
+            c += ["-p", f"save:={Path(log_dir) / f'bench_{mode}.rrd'}"]
+        out.append(c)
+    return out
+
+
 def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
              topics: list[str] | None = None, params: list[str] | None = None, raw: bool = True,
-             depth: int = 0) -> dict:
-    """Start sim_node in ``mode``, subscribe to everything, measure over ``seconds`` of wall time."""
+             depth: int = 0, peers: list[list[str]] | None = None, tag: str = "") -> dict:
+    """Start sim_node in ``mode`` (and ``peers``: more processes, e.g. :func:`product_peers`), subscribe to
+    everything, measure over ``seconds`` of wall time."""
     import rclpy
     from .runtime import find_executable
     exe = find_executable("cvt_sim", "sim_node")
-    ns = "/cvt_bench"
+    ns = BENCH_NS
     proc = subprocess.Popen([exe, "--ros-args", "-r", f"__ns:={ns}", "-p", f"mode:={mode}", "-p",
                              f"config:={config}", "-p", "diagnostics_period:=0.5",
                              *(a for prm in params or () for a in ("-p", prm))], env=env,
-                            start_new_session=True, stdout=open(Path(log_dir) / f"sim_node_{mode}.log", "w"),
+                            start_new_session=True, stdout=open(Path(log_dir) / f"sim_node_{mode}{tag}.log", "w"),
                             stderr=subprocess.STDOUT)
+    others = [subprocess.Popen(c, env=env, start_new_session=True, stderr=subprocess.STDOUT,
+                               stdout=open(Path(log_dir) / f"{Path(c[0]).name}_{mode}{tag}.log", "w"))
+              for c in peers or ()]
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx)
     node = rclpy.create_node("cvt_bench_sink", context=ctx)
@@ -195,8 +220,15 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
             ex.spin_once(timeout_sec=0.05)
             d1 = sink.diag
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(timeout=30)
+        for p in others + [proc]:               # the controller first, the logger before the plant: as the session
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in others + [proc]:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     sim_s = t1 - t0
@@ -209,7 +241,8 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
     due = {k: due_all[k] for k in got}
     out = {"mode": mode, "wall_s": wall, "sim_s": sim_s, "real_time_factor": sim_s / wall,
            "received": got, "received_fraction": {k: got[k] / due[k] if due[k] else float("nan") for k in got},
-           "exit_code": proc.returncode}
+           "exit_code": proc.returncode, "peers": [Path(c[0]).name for c in peers or ()],
+           "peer_exit_codes": [p.returncode for p in others]}
     if d1 and d0:
         out["overruns"] = int(d1.get("overruns", 0)) - int(d0.get("overruns", 0))
         out["overrun_episodes"] = int(d1.get("overrun_episodes", 0)) - int(d0.get("overrun_episodes", 0))
@@ -260,11 +293,22 @@ def cmd_bench(a) -> int:
     res["subscriber"] = "raw (counts serialized messages)" if raw else "deserializing rclpy subscriber"
     res["qos_depth"] = a.qos_depth or "contract (10)"
     res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw, a.qos_depth)
+    if not a.no_product:
+        # what the main job adds: the TCU's four commands every period and the logger reading every output (with
+        # the launch file's deep writer history for it); fast mode (the cost goal) and lockstep (TCU in the loop)
+        pp = params + ["qos_depth:=2000"] * (not a.qos_depth)
+        res["node_fast_product"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, pp, raw, a.qos_depth,
+                                            product_peers("fast", log_dir), "_product")
+        res["node_lockstep_product"] = node_run("lockstep", a.seconds, a.config, env, log_dir, topics, pp, raw,
+                                                a.qos_depth, product_peers("lockstep", log_dir), "_product")
     # the core again after the node window: on a shared machine the load moves; the cost uses the mean
     res["core_after"] = core_rtf(a.config, 1e-3, a.seconds, a.method)
     res["core_neighbour_busy"] = core_rtf_neighbour_busy(a.config, 1e-3, a.seconds, a.method)
     core_mean = 0.5 * (res["core"]["real_time_factor"] + res["core_after"]["real_time_factor"])
     res["telemetry_cost"] = 1.0 - res["node_fast"]["real_time_factor"] / core_mean
+    if "node_fast_product" in res:
+        res["telemetry_cost_product"] = 1.0 - res["node_fast_product"]["real_time_factor"] / core_mean
+        res["lockstep_cost_product"] = 1.0 - res["node_lockstep_product"]["real_time_factor"] / core_mean
     if "cpu_real_time_factor" in res["node_fast"]:
         cpu_mean = 0.5 * (res["core"]["cpu_real_time_factor"] + res["core_after"]["cpu_real_time_factor"])
         res["telemetry_cost_cpu"] = 1.0 - res["node_fast"]["cpu_real_time_factor"] / cpu_mean
@@ -295,6 +339,15 @@ def cmd_bench(a) -> int:
           f"{' '.join(params) or 'defaults'}")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
           f"{100 * res['telemetry_cost']:.1f} % of the core's speed (mean of before and after; goal < 20 %)")
+    if "node_fast_product" in res:
+        fp, lp = res["node_fast_product"], res["node_lockstep_product"]
+        print(f"  with the main job's traffic (tcu_node sending its commands every period, rerun_logger reading "
+              f"every output and saving, {', '.join(fp['peers'])}):")
+        print(f"    sim_node fast        real-time factor {fp['real_time_factor']:.3f}  -> telemetry costs "
+              f"{100 * res['telemetry_cost_product']:.1f} % of the core's speed (goal < 20 %); the node process "
+              f"used {fp.get('process_cpu_per_wall', float('nan')):.2f} cores")
+        print(f"    sim_node lockstep    real-time factor {lp['real_time_factor']:.3f} with tcu_node answering every "
+              f"1 ms period ({100 * res['lockstep_cost_product']:.1f} % below the core: the round trip per period)")
     if "stepping_fraction" in f:
         print(f"  inside the node (same window): {100 * f['stepping_fraction']:.1f} % of the wall time in the core's "
               f"advance, {100 * (1 - f['stepping_fraction']):.1f} % in telemetry and the loop; of its main thread's CPU "

@@ -67,6 +67,9 @@ def add_parser(sub) -> None:
     b.add_argument("--config", default="physical_involute")
     b.add_argument("--seconds", type=float, default=10.0, help="wall time of the core and fast-mode windows")
     b.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime-mode window (0 = skip)")
+    b.add_argument("--no-product", action="store_true",
+                   help="skip the runs with the main job's traffic (tcu_node commanding every period, rerun_logger as a "
+                        "second reader; fast and lockstep)")
     b.add_argument("--probe-seconds", type=float, default=10.0,
                    help="machine wake-up latency probe before the realtime window (0 = skip)")
     b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
