@@ -21,12 +21,15 @@
   <arg name="bag" default="true" description="the logger also writes a rosbag2 bag (MCAP) beside the recording"/>
 
   <!-- With the logger, the plant's output writers keep 2000 samples (2 s at 1 kHz) instead of the contract's
-       10, so a reliable reader that lags (a loaded machine) catches up and loses nothing. -->
+       10, so a reliable reader that lags (a loaded machine) catches up and loses nothing.  The plant starts
+       its run when tcu_node (and the logger) subscribe to its status: DDS matches them seconds apart on a
+       loaded machine, and a recording or a controller that joined late would miss the run's start. -->
   <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
         unless="$(var logger)" on_exit="shutdown">
     <param from="$(var params)"/>
     <param name="params_file" value="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
+    <param name="wait_for_subscribers" value="1"/>
   </node>
   <node pkg="cvt_sim" exec="sim_node" name="sim_node" namespace="$(var namespace)" output="screen"
         if="$(var logger)" on_exit="shutdown">
@@ -34,6 +37,7 @@
     <param name="params_file" value="$(var params)"/>
     <param name="mode" value="$(var mode)"/>
     <param name="qos_depth" value="2000"/>
+    <param name="wait_for_subscribers" value="2"/>
   </node>
 
   <node pkg="cvt_sim" exec="tcu_node" name="tcu_node" namespace="$(var namespace)" output="screen"

@@ -57,9 +57,9 @@ def _verify(env, path):
     return p.returncode, p.stdout + p.stderr
 
 
-# the logger's subscriptions match the plant's writers topic by topic (DDS discovery: up to seconds apart under load,
-# and the plant does not wait for its readers), so the test interrupts once the bar shows this much simulated time
-# recorded, not at the first sign of it
+# the plant waits for its status readers (the launch file's wait_for_subscribers), but the logger's other
+# subscriptions match topic by topic (DDS discovery: up to seconds apart under load), so the test interrupts once the
+# bar shows this much simulated time recorded, not at the first sign of it
 INTERRUPT_AFTER_SIM_S = 0.2
 
 
@@ -68,9 +68,8 @@ def _advanced(text: str) -> bool:
     return any(float(x) >= INTERRUPT_AFTER_SIM_S for x in re.findall(r"\| ([0-9.]+)/", text))
 
 
-# the same scenario held to 3 s: the logger's subscriptions match the plant's writers topic by topic (DDS discovery,
-# seconds apart under load, and the plant does not wait for its readers), so a 0.4 s realtime run could end before
-# the logger received anything (seen in a fresh-clone CI run); the interrupted run needs the time to land mid-run
+# the same scenario held to 3 s: the interrupted run needs the time to land mid-run (and a 0.4 s realtime run
+# once ended before the logger received anything, before the plant waited for its status readers)
 LONG_SCENARIO = SCENARIO + "  - [3.0,  1.05, 30.0, 0.0, 0.25]\n"
 
 

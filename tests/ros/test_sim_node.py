@@ -15,7 +15,7 @@ from rosutil import require_ros  # noqa: E402
 
 require_ros()
 
-from rosutil import Client, NodeProcess  # noqa: E402
+from rosutil import WALL_TIMEOUT_S, Client, NodeProcess  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -576,3 +576,33 @@ def test_cmd_actuators_carries_the_four_commands_of_a_period(plant, no_timeout):
     assert int(d["rejected_commands"]) > int(d0["rejected_commands"])
     assert plant.status_after(float(d["sim_time_s"]) + 0.01)["applied_torque_primary_Nm"] == 2.5   # it held
     plant.client.node.destroy_publisher(pub)
+
+
+def test_wait_for_subscribers_holds_the_run_until_a_reader_matched(tmp_path):
+    """``wait_for_subscribers:=1`` in fast mode: however long nobody listens, the first status a late reader gets
+    is the run's first period (t = 0), not one from seconds into a run that started without it."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import PointCloud2
+    from cvt_msgs_py import convert as C
+    from cvt_msgs_py import topics as T
+    log = tmp_path / "sim.log"
+    proc = NodeProcess("sim_node", {"mode": "fast", "wait_for_subscribers": 1, "rate_chain": 0.0}, log=log)
+    try:
+        deadline = time.monotonic() + WALL_TIMEOUT_S
+        while "started in" not in proc.log_text():
+            assert proc.alive(), proc.log_text()[-2000:]
+            assert time.monotonic() < deadline, "sim_node did not start: " + proc.log_text()[-2000:]
+            time.sleep(0.1)
+        time.sleep(1.0)                     # in fast mode a run that did not wait would be ~1 s of simulated time on
+        client = Client("late_reader")
+        try:
+            stamps: list[int] = []
+            client.node.create_subscription(PointCloud2, T.STATUS, lambda m: stamps.append(C.stamp_to_ns(m.header.stamp)),
+                                            QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            client.spin_until(lambda: len(stamps) >= 10, what="status records", proc=proc)
+            assert stamps[0] == 0, f"the run started before its reader: first status at {stamps[0] * 1e-9:.3f} s"
+            assert "1 subscriber(s)" in proc.log_text()
+        finally:
+            client.close()
+    finally:
+        assert proc.stop(signal.SIGTERM) == 0

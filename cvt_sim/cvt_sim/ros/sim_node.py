@@ -209,6 +209,23 @@ class SimNode:
         self._wrong_seen = out
         return out
 
+    def _wait_for_subscribers(self) -> None:
+        """``wait_for_subscribers``: DDS matches a reader some time after both exist (seconds on a loaded machine);
+        a run that starts before its logger matched loses its start (the outputs are volatile)."""
+        want, limit = int(self.p["wait_for_subscribers"]), float(self.p["wait_for_subscribers_timeout"])
+        if want <= 0:
+            return
+        topic = self.T.qualified(self.T.STATUS, self.node.get_namespace())
+        t0 = time.monotonic()
+        while not self.stop and self.node.count_subscribers(topic) < want:
+            if time.monotonic() - t0 > limit:
+                self.log.warning(f"{self.node.count_subscribers(topic)} of {want} subscribers on {topic} after "
+                                 f"{limit:g} s (wait_for_subscribers): starting anyway")
+                return
+            time.sleep(0.02)
+        if not self.stop:
+            self.log.info(f"{want} subscriber(s) on {topic} after {time.monotonic() - t0:.2f} s: starting")
+
     def run(self, start_s: float = 0.0, from_cache: bool = False) -> None:
         import gc
         pl = self.plant
@@ -220,6 +237,7 @@ class SimNode:
                       f"({pl.steps_per_period} steps per {pl.period:g} s period), mode {self.p['mode']}; started in "
                       f"{start_s:.2f} s{' (settled state from the cache)' if from_cache else ''}")
 
+        self._wait_for_subscribers()
         first = [True]
 
         def on_start():

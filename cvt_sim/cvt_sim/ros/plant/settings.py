@@ -84,6 +84,11 @@ def specs() -> list[ParamSpec]:
         ParamSpec("diagnostics_period", 1.0, "/diagnostics period [s, wall clock]", positive, range=(0.01, 3600.0)),
         ParamSpec("qos_depth", 10, "history depth of the output writers (contract: 10); a subscriber that must "
                   "not lose samples in fast mode may ask for more, e.g. 1000", read_only=True, range=QOS_DEPTH_RANGE),
+        ParamSpec("wait_for_subscribers", 0, "before the first period, wait until status has this many subscribers "
+                  "(a logger and a controller that must see the run from its start; 0 = start at once)",
+                  read_only=True, range=(0, 100)),
+        ParamSpec("wait_for_subscribers_timeout", 30.0, "the longest wait for them [s, wall clock]; then a warning "
+                  "and the run starts", positive, read_only=True, range=(0.1, 3600.0)),
         ParamSpec("frame_id", "cvt", "frame of poses and clouds (the earth frame, z up)", read_only=True),
         ParamSpec("publisher", "inline", "who writes the outputs: inline (the stepping thread), thread (a publisher "
                   "thread of the node) or process (a child process fed through shared memory)",
