@@ -132,3 +132,53 @@ def test_clamp_rule_bound_to_the_physical_set():
     assert f == pytest.approx(max(1.3 * 20.0 * math.cos(cfg.pulleys.half_angle_rad)
                                   / (2 * cfg.friction.mu_dynamic * 0.058), 2000.0))
     assert secondary_clamp_force_N(100.0, 0.05, 0.2, BETA) == pytest.approx(1.3 * 100 * math.cos(BETA) / 0.02)
+
+
+RAMP_RATE = -0.3            # /s: the TCU figures' upshift ramp
+RAMP_TOL_REL = 0.01         # the toy plant with the matching feed-forward tracks the ramp to well within 1 %
+
+
+def test_a_ramp_gets_its_rate_feedforward_scaled_with_primary_speed():
+    """kappa = kappa* - g * dr/dt * (100 rad/s / omega_p): twice the primary speed, half the extra thrust ratio;
+    a setpoint step (faster than RATE_FEEDFORWARD_MAX_PER_S) gets none."""
+    from cvt_sim.control import RATE_FEEDFORWARD_SPEED_REF
+    q = RatioControllerParams(kp=0.0, ki_per_s=0.0, rate_feedforward_s=8.0, pressure_rate_Pa_per_s=1e15)  # no slew
+    extra = {}
+    for omega in (100.0, 200.0):
+        ctl = RatioController(_rule(), q)
+        ctl.update(DT, 1.0, 1.0, 20.0, 0.058, omega)
+        cmd = ctl.update(DT, 1.0 + RAMP_RATE * DT, 1.0 + RAMP_RATE * DT, 20.0, 0.058, omega)
+        extra[omega] = cmd.thrust_ratio_command - 1.0
+    assert extra[100.0] == pytest.approx(-8.0 * RAMP_RATE * RATE_FEEDFORWARD_SPEED_REF / 100.0, rel=1e-9)
+    assert extra[200.0] == pytest.approx(0.5 * extra[100.0], rel=1e-9)
+    ctl = RatioController(_rule(), q)
+    ctl.update(DT, 1.0, 1.0, 20.0, 0.058, 100.0)
+    step = ctl.update(DT, 1.5, 1.5, 20.0, 0.058, 100.0)            # 500 /s between two updates: a step
+    assert step.thrust_ratio_command == pytest.approx(1.0, rel=1e-12)
+
+
+def test_the_rate_feedforward_lets_the_pi_track_a_ramp():
+    """On the toy plant dr/dt = -G (kappa - kappa_hold) a PI alone lags a ramp by rate / (G kp); with the rate
+    feed-forward g = 1 / G at the reference speed it tracks it."""
+    lag = {}
+    for g in (0.0, 1.0 / SHIFT_GAIN):
+        ctl = RatioController(_rule(), RatioControllerParams(kp=30.0, ki_per_s=0.0, thrust_ratio_values=(KAPPA_HOLD,),
+                                                             rate_feedforward_s=g))
+        plant = ToyShift()
+        r_set = 1.0
+        for _ in range(int(1.0 / DT)):
+            r_set += RAMP_RATE * DT
+            plant.step(ctl.update(DT, r_set, plant.r, 20.0, 0.058, 100.0))
+        lag[g] = abs(plant.r / r_set - 1.0)
+    assert lag[0.0] > 5 * RAMP_TOL_REL
+    assert lag[1.0 / SHIFT_GAIN] < RAMP_TOL_REL
+
+
+def test_a_clamp_change_keeps_the_thrust_ratio():
+    """The slew limit moves both pressures by the same fraction of their way: through a torque step (both
+    clamps up, the primary further) the commanded F_p / F_s stays at its value."""
+    ctl = RatioController(_rule(), RatioControllerParams(kp=0.0, ki_per_s=0.0, thrust_ratio_values=(1.2,)))
+    for _ in range(50):
+        ctl.update(DT, 1.0, 1.0, 20.0, 0.058)
+    kappas = [ctl.update(DT, 1.0, 1.0, 80.0, 0.058).thrust_ratio_command for _ in range(200)]
+    assert max(abs(k - 1.2) for k in kappas) < 1e-9
