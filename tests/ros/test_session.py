@@ -57,9 +57,9 @@ def _verify(env, path):
     return p.returncode, p.stdout + p.stderr
 
 
-# the logger's subscriptions match the plant's writers topic by topic (DDS discovery: up to seconds apart under load,
-# and the plant does not wait for its readers), so the test interrupts once the bar shows this much simulated time
-# recorded, not at the first sign of it
+# the plant waits for its status readers (the launch file's wait_for_subscribers), but the logger's other
+# subscriptions match topic by topic (DDS discovery: up to seconds apart under load), so the test interrupts once the
+# bar shows this much simulated time recorded, not at the first sign of it
 INTERRUPT_AFTER_SIM_S = 0.2
 
 
@@ -68,9 +68,8 @@ def _advanced(text: str) -> bool:
     return any(float(x) >= INTERRUPT_AFTER_SIM_S for x in re.findall(r"\| ([0-9.]+)/", text))
 
 
-# the same scenario held to 3 s: the logger's subscriptions match the plant's writers topic by topic (DDS discovery,
-# seconds apart under load, and the plant does not wait for its readers), so a 0.4 s realtime run could end before
-# the logger received anything (seen in a fresh-clone CI run); the interrupted run needs the time to land mid-run
+# the same scenario held to 3 s: the interrupted run needs the time to land mid-run (and a 0.4 s realtime run
+# once ended before the logger received anything, before the plant waited for its status readers)
 LONG_SCENARIO = SCENARIO + "  - [3.0,  1.05, 30.0, 0.0, 0.25]\n"
 
 
@@ -90,7 +89,9 @@ def test_main_job_end_to_end(tmp_path, env):
     assert sm["sim_time_s"] >= 0.4                          # the whole scenario was played
     for key in ("ratio_error_rms", "ratio_error_max", "efficiency", "pins_slipping_mean", "real_time_factor"):
         assert sm[key] is not None, key
-    assert sm == summarize(rrd)                              # every figure comes from the recording
+    assert {k: v for k, v in sm.items() if k != "mode"} == summarize(rrd)   # every figure comes from the recording
+    rt = sm["realtime"]                                      # held or not, and why, from the plant's diagnostics
+    assert isinstance(rt["held"], bool) and rt["windows"] >= 1 and "reanchors" in rt, rt
     from cvt_sim.telemetry import load_run
     rec = load_run(rrd)                  # the plant's status over the whole scenario (drained at the stop)
     assert rec.t[-1] - rec.t[0] >= 0.4
