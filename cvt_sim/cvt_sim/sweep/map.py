@@ -51,21 +51,25 @@ MAP_METRICS = ["efficiency", "losses", "slip", "tensions", "creep", "ripple", "c
 USABLE_STATUS = ("ok", "not steady")   # values kept in the lookup arrays (status array says which)
 
 # Each integrator's accuracy against converged RK4, measured with this engine (docs, "Sweeps and maps":
-# physical_involute, 60 N m, 40 rad/s, ratios 1.0 and 1.4, 0.2 s warm-up, 0.1 s window).  Tolerances as in
-# the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %, efficiency 0.5 points.
-# A map made with an integrator that misses them says so on the figure and in the JSON.
+# docs/sweeps/integrator_accuracy.yaml, physical_involute as shipped -- lubricated mu 0.09, valve-actuated
+# clamp -- 60 N m, 40 rad/s, ratios 1.0 and 1.4, 0.2 s warm-up, 0.1 s window; re-measured 2026-12-18).
+# Tolerances as in the fidelity issue: creep 20 %, slip fraction 15 %, span tensions 3 %, friction loss 5 %,
+# efficiency 0.5 points.  A map made with an integrator that misses them says so on the figure and in the JSON.
 INTEGRATOR_ACCURACY = {
-    "rk4": (True, "rk4 at its stability limit: converged (half the step changes the creep by < 3 %, "
-                  "every other metric by < 1.3 %, efficiency by < 1e-5)"),
+    "rk4": (True, "rk4 at its stability limit: converged (half the step changes the creep by < 0.3 %, "
+                  "every other metric by < 1.1 %, efficiency by < 1e-5)"),
     "linear_implicit": (False, "linear_implicit MISSES the accuracy tolerances vs converged RK4: slip fraction "
-                               "1.2-1.6x, ratio creep off (-2.8x..0.9x), span tension +6-8 %, friction loss +15 %"),
-    "semi_implicit": (False, "semi_implicit at its limit MISSES the creep tolerance vs converged RK4 (0.2-0.6x); "
-                             "slip fraction -6..-9 %, tension +2 %, efficiency within 0.01 points"),
-    "linear_implicit_2d": (False, "linear_implicit_2d (the physical sets' default) is within every tolerance at "
-                                  "1:1 but MISSES the creep tolerance at ratio 1.4 (0.56x converged RK4's over the "
-                                  "0.1 s window); slip fraction, tensions, friction loss, efficiency within them"),
+                               "1.5-1.7x, ratio creep off (-6.2x..1.07x), span tension +6-10 %, friction loss "
+                               "-14..+4 %"),
+    "semi_implicit": (False, "semi_implicit at its limit MISSES the creep tolerance vs converged RK4 (-0.04x at "
+                             "1:1, 1.19x at 1.4); slip fraction +2 %, tension +0.3 %, friction loss +2 %, "
+                             "efficiency within 0.02 points"),
+    "linear_implicit_2d": (True, "linear_implicit_2d (the physical sets' default) at its stability limit: within "
+                                 "every tolerance vs converged RK4 at 1:1 and 1.4 (creep +4 / -1 %, slip fraction "
+                                 "+2 / +3 %, tension +0.3 / +0.1 %, friction loss +0.7 / +0.5 %, efficiency within "
+                                 "0.003 points)"),
     "linear_implicit_stick": (False, "linear_implicit_stick MISSES the accuracy tolerances vs converged RK4: "
-                                     "friction loss 27-48x, efficiency -4..-16 points (as merged from fidelity)"),
+                                     "friction loss 8.8-16x, ratio creep -12x..9.9x, efficiency +0.4..-3.9 points"),
 }
 
 
