@@ -18,6 +18,9 @@ from .params import Config
 
 DEFAULT_SAFETY_FACTOR = 1.3        # common production value for chain CVTs (1.2-1.5)
 DEFAULT_MIN_CLAMP_FORCE_N = 2.0e3  # assumption: keeps the chain clamped at zero torque
+TORQUE_COORDINATION_SF = 1.1       # the torque the TCU lets through while the clamps rise: what the acting clamp
+                                   # carries with 10 % margin (steady state at SF 1.3 leaves 18 % headroom, so the
+                                   # limit binds only while the hydraulics catch up with a torque step)
 
 
 def secondary_clamp_force_N(input_torque_Nm: float, primary_radius_m: float, mu: float,
@@ -67,6 +70,13 @@ class ClampRule:
                    piston_area_primary_m2=cfg.sheaves.piston_area_primary_m2,
                    safety_factor=safety_factor, min_force_N=min_force_N)
 
+    def torque_capacity_Nm(self, force_N: float, primary_radius_m: float,
+                           safety_factor: float = TORQUE_COORDINATION_SF) -> float:
+        """The input torque a clamp force ``force_N`` transmits with ``safety_factor`` against gross slip
+        (the rule solved for the torque, without its floor)."""
+        return max(0.0, float(force_N)) * 2.0 * self.mu * primary_radius_m / (
+            safety_factor * math.cos(self.half_angle_rad))
+
     def secondary_force_N(self, input_torque_Nm: float, primary_radius_m: float) -> float:
         return secondary_clamp_force_N(input_torque_Nm, primary_radius_m, self.mu, self.half_angle_rad,
                                        self.safety_factor, self.min_force_N)
@@ -82,10 +92,11 @@ class ClampRule:
 # (ratio R_s / R_p rises), a higher one closes it.  The shift speed grows with |kappa - kappa*|
 # and with the pulley speed, so the controller commands kappa: feed-forward kappa*(r_set) plus a
 # PI on the ratio error, then F_p = kappa F_s and p_p = F_p / A_p, within pressure and rate limits.
-DEFAULT_RATIO_KP = 30.0            # thrust ratio per unit ratio error: a 1 % error moves kappa by 0.3. Tuned offline
+DEFAULT_RATIO_KP = 40.0            # thrust ratio per unit ratio error: a 1 % error moves kappa by 0.4. Tuned offline
                                    # (cvt-sim run --scenario kickdown / default) on the lubricated, valve-actuated
-                                   # physical set to the four TCU figures (docs "Shifting"); kp 100 made the hold at
-                                   # 2:1 (primary near 300 rad/s, where the plant shifts fastest) oscillate by 4 %
+                                   # physical set to the four TCU figures (docs "Shifting"): kp 30 lagged the default
+                                   # scenario's ramp by 3.3 %, kp 70 made the hold at 2:1 (primary near 350 rad/s,
+                                   # where the plant shifts fastest) oscillate
 DEFAULT_RATIO_KI = 20.0            # 1/s: integral time kp/ki = 5 s; only trims the feed-forward's error
 DEFAULT_INTEGRAL_ZONE = 0.03       # integrate only within this ratio error: the plant integrates itself, so an
                                    # integrator wound up during a large step would only make it overshoot

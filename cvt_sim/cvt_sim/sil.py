@@ -33,7 +33,9 @@ def status_inputs(sim: Simulator) -> dict[str, float]:
             "contact_radius_primary_m": float(o["contact_radius_m"][0]),
             "pulley_speed_secondary_rad_per_s": float(o["pulley_speed_rad_per_s"][1]),
             "primary_pressure_Pa": sim.inputs.primary_pressure_Pa,
-            "secondary_pressure_Pa": sim.inputs.secondary_pressure_Pa}
+            "secondary_pressure_Pa": sim.inputs.secondary_pressure_Pa,
+            "cylinder_pressure_primary_Pa": float(o["cylinder_pressure_Pa"][0]),
+            "cylinder_pressure_secondary_Pa": float(o["cylinder_pressure_Pa"][1])}
 
 
 @dataclass

@@ -21,7 +21,8 @@ from .scenario import Scenario
 
 # the plant status fields the law reads (names of the ``status`` topic, cvt_msgs_py.convert.STATUS_FIELDS)
 STATUS_INPUTS = ("ratio_geometric", "ratio_speed", "running_radius_primary_m", "contact_radius_primary_m",
-                 "pulley_speed_secondary_rad_per_s", "primary_pressure_Pa", "secondary_pressure_Pa")
+                 "pulley_speed_secondary_rad_per_s", "primary_pressure_Pa", "secondary_pressure_Pa",
+                 "cylinder_pressure_primary_Pa", "cylinder_pressure_secondary_Pa")   # the last two: if reported
 RATIO_FEEDBACKS = ("geometric", "speed")
 MIN_RADIUS_M = 1e-3          # the clamp rule's radius when the plant reports none (no pin in contact yet)
 
@@ -108,6 +109,11 @@ class TcuLaw:
             r_meas, rp = self.ratio_set, max(v["contact_radius_primary_m"], MIN_RADIUS_M)
         omega_p = v["ratio_speed"] * v["pulley_speed_secondary_rad_per_s"]       # omega_p / omega_s * omega_s
         cmd = self.ctl.update(max(dt, 1e-9), self.ratio_set, r_meas, self.torque_set, rp, omega_p)
+        # torque coordination: the primary torque follows the demand only as far as the acting clamps carry it (an
+        # instant 20 -> 80 N m against clamps that take ~30 ms to rise slipped the chain by 11 % and moved the ratio
+        # by 1 %); real TCUs ask the engine for this torque limit while the line pressure rises
+        cap = self.ctl.rule.torque_capacity_Nm(self._acting_clamp_N(v), max(rp, MIN_RADIUS_M))
+        torque_cmd = math.copysign(min(abs(self.torque_set), cap), self.torque_set)
         status = {
             "ratio_setpoint": self.ratio_set, "ratio_measured": r_meas, "ratio_error": self.ratio_set - r_meas,
             "torque_demand_Nm": self.torque_set, "clamp_torque_Nm": cmd.clamp_torque_Nm,
@@ -117,4 +123,12 @@ class TcuLaw:
             "thrust_ratio_command": cmd.thrust_ratio_command, "integrator": cmd.integrator,
             "primary_radius_m": rp, "saturated": float(cmd.saturated), "scenario_time_s": ts,
             "scenario_active": active}
-        return TcuCommand(self.torque_set, load, cmd.primary_pressure_Pa, cmd.secondary_pressure_Pa, status, finished)
+        return TcuCommand(torque_cmd, load, cmd.primary_pressure_Pa, cmd.secondary_pressure_Pa, status, finished)
+
+    def _acting_clamp_N(self, v: Mapping[str, float]) -> float:
+        """The weaker pulley's clamp force now: the cylinder pressures the plant reports (its status), else the
+        commanded ones, times the piston areas."""
+        rule = self.ctl.rule
+        p_p = v.get("cylinder_pressure_primary_Pa", v["primary_pressure_Pa"])
+        p_s = v.get("cylinder_pressure_secondary_Pa", v["secondary_pressure_Pa"])
+        return min(p_p * rule.piston_area_primary_m2, p_s * rule.piston_area_secondary_m2)

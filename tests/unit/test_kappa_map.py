@@ -131,11 +131,11 @@ def test_tcu_law_reads_thrust_ratio_map_parameter(tmp_path):
     from cvt_sim.tcu import TcuLaw
     cfg = load_config("physical_involute")
     p = tcu_parameters()
-    assert p["thrust_ratio.map"] == "auto"
-    law = TcuLaw.from_parameters(cfg, p)
-    assert law.ctl.params.thrust_ratio_map is not None                  # the shipped map of physical_involute
-    assert TcuLaw.from_parameters(cfg, dict(p, **{"thrust_ratio.map": ""})).ctl.params.thrust_ratio_map is None
-    assert TcuLaw.from_parameters(load_config("thesis_involute"), p).ctl.params.thrust_ratio_map is None
+    assert p["thrust_ratio.map"] == ""                   # shipped default: the closed-loop table (docs "Shifting")
+    assert TcuLaw.from_parameters(cfg, p).ctl.params.thrust_ratio_map is None
+    auto = dict(p, **{"thrust_ratio.map": "auto"})
+    assert TcuLaw.from_parameters(cfg, auto).ctl.params.thrust_ratio_map is not None   # physical_involute's shipped map
+    assert TcuLaw.from_parameters(load_config("thesis_involute"), auto).ctl.params.thrust_ratio_map is None
     good = _write(tmp_path, GOOD)
     assert TcuLaw.from_parameters(cfg, dict(p, **{"thrust_ratio.map": str(good)})).ctl.params.thrust_ratio_map.at(
         1.0, 20.0) == 1.0

@@ -40,19 +40,21 @@
     ratio_feedback: geometric        # geometric (pin radii) | speed (omega_p / omega_s)
     safety_factor: 1.3               # clamp rule F = SF T cos(beta) / (2 mu R_p)
     min_clamp_force: 2000.0          # N
-    kp: 30.0                         # thrust ratio per unit ratio error (a 1 % error: 0.3 of kappa); tuned offline on
+    kp: 40.0                         # thrust ratio per unit ratio error (a 1 % error: 0.4 of kappa); tuned offline on
                                      # the lubricated, valve-actuated plant (docs "Shifting": the four TCU figures)
     ki: 20.0                         # 1/s (inside a 0.03 ratio-error zone): trims the feed-forward's error
     rate_feedforward: 8.0            # s: kappa per unit setpoint rate at 100 rad/s (scaled by 100 / omega_p): a ramp
                                      # needs kappa off kappa* by its rate's worth (the shift is an integrator)
-    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward): the kappa held in the offline
-    # kickdown run (0.5: 20 N m, 1.0: 20-80 N m, 2.0: 50 N m); the integrator trims the torque dependence
+    # steady-state thrust ratio F_p / F_s holding each ratio (feed-forward): the kappa the closed loop holds in
+    # the offline kickdown run (0.5: 20 N m, 1.0: 20-80 N m, 2.0: 50 N m); the integrator trims the rest
     thrust_ratio.ratios: [0.5, 1.0, 2.0]
     thrust_ratio.values: [2.15, 1.2, 0.85]
     # kappa*(ratio, torque) map identified from the chain model (cvt-sim shiftmap --write-kappa-map; docs
     # "Shifting"): auto = configs/tcu/kappa_star_<config>.yaml if it ships (physical_involute), else the table
-    # above; '' = the table; or a file / shipped map name
-    thrust_ratio.map: auto
+    # above; '' = the table; or a file / shipped map name.  '' by default: the shipped map's kappa* (zero of the
+    # open-loop rate 20-80 ms after a step from a held sheave) lies 8-35 % below the kappa the closed loop holds
+    # (1.18 / 1.78 / 0.56 against 1.28 / 2.15 / 0.85 at 1.0 / 0.5 / 2.0), and with it the 0.3 /s ramp lagged 3.7 %
+    thrust_ratio.map: ""
     thrust_ratio.limits: [0.1, 10.0] # a kickdown needs kappa far below kappa*: the valves' flow and the 6 MPa
                                      # pressure limit cap the shift speed, not these limits
     pressure.limits: [1.0e5, 6.0e6]  # Pa
