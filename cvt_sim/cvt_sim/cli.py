@@ -404,6 +404,14 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _ament_prefix_default() -> None:
+    """The pip set-up's ROS wheels install their ament index into this environment's prefix: without a sourced
+    ROS (``AMENT_PREFIX_PATH`` unset) the ROS commands and the nodes they start look there (message definitions
+    for the bag, the package share), as ``python3 dev.py`` sets it; a sourced ROS keeps its own."""
+    if not os.environ.get("AMENT_PREFIX_PATH") and (Path(sys.prefix) / "share" / "ament_index").is_dir():
+        os.environ["AMENT_PREFIX_PATH"] = sys.prefix
+
+
 def main(argv: list[str] | None = None) -> int:
     from .initial import WrapError
     from .simulate import SimulationDiverged
@@ -411,6 +419,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
     a.argv = list(sys.argv[1:] if argv is None else argv)
+    _ament_prefix_default()
     try:
         return int(a.func(a) or 0)
     except (ConfigError, WrapError, StepTooLargeError, SimulationDiverged) as exc:

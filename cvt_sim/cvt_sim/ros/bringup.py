@@ -70,7 +70,7 @@ def package_share(pkg: str) -> Path:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
         try:
             return Path(get_package_share_directory(pkg))
-        except (PackageNotFoundError, ValueError, KeyError, LookupError):
+        except (PackageNotFoundError, ValueError, KeyError, LookupError, OSError):   # OSError: no AMENT_PREFIX_PATH
             pass
     except ImportError:
         pass

@@ -26,6 +26,7 @@ import numpy as np
 from ..telemetry.offline import StopFlag
 
 LOGGER_READY_S = 120.0        # the logger's first progress file (imports + DDS set-up on a loaded machine)
+STALL_S = 30.0                # wall seconds without simulated time advancing (after it first did): the plant stopped
 STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
 REALTIME_HELD_RTF = 0.99      # "real time held": the run's own real-time factor at least this, and no re-anchor
@@ -211,6 +212,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                            bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
             t_start = time.monotonic()
             first_t = None
+            last_t, last_change = None, t_start
             while not stop:
                 if procs["tcu_node"].poll() is not None:         # scenario played (or the controller failed)
                     if procs["tcu_node"].returncode != 0:
@@ -229,6 +231,14 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                     sim_t = json.loads(prog_file.read_text())["sim_time_s"]
                 except (OSError, ValueError, KeyError):
                     sim_t = None
+                now = time.monotonic()
+                if sim_t and sim_t != last_t:
+                    last_t, last_change = sim_t, now
+                elif last_t is not None and now - last_change > STALL_S:
+                    rc = 1
+                    print(f"cvt-sim session: the plant stopped advancing at t = {last_t:.3f} s (no new status for "
+                          f"{STALL_S:g} s of wall time; its last log line follows)", file=err)
+                    break
                 if bar is not None and sim_t:
                     first_t = first_t if first_t is not None else sim_t
                     n = round(min(bar.total, max(0.0, sim_t - first_t)), 2)

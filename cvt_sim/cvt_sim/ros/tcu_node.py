@@ -111,8 +111,13 @@ class Tcu:
         self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS, T.OUTPUT_QOS)
         nd.create_subscription(Float64, T.CMD_RATIO, self._on_ratio, T.COMMAND_QOS)
         nd.create_subscription(Float64, T.CMD_TORQUE_DEMAND, self._on_torque, T.COMMAND_QOS)
-        nd.create_subscription(PointCloud2, T.STATUS, self._on_status, T.OUTPUT_QOS)
-        nd.create_subscription(Clock, T.CLOCK, self._on_clock, T.CLOCK_QOS)
+        # status is read from its serialized bytes (the logger's checked template reader, ros/raw_decode.py): rclpy's
+        # own deserialization and the cloud converter took ~0.3 ms of the ~1.4 ms a period cost this node
+        from .raw_decode import decoders
+        self._decode = decoders()[T.STATUS]
+        nd.create_subscription(PointCloud2, T.STATUS, self._on_status_raw, T.OUTPUT_QOS, raw=True)
+        if self.p["mode"] == "lockstep":           # only lockstep answers periods off its grid
+            nd.create_subscription(Clock, T.CLOCK, self._on_clock, T.CLOCK_QOS)
 
     # ---- setpoints -----------------------------------------------------------------------
     def _on_ratio(self, msg) -> None:
@@ -149,9 +154,21 @@ class Tcu:
         if not self._on_grid(ns):
             self.pub_ready.publish(self.C.ready_msg(ns * 1e-9))
 
-    def _on_status(self, msg) -> None:
+    def _on_status_raw(self, raw: bytes) -> None:
+        try:
+            ns, values = self._decode(raw)
+        except (ValueError, TypeError) as exc:
+            self.log.error(f"unreadable status: {exc}", throttle_duration_sec=1.0)
+            return
+        missing = [f for f in self.C.STATUS_FIELDS if f not in values]
+        if missing:
+            self.log.error(f"unreadable status: missing field(s) {', '.join(missing[:5])}", throttle_duration_sec=1.0)
+            return
+        self._on_record(ns, self.C.Record(int(ns // 1_000_000_000) + int(ns % 1_000_000_000) * 1e-9, values))
+
+    def _on_record(self, ns: int, rec) -> None:
+        """One status record stamped ``ns`` (its time ``rec.t`` in seconds as ``convert.seconds`` reads it)."""
         C = self.C
-        ns = C.stamp_to_ns(msg.header.stamp)
         with self.lock:
             if self.last_ns is not None and ns < self.last_ns:
                 self.log.info("plant time went back (reset): controller and scenario restart")
@@ -160,11 +177,6 @@ class Tcu:
             if self.last_ns is not None and ns == self.last_ns:
                 return                   # the plant re-published this period (late joiner): already answered
             if not self._on_grid(ns):
-                return
-            try:
-                rec = C.status_from_msg(msg)
-            except ValueError as exc:
-                self.log.error(f"unreadable status: {exc}", throttle_duration_sec=1.0)
                 return
             dt = self.p["period"] if self.last_ns is None else (ns - self.last_ns) * 1e-9
             self.last_ns = ns
