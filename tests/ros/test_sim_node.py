@@ -586,7 +586,9 @@ def test_wait_for_subscribers_holds_the_run_until_a_reader_matched(tmp_path):
     from cvt_msgs_py import convert as C
     from cvt_msgs_py import topics as T
     log = tmp_path / "sim.log"
-    proc = NodeProcess("sim_node", {"mode": "fast", "wait_for_subscribers": 1, "rate_chain": 0.0}, log=log)
+    ns = "/cvt_wait_for_subscribers"        # its own namespace: no other test's reader may count as its subscriber
+    proc = NodeProcess("sim_node", {"mode": "fast", "wait_for_subscribers": 1, "rate_chain": 0.0}, log=log,
+                       extra=["-r", f"__ns:={ns}"])
     try:
         deadline = time.monotonic() + WALL_TIMEOUT_S
         while "started in" not in proc.log_text():
@@ -597,7 +599,8 @@ def test_wait_for_subscribers_holds_the_run_until_a_reader_matched(tmp_path):
         client = Client("late_reader")
         try:
             stamps: list[int] = []
-            client.node.create_subscription(PointCloud2, T.STATUS, lambda m: stamps.append(C.stamp_to_ns(m.header.stamp)),
+            client.node.create_subscription(PointCloud2, T.qualified(T.STATUS, ns),
+                                            lambda m: stamps.append(C.stamp_to_ns(m.header.stamp)),
                                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
             client.spin_until(lambda: len(stamps) >= 10, what="status records", proc=proc)
             assert stamps[0] == 0, f"the run started before its reader: first status at {stamps[0] * 1e-9:.3f} s"
