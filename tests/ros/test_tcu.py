@@ -42,8 +42,9 @@ def run(tmp_path_factory):
     from cvt_msgs_py import convert as C
     from cvt_msgs_py import topics as T
     d = tmp_path_factory.mktemp("tcu")
+    # the run starts when both tcu_node and this observer read status (a late observer missed the first 245 periods)
     sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0,
-                                   "control_period": CONTROL_PERIOD_S}, log=d / "sim.log")
+                                   "control_period": CONTROL_PERIOD_S, "wait_for_subscribers": 2}, log=d / "sim.log")
     from cvt_sim.ros import bringup            # the tcu gets the launch file's parameter file
     _, nodes = bringup.read_launch(bringup.launch_file_path(), {"mode": "lockstep", "scenario": SCENARIO})
     tcu_spec = next(n for n in nodes if n.executable == "tcu_node")
