@@ -61,6 +61,17 @@ def _synced_leapfrog_radius(x: float, zeta: float) -> float:
     return float(np.max(np.abs(np.linalg.eigvals(amp))))
 
 
+def _synced_leapfrog_radii(xs: np.ndarray, zeta: float) -> np.ndarray:
+    """:func:`_synced_leapfrog_radius` at every ``x`` of ``xs``."""
+    amp = np.zeros((xs.size, 3, 3))
+    amp[:, 0, 0] = 1.0 - xs * xs
+    amp[:, 0, 1] = amp[:, 1, 1] = 1.0 - 3.0 * zeta * xs
+    amp[:, 0, 2] = amp[:, 1, 2] = zeta * xs
+    amp[:, 1, 0] = -xs * xs
+    amp[:, 2, 1] = 1.0
+    return np.max(np.abs(np.linalg.eigvals(amp)), axis=1)
+
+
 @lru_cache(maxsize=4096)
 def synced_stable_h_omega(zeta: float) -> float:
     """Largest ``h omega`` at which the synchronised-rate kick-drift step is stable for a mode of damping
@@ -68,9 +79,16 @@ def synced_stable_h_omega(zeta: float) -> float:
     1.24), because the extrapolated rate amplifies the damping force's phase error."""
     if zeta <= 0.0:
         return KICK_DRIFT_UNDAMPED_BOUND
-    x = RK4_SCAN_STEP
-    while _synced_leapfrog_radius(x, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
-        x += RK4_SCAN_STEP
+    # the scan x = STEP, 2 STEP, ... (accumulated as a loop would) up to the undamped bound, as one batched
+    # eigenvalue call (the same 3x3 LAPACK solves, ~20x faster than one call per x)
+    xs = np.add.accumulate(np.full(int(KICK_DRIFT_UNDAMPED_BOUND / RK4_SCAN_STEP) + 2, RK4_SCAN_STEP))
+    out = np.flatnonzero(_synced_leapfrog_radii(xs, zeta) > 1.0 + SYNCED_RADIUS_TOL)
+    if out.size:
+        x = float(xs[out[0]])
+    else:                                   # not left within the undamped bound: scan on, one x at a time
+        x = float(xs[-1])
+        while _synced_leapfrog_radius(x, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
+            x += RK4_SCAN_STEP
     lo, hi = x - RK4_SCAN_STEP, x
     while hi - lo > SYNCED_BISECTION_TOL:
         mid = 0.5 * (lo + hi)

@@ -12,18 +12,23 @@ friction stiffness or stick gain and the sheaves in one computation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+import scipy.linalg
 
-from .integrators import INTEGRATORS
+from .integrators import INTEGRATORS, ZETA_RANGE
 from .kernel import layout as L
-from .kernel.assembly import deriv
+from .kernel.assembly import deriv_jacobian
 from .model import ChainModel, ChainState, Inputs
 
 FD_STEP_COORD = 1e-9      # m or rad: far below contact approaches (um) yet well above round-off
 FD_STEP_RATE = 1e-6       # m/s or rad/s
 FD_STEP_PRESSURE = 1.0    # Pa: 1e-6 of a working clamp pressure, far below the orifice law's 5e4 Pa linear zone
 OMEGA_FLOOR = 1.0         # rad/s: slower modes never limit the step
+H_FLOOR_GRID = 21         # damping ratios on which each integrator's least stable h omega is taken (0, 0.05, ...)
+H_FLOOR_MARGIN = 0.9      # ... times this: the bounds move by < 0.05 between those ratios (RK4 2.62-2.83; the
+                          # kick-drift bounds fall monotonically to their value at zeta = 1, a grid point)
 
 
 @dataclass(frozen=True)
@@ -68,15 +73,8 @@ def jacobian(model: ChainModel, state: ChainState, inputs: Inputs) -> np.ndarray
     step[o["sheave_rate"]:o["sheave_rate"] + 2] = FD_STEP_RATE
     step[o["hyd"]:o["hyd"] + L.NHYD] = FD_STEP_PRESSURE
     jac = np.zeros((ny, ny))
-    for col, a in enumerate(idx):
-        h = step[a]
-        yp = y0.copy()
-        yp[a] += h
-        deriv(model.p, model.ip, model.free, model.ext, yp, state.mode.copy(), inputs.u, False, dy_p, el, gl, ws)
-        ym = y0.copy()
-        ym[a] -= h
-        deriv(model.p, model.ip, model.free, model.ext, ym, state.mode.copy(), inputs.u, False, dy_m, el, gl, ws)
-        jac[:, col] = (dy_p[idx] - dy_m[idx]) / (2 * h)
+    deriv_jacobian(model.p, model.ip, model.free, model.ext, y0, state.mode, inputs.u, idx.astype(np.int64), step,
+                   jac, dy_p, dy_m, el, gl, ws)
     return jac
 
 
@@ -111,15 +109,36 @@ def step_limit(model: ChainModel, state: ChainState, inputs: Inputs, safety: flo
     for name in names:
         integ = INTEGRATORS[name]
         om, zeta = spectra[(integ.implicit_joints, integ.implicit_stick)]
-        h = np.array([integ.stable_h_omega(float(z)) for z in zeta]) / om
-        limits[name] = float(safety * h.min()) if h.size else float("inf")
+        limits[name] = float(safety * _min_h(integ, om, zeta))
     om, zeta = spectra.get((False, False), next(iter(spectra.values())))
     k = int(np.argmax(om)) if om.size else 0
     return StepLimit(float(om.max()) if om.size else 0.0, float(zeta[k]) if om.size else 0.0, limits, safety)
 
 
+def _min_h(integ, om: np.ndarray, zeta: np.ndarray) -> float:
+    """``min_k h(zeta_k) / omega_k``, fastest modes first: a mode with ``floor / omega_k`` above the least
+    so far cannot lower it (``floor`` is below ``h`` at every damping ratio), so only the few fastest
+    modes need their bound (a search of ~10 ms each, a few hundred modes otherwise)."""
+    floor = h_omega_floor(integ.name)
+    best = float("inf")
+    for k in np.argsort(-om, kind="stable"):
+        if floor / om[k] >= best:
+            break
+        best = min(best, integ.stable_h_omega(float(zeta[k])) / float(om[k]))
+    return best
+
+
+@lru_cache(maxsize=None)
+def h_omega_floor(name: str) -> float:
+    """A lower bound of integrator ``name``'s ``stable_h_omega`` over every damping ratio: its least value on
+    ``H_FLOOR_GRID`` ratios across ``ZETA_RANGE``, times ``H_FLOOR_MARGIN``."""
+    integ = INTEGRATORS[name]
+    return H_FLOOR_MARGIN * min(integ.stable_h_omega(float(z)) for z in np.linspace(*ZETA_RANGE, H_FLOOR_GRID))
+
+
 def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lam = np.linalg.eigvals(jac)
+    # scipy's LAPACK call releases the GIL (numpy's did not: beside the plant's stepping loop it took seconds)
+    lam = scipy.linalg.eigvals(jac, overwrite_a=True, check_finite=False)
     om = np.abs(lam)
     keep = om > OMEGA_FLOOR
     lam, om = lam[keep], om[keep]

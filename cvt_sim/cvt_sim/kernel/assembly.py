@@ -59,3 +59,25 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws, trig_ready=False
                                                       e_kin, e_pot, vgradv)
     energy(mk, y, dy, gl, om_p0, om_p1, t_app0, t_app1, tq0, tq1, clamp0, clamp1, nc0, nc1, e_kin, e_pot, vgradv, vsum,
            p_press, p_fric, p_damp_j, p_damp_c, p_sheave, p_stick)
+
+
+@njit(cache=True, nogil=True)
+def deriv_jacobian(p, ip, free, ext, y0, mode, u, idx, step, jac, dy_p, dy_m, el, gl, ws):
+    """Central-difference Jacobian ``jac[:, c] = d f[idx] / d y[idx[c]]`` of :func:`deriv` at ``y0`` with the
+    friction modes ``mode`` frozen, perturbing ``y[idx[c]]`` by ``step[idx[c]]``.  Compiled and without the GIL:
+    the plant computes it on a worker thread beside its stepping loop (``steplimit``)."""
+    y = y0.copy()
+    m = mode.copy()
+    ny = idx.size
+    for c in range(ny):
+        a = idx[c]
+        h = step[a]
+        y[a] = y0[a] + h
+        m[:] = mode
+        deriv(p, ip, free, ext, y, m, u, False, dy_p, el, gl, ws)
+        y[a] = y0[a] - h
+        m[:] = mode
+        deriv(p, ip, free, ext, y, m, u, False, dy_m, el, gl, ws)
+        y[a] = y0[a]
+        for r in range(ny):
+            jac[r, c] = (dy_p[idx[r]] - dy_m[idx[r]]) / (2.0 * h)

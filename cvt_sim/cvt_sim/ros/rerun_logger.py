@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import (declare, ParamSpec, positive, quiet_rosidl_import, report_startup_error, shutdown_ros,
+from .runtime import (declare, make_executor, ParamSpec, positive, quiet_rosidl_import, report_startup_error, shutdown_ros,
                       start_ros, StartupError, StopFlag)
 
 PROG = "rerun_logger"
@@ -559,7 +559,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     quiet_rosidl_import()
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from rclpy.utilities import remove_ros_args
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
@@ -587,7 +587,7 @@ def main(argv: list[str] | None = None) -> int:
             return report_startup_error(PROG, str(exc))
         print(f"{PROG}: recording to {logger.save_path or connect or 'a spawned viewer'}"
               + (f", bag {logger.bag.dir}" if logger.bag is not None else ""), file=sys.stderr, flush=True)
-        executor = _executor(SingleThreadedExecutor)
+        executor = make_executor()
         executor.add_node(node)
         while not stop:
             executor.spin_once(timeout_sec=0.05)
@@ -610,17 +610,6 @@ def main(argv: list[str] | None = None) -> int:
                   f"recording {c['recording']}" + (f"; bag {c['bag']} ({c['bag_messages']} messages)"
                                                    if c["bag"] else ""), file=sys.stderr, flush=True)
         shutdown_ros(executor, node)
-
-
-def _executor(fallback):
-    """rclpy's C++ events executor where this rclpy has it (Jazzy: ``rclpy.experimental``): it hands the
-    thousands of messages a second of the default rates to the callbacks without rebuilding a wait set
-    for each one, which is what limited the logger with the Python executor; else ``fallback()``."""
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return fallback()
-    return EventsExecutor()
 
 
 if __name__ == "__main__":

@@ -176,6 +176,20 @@ def find_executable(pkg: str, exe: str) -> str:
                              f"{', '.join(looked)} and PATH)")
 
 
+def make_executor():
+    """rclpy's C++ events executor where this rclpy has it (Jazzy: ``rclpy.experimental``), else the Python
+    ``SingleThreadedExecutor``.  The Python executor rebuilds its wait set from every subscription, service and
+    QoS event handler of the node for each message: at the 1 kHz of the control period that took 0.3 of a core
+    in the plant (one command message a period), in the mock TCU and in the logger.  The events executor hands
+    each message to its callback from C++."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
 def shutdown_ros(executor, node) -> None:
     """The nodes' common end, in order: the executor, the node, the rclpy context (each only if it exists)."""
     import rclpy

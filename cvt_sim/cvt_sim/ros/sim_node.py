@@ -23,6 +23,7 @@ from .runtime import early_stop_flag, report_startup_error, run_interruptible, s
 PROG = "sim_node"
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
+WRONG_TYPE_CHECK_S = 1.0       # wall seconds between checks for command publishers of the wrong message type
 COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque": "std_msgs/msg/Float64",
                  "cmd/primary_pressure": "sensor_msgs/msg/FluidPressure",
                  "cmd/secondary_pressure": "sensor_msgs/msg/FluidPressure", "cmd/ready": "std_msgs/msg/Header",
@@ -45,9 +46,9 @@ class SimNode:
         argv = list(sys.argv if argv is None else argv)
         self.out = OutputWriter(node, self.plant, params, self.log, argv[1:])
         self.sched = Scheduling(params["cpu"], params["rt_priority"], params["lock_memory"], self.log)
+        self._wrong_seen: list[str] = []          # command publishers of the wrong type (the executor's timer)
         self._make_interfaces()
         self._diag_wall = time.monotonic()
-        self._wrong_seen: list[str] = []
         self._warn_rounded(S.RATE_PARAMS)
 
     @property
@@ -83,6 +84,10 @@ class SimNode:
             take_pending(commands)
             pl.on_ready(C.stamp_to_ns(m.stamp))
         nd.create_subscription(Header, T.CMD_READY, on_ready, T.COMMAND_QOS)
+        # the graph query (six topics) runs on the executor thread: on the stepping thread it took up to a fifth of
+        # the loop's wall time beside a controller and a logger (the diagnostics read its last result)
+        from rclpy.clock import Clock, ClockType
+        nd.create_timer(WRONG_TYPE_CHECK_S, self._wrong_type_publishers, clock=Clock(clock_type=ClockType.STEADY_TIME))
         nd.create_service(Trigger, T.SRV_RESET, self._on_reset)
         nd.create_service(SetBool, T.SRV_PAUSE, self._on_pause)
         specs = list(self.specs.values())
@@ -152,7 +157,7 @@ class SimNode:
         late = pl.pacer.late
         win = D.Window(D.window_rtf(t, t0, now, w0), late.reanchors - r0, now - w0)
         pl.window_start = (now, t, late.reanchors)
-        wrong = self._wrong_type_publishers()
+        wrong = self._wrong_seen
         waiting = pl.waiting_s()
         level, msg = D.assess(p["mode"], win, stale=pl.commands.stale, safe_action=p["safe_action"],
                               waiting_s=waiting, ready_timeout=p["ready_timeout"], t=t, wrong_types=wrong,
@@ -194,7 +199,7 @@ class SimNode:
         arr.header.stamp = self.C.stamp(t) if p["publish_clock"] else Time(sec=ns // 10**9, nanosec=ns % 10**9)
         self.out.pending.append((self.pub_diag, arr))
 
-    def _wrong_type_publishers(self) -> list[str]:
+    def _wrong_type_publishers(self) -> list[str]:        # executor thread (a steady timer)
         ns = self.node.get_namespace().rstrip("/")
         out = []
         for name, typ in COMMAND_TYPES.items():
@@ -258,10 +263,10 @@ def main(argv: list[str] | None = None) -> int:
     stop = early_stop_flag()            # first: a signal during the imports below ends the start-up at once
     t_start = time.perf_counter()
     args = sys.argv if argv is None else argv
-    from .runtime import declare, quiet_rosidl_import, start_ros
+    from .runtime import declare, make_executor, quiet_rosidl_import, start_ros
     quiet_rosidl_import()
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from cvt_msgs_py import topics as T
     from .plant.settings import RATE_PARAMS, rate_error, specs
     from .plant.stepper import build, StartupProgress
@@ -282,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
             plant = SimNode(node, params, stop, args, built)
         except StartupError as exc:
             return report_startup_error(PROG, str(exc))
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         spin = threading.Thread(target=_spin, args=(executor, stop), name="ros-executor", daemon=True)
         spin.start()

@@ -18,7 +18,7 @@ import math
 import sys
 import threading
 
-from .runtime import (declare, early_stop_flag, interval, non_negative, one_of, params_file_spec, ParamSpec,
+from .runtime import (declare, early_stop_flag, interval, make_executor, non_negative, one_of, params_file_spec, ParamSpec,
                       positive, quiet_rosidl_import, report_startup_error, shutdown_ros, start_ros, StartupError,
                       StopFlag)
 
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = early_stop_flag()            # a signal during start-up ends it at once (status 0)
     quiet_rosidl_import()
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException
     from cvt_msgs_py import topics as T
     args = sys.argv if argv is None else argv
     start_ros(args, stop)
@@ -219,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
             Tcu(node, params, stop)
         except StartupError as exc:
             return report_startup_error(PROG, str(exc))
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         stop.started()
         while not stop:

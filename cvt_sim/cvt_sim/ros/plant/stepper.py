@@ -165,8 +165,11 @@ class Plant:
         job: dict = {"pressures": now_p}
 
         def work() -> None:
+            from threadpoolctl import threadpool_limits
             try:
-                job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
+                # one BLAS thread: a second one would run on the stepping thread's CPU
+                with threadpool_limits(limits=1, user_api="blas"):
+                    job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
             except Exception as exc:          # the check must never take the plant down
                 job["error"] = exc
         job["thread"] = threading.Thread(target=work, name="step-limit-recheck", daemon=True)
