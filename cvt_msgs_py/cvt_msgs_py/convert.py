@@ -435,6 +435,19 @@ class RecordSerializer:
         return self._s.fill(t, v.tobytes())
 
 
+class ActuatorsSerializer:
+    """Bytes of ``actuators_msg`` (``cmd/actuators``, unstamped)."""
+
+    def __init__(self):
+        mk = _markers(4, 7)
+        self._s = Serialized(actuators_msg(*mk.tolist()), [mk.tobytes()], stamped=False)
+
+    def to_bytes(self, primary_torque_Nm: float, load_torque_Nm: float, primary_pressure_Pa: float,
+                 secondary_pressure_Pa: float) -> bytes:
+        return self._s.fill(None, np.array([primary_torque_Nm, load_torque_Nm, primary_pressure_Pa,
+                                            secondary_pressure_Pa], dtype="<f8").tobytes())
+
+
 class ElementsSerializer:
     """Bytes of ``elements_to_msg`` for N elements."""
 

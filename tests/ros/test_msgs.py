@@ -165,7 +165,7 @@ def test_pre_serialized_fast_path_gives_the_same_messages():
     from geometry_msgs.msg import PoseArray
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState, PointCloud2
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray
     rng = np.random.default_rng(11)
     for t in (0.0, 0.001, 12.345678901):
         vals = {f: float(v) for f, v in zip(C.STATUS_FIELDS, rng.normal(size=len(C.STATUS_FIELDS)))}
@@ -182,3 +182,8 @@ def test_pre_serialized_fast_path_gives_the_same_messages():
         assert deserialize_message(C.PosesSerializer(N_ELEMENTS).to_bytes(p, t), PoseArray) == C.poses_to_msg(p, t)
         assert deserialize_message(C.Float64Serializer().to_bytes(t + 0.5), Float64) == C.float64_msg(t + 0.5)
         assert deserialize_message(C.ClockSerializer().to_bytes(t), Clock) == C.clock_msg(t)
+        tcu = {f: float(v) for f, v in zip(C.TCU_STATUS_FIELDS, rng.normal(size=len(C.TCU_STATUS_FIELDS)))}
+        got = deserialize_message(C.RecordSerializer(C.TCU_STATUS_FIELDS).to_bytes(t, tcu), PointCloud2)
+        assert got == C.tcu_status_to_msg(C.Record(t, tcu))
+        cmd = rng.normal(size=4).tolist()
+        assert deserialize_message(C.ActuatorsSerializer().to_bytes(*cmd), Float64MultiArray) == C.actuators_msg(*cmd)

@@ -109,6 +109,10 @@ class Tcu:
         self.pub_act = nd.create_publisher(Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS)
         self.pub_ready = nd.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
         self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS, T.OUTPUT_QOS)
+        # both per-period messages go out from serialized templates (convert.Serialized): building them as Python
+        # messages each period took a tenth of this node's CPU
+        self._status_bytes = self.C.RecordSerializer(self.C.TCU_STATUS_FIELDS)
+        self._actuators_bytes = self.C.ActuatorsSerializer()
         nd.create_subscription(Float64, T.CMD_RATIO, self._on_ratio, T.COMMAND_QOS)
         nd.create_subscription(Float64, T.CMD_TORQUE_DEMAND, self._on_torque, T.COMMAND_QOS)
         # status is read from its serialized bytes (the logger's checked template reader, ros/raw_decode.py): rclpy's
@@ -193,13 +197,13 @@ class Tcu:
             if self.p["exit_after_scenario"]:
                 self.stop.event.set()
         if cmd.load_torque_Nm is not None:   # all four commands of the period: one cmd/actuators message (contract)
-            self.pub_act.publish(C.actuators_msg(cmd.primary_torque_Nm, cmd.load_torque_Nm, cmd.primary_pressure_Pa,
-                                                 cmd.secondary_pressure_Pa))
+            self.pub_act.publish(self._actuators_bytes.to_bytes(cmd.primary_torque_Nm, cmd.load_torque_Nm,
+                                                                cmd.primary_pressure_Pa, cmd.secondary_pressure_Pa))
         else:                                # no load of its own: whoever else commands it keeps it
             self.pub_torque.publish(C.float64_msg(cmd.primary_torque_Nm))
             self.pub_pp.publish(C.pressure_msg(cmd.primary_pressure_Pa, t))
             self.pub_ps.publish(C.pressure_msg(cmd.secondary_pressure_Pa, t))
-        self.pub_status.publish(C.tcu_status_to_msg(C.Record(t, cmd.status)))
+        self.pub_status.publish(self._status_bytes.to_bytes(t, cmd.status))
 
 
 def main(argv: list[str] | None = None) -> int:
