@@ -89,7 +89,12 @@ def test_main_job_end_to_end(tmp_path, env):
     assert sm["sim_time_s"] >= 0.4                          # the whole scenario was played
     for key in ("ratio_error_rms", "ratio_error_max", "efficiency", "pins_slipping_mean", "real_time_factor"):
         assert sm[key] is not None, key
-    assert {k: v for k, v in sm.items() if k != "mode"} == summarize(rrd)   # every figure comes from the recording
+    from cvt_sim.scenario import load_scenario
+    played = load_scenario(str(tmp_path / "short.yaml"))
+    from cvt_sim import jsonsafe             # compared as the CLI writes them (NaN, the spin-up's unjudged ramp)
+    ours = jsonsafe.dumps({k: v for k, v in sm.items() if k != "mode"}, sort_keys=True)
+    assert ours == jsonsafe.dumps(summarize(rrd, scenario=played), sort_keys=True)   # all from the recording
+    assert "slip_max_rel" in sm["shift_figures"], sm.get("shift_figures")  # the TCU's figures, as sil judges them
     rt = sm["realtime"]                                      # held or not, and why, from the plant's diagnostics
     assert isinstance(rt["held"], bool) and rt["windows"] >= 1 and "reanchors" in rt, rt
     from cvt_sim.telemetry import load_run

@@ -57,8 +57,10 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S
     return proc.returncode
 
 
-def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
-    """The session's figures, read back from the recording (``load_run`` and the logger's final counts)."""
+def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S, scenario=None) -> dict:
+    """The session's figures, read back from the recording (``load_run`` and the logger's final counts); with the
+    ``scenario`` played, also the controller's shift figures (``sil.shift_figures``, as ``cvt-sim run --scenario``
+    and the TCU tests judge them)."""
     from ..telemetry.reader import load_run
     r = load_run(rrd)
     s, t = r.series, r.t
@@ -79,6 +81,12 @@ def summarize(rrd: str | Path, spin_up_s: float = SPIN_UP_S) -> dict:
             out["ratio_error_rms"] = float(np.sqrt(np.mean(err ** 2)))
             out["ratio_error_max"] = float(np.max(np.abs(err)))
             out["ratio_range"] = [float(np.min(s["ratio_geometric"][keep])), float(np.max(s["ratio_geometric"][keep]))]
+        if scenario is not None and "ratio_speed" in s:
+            from ..sil import shift_figures
+            fig = shift_figures({"t": t, "ratio_setpoint": np.interp(t, ts, s["ratio_setpoint"]),
+                                 "ratio_measured": s["ratio_geometric"], "ratio_geometric": s["ratio_geometric"],
+                                 "ratio_speed": s["ratio_speed"]}, scenario)
+            out["shift_figures"] = fig.as_dict()
     if "efficiency" in s and len(t):
         out["efficiency"] = float(s["efficiency"][-1])
     if "power_in_W" in s and "power_out_W" in s:
@@ -145,7 +153,18 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
             print("  real time: NOT held" + (": " + "; ".join(why) if why else " (no diagnostics in the recording)"),
                   file=out)
     print(f"  ratio tracking error: rms {f('ratio_error_rms', '.4f')}, max {f('ratio_error_max', '.4f')} "
-          f"(geometric ratio vs the controller's setpoint, spin-up skipped)", file=out)
+          f"(geometric ratio vs the controller's setpoint, spin-up skipped; the steps' transients included)", file=out)
+    fig = sm.get("shift_figures")
+    if fig:
+        parts = [f"step {st['from']:g} -> {st['to']:g} into 2 % in {st['settling_time_s']:.2f} s"
+                 for st in fig["ratio_steps"]]
+        judged = [r["error_max_rel"] for r in fig["ramps"] if r["judged"]]
+        if judged:
+            parts.append(f"ramps' largest error {100 * max(judged):.1f} %")
+        if fig["torque_steps"]:
+            parts.append(f"held through torque steps within {100 * max(q['error_max_rel'] for q in fig['torque_steps']):.2f} %")
+        parts.append(f"speed vs geometric ratio within {100 * fig['slip_max_rel']:.1f} %")
+        print("  shift figures: " + "; ".join(parts), file=out)
     print(f"  efficiency: {f('efficiency', '.4f')} cumulative, {f('efficiency_mean_under_load', '.4f')} mean "
           "under load", file=out)
     print(f"  slip: {f('pins_slipping_mean', '.1f')} of {f('pins_in_contact_mean', '.1f')} pins in contact "
@@ -266,7 +285,7 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
     shutil.rmtree(tmp, ignore_errors=True)
     if not rrd.exists():
         return rc or 1, None
-    sm = summarize(rrd)
+    sm = summarize(rrd, scenario=sc)
     sm["mode"] = mode
     if stop.signum is not None:
         sm["interrupted"] = True
