@@ -13,6 +13,7 @@ factor, messages lost.  Ctrl-C stops everything the same way and keeps the recor
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -156,7 +157,9 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
           f"(geometric ratio vs the controller's setpoint, spin-up skipped; the steps' transients included)", file=out)
     fig = sm.get("shift_figures")
     if fig:
-        parts = [f"step {st['from']:g} -> {st['to']:g} into 2 % in {st['settling_time_s']:.2f} s"
+        parts = [f"step {st['from']:g} -> {st['to']:g} " + (f"into 2 % in {st['settling_time_s']:.2f} s"
+                                                             if math.isfinite(st['settling_time_s'] or math.inf)
+                                                             else "not settled into 2 % before the next change")
                  for st in fig["ratio_steps"]]
         judged = [r["error_max_rel"] for r in fig["ramps"] if r["judged"]]
         if judged:
