@@ -11,6 +11,8 @@ factor ``SF`` above it (typically 1.2–1.5).
 """
 from __future__ import annotations
 
+from bisect import bisect_left
+
 import math
 from dataclasses import dataclass
 
@@ -128,11 +130,9 @@ def _interp(x: float, xs, ys) -> float:
         return ys[0]
     if x >= xs[-1]:
         return ys[-1]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + w * (ys[i] - ys[i - 1])
-    return ys[-1]
+    i = bisect_left(xs, x)               # the first node at or above x (xs[0] < x < xs[-1] here)
+    w = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + w * (ys[i] - ys[i - 1])
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ Core-level: plain numbers and the project's YAML reader; no ROS.
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -91,13 +93,7 @@ def _bracket(xs: tuple[float, ...], x: float) -> tuple[int, float]:
         return 0, 0.0
     if x >= xs[-1]:
         return len(xs) - 2, 1.0
-    lo, hi = 0, len(xs) - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if xs[mid] <= x:
-            lo = mid
-        else:
-            hi = mid
+    lo = bisect_right(xs, x) - 1
     return lo, (x - xs[lo]) / (xs[lo + 1] - xs[lo])
 
 

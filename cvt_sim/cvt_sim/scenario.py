@@ -29,6 +29,8 @@ through a kickdown).  Values hold after the last row.  Every error names the fil
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,14 +87,8 @@ class Scenario:
 
 
 def _row_before(ts: tuple[float, ...], t: float) -> int:
-    lo, hi = 0, len(ts) - 1
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if ts[mid] <= t:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    """The last row at or before ``t`` that has a row after it (0 before the first)."""
+    return max(0, min(bisect_right(ts, t) - 1, len(ts) - 2))
 
 
 def resolve_scenario_path(name_or_path: str | Path) -> Path:

@@ -18,7 +18,7 @@ from .params import Config
 from .scenario import Scenario
 from .simulate import Simulator
 from .period import steps_per_period
-from .tcu import TcuLaw
+from .tcu import stamp_seconds, TcuLaw
 
 DEFAULT_PERIOD_S = 0.001
 NS_PER_S = 1_000_000_000
@@ -177,7 +177,7 @@ def stamped(t: float) -> tuple[int, float]:
     ``tcu_node`` reads the stamp back as seconds (``cvt_msgs_py.convert.stamp_ns`` and ``seconds``, the same
     arithmetic), so the controller sees the same times here and over ROS."""
     ns = int(round(float(t) * NS_PER_S))
-    return ns, int(ns // NS_PER_S) + int(ns % NS_PER_S) * 1e-9
+    return ns, stamp_seconds(ns)
 
 
 def _loop(sim: Simulator, law: TcuLaw, n: int, period_s: float, k_end: int, rows: dict, sink, progress) -> None:

@@ -24,6 +24,16 @@ STATUS_INPUTS = ("ratio_geometric", "ratio_speed", "running_radius_primary_m", "
                  "pulley_speed_secondary_rad_per_s", "primary_pressure_Pa", "secondary_pressure_Pa",
                  "cylinder_pressure_primary_Pa", "cylinder_pressure_secondary_Pa")   # the last two: if reported
 RATIO_FEEDBACKS = ("geometric", "speed")
+NS_PER_S = 1_000_000_000
+
+
+def stamp_seconds(ns: int) -> float:
+    """A stamp's integer nanoseconds as seconds, as ``tcu_node`` reads the plant's ``status`` stamp (the
+    arithmetic of ``cvt_msgs_py.convert.seconds``); ``cvt-sim run --scenario`` uses it too, so the controller sees
+    the same times with and without ROS."""
+    return int(ns // NS_PER_S) + int(ns % NS_PER_S) * 1e-9
+
+
 MIN_RADIUS_M = 1e-3          # the clamp rule's radius when the plant reports none (no pin in contact yet)
 
 

@@ -187,3 +187,12 @@ def test_pre_serialized_fast_path_gives_the_same_messages():
         assert got == C.tcu_status_to_msg(C.Record(t, tcu))
         cmd = rng.normal(size=4).tolist()
         assert deserialize_message(C.ActuatorsSerializer().to_bytes(*cmd), Float64MultiArray) == C.actuators_msg(*cmd)
+
+
+def test_the_ros_free_run_reads_stamps_as_tcu_node_does():
+    """``cvt_sim.tcu.stamp_seconds`` (``cvt-sim run --scenario`` and ``tcu_node``) is ``convert.seconds`` of the
+    stamp: the bit identity of the ROS and ROS-free controller runs rests on it."""
+    from cvt_sim.tcu import stamp_seconds
+    rng = np.random.default_rng(5)
+    for t in np.concatenate([rng.uniform(0, 1e4, 20000), np.arange(0, 20, 0.001)]):
+        assert stamp_seconds(C.stamp_ns(t)) == C.seconds(C.stamp(t)), t

@@ -118,7 +118,8 @@ class Tcu:
         # status is read from its serialized bytes (the logger's checked template reader, ros/raw_decode.py): rclpy's
         # own deserialization and the cloud converter took ~0.3 ms of the ~1.4 ms a period cost this node
         from .raw_decode import decoders
-        self._decode = decoders()[T.STATUS]
+        from ..tcu import stamp_seconds
+        self._decode, self._seconds = decoders()[T.STATUS], stamp_seconds
         nd.create_subscription(PointCloud2, T.STATUS, self._on_status_raw, T.OUTPUT_QOS, raw=True)
         if self.p["mode"] == "lockstep":           # only lockstep answers periods off its grid
             nd.create_subscription(Clock, T.CLOCK, self._on_clock, T.CLOCK_QOS)
@@ -168,7 +169,7 @@ class Tcu:
         if missing:
             self.log.error(f"unreadable status: missing field(s) {', '.join(missing[:5])}", throttle_duration_sec=1.0)
             return
-        self._on_record(ns, self.C.Record(int(ns // 1_000_000_000) + int(ns % 1_000_000_000) * 1e-9, values))
+        self._on_record(ns, self.C.Record(self._seconds(ns), values))
 
     def _on_record(self, ns: int, rec) -> None:
         """One status record stamped ``ns`` (its time ``rec.t`` in seconds as ``convert.seconds`` reads it)."""
