@@ -89,7 +89,11 @@ class RawDecoder:
             self.fast += 1
             return (_stamp_ns(raw) if k.stamp else None), k.fast(mv, tp.offsets, tp.ref)
         self.slow += 1
-        msg = self._deserialize(raw, k.msg_type)
+        try:
+            msg = self._deserialize(raw, k.msg_type)
+        except Exception as exc:          # rclpy's RMWError: bytes that are no message of this type
+            raise ValueError(f"not a {k.msg_type.__name__} message ({len(raw)} bytes): "
+                             f"{' '.join(str(exc).split())[:160]}") from None
         payload = k.slow(msg)
         t_ns = k.stamp(msg) if k.stamp else None
         self.template = self._template(raw, msg, payload, t_ns)

@@ -202,6 +202,7 @@ class RerunLogger:
         }
         self.resets = 0
         self.late_after_reset = 0
+        self.unreadable = 0            # messages of another layout (or no message of their type): skipped
         self._pre_reset_last: dict[str, int | None] | None = None   # each stream's last stamp before the reset
         self._segment_max_ns = 0                                      # newest stamp of the current segment
         # messages of one period reach us topic by topic: a stream's message stamped from before the reset
@@ -267,7 +268,12 @@ class RerunLogger:
         def cb(raw: bytes) -> None:
             wall = time.time_ns()
             if decode is not None:
-                t_ns, payload = decode(raw)       # status, tcu/status: values; joint states; element points; poses
+                try:
+                    t_ns, payload = decode(raw)   # status, tcu/status: values; joint states; element points; poses
+                except (ValueError, TypeError, KeyError, IndexError) as exc:
+                    self.unreadable += 1          # another layout, or no message of this type: skipped, said once a s
+                    self.log.error(f"unreadable message on {name} skipped: {exc}", throttle_duration_sec=1.0)
+                    return
                 if name == T.CLOCK:
                     self.clock_ns = t_ns
             else:
@@ -462,7 +468,7 @@ class RerunLogger:
 
     def counts(self) -> dict:
         return {"received": self.received, "missed": self.missed, "resets": self.resets,
-                "late_after_reset": self.late_after_reset,
+                "late_after_reset": self.late_after_reset, "unreadable": self.unreadable,
                 "per_topic": {n: {"received": s.received, "missed": s.missed, "duplicates": s.duplicates,
                                   "gaps": s.gaps} for n, s in self.streams.items()},
                 "sim_time_s": max((s.last or 0) for s in self.streams.values()) * 1e-9,
