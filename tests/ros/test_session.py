@@ -131,3 +131,46 @@ def test_main_job_ctrl_c_keeps_the_recording_valid(tmp_path, env):
     assert _verify(env, rrd)[0] == 0
     sm = json.loads(out)
     assert sm["interrupted"] is True and sm["status_records"] > 0
+
+
+STALL_TEST_S = 4.0            # the session's stall bound in the test (the default is 30 s)
+STALL_WAIT_S = 120.0          # the session's own stop (nodes, then the summary from the recording) after it
+
+
+def test_a_plant_that_stops_advancing_ends_the_session_with_an_error(tmp_path):
+    """A paused plant (as a faulted one: no new status) ends the session after ``--stall`` with status 1 and a
+    line naming the simulated time it stopped at; the recording stays valid."""
+    from std_srvs.srv import SetBool
+    from rosutil import Client
+    env = dict(os.environ)            # the test session's isolated domain: this process calls the plant's pause
+    env["XDG_CONFIG_HOME"] = str(tmp_path / "xdg")
+    rrd, log = tmp_path / "stalled.rrd", tmp_path / "session.err"
+    with open(log, "w") as err:
+        proc = subprocess.Popen(_cmd(tmp_path, rrd, "--json", "--stall", str(STALL_TEST_S), scenario=LONG_SCENARIO),
+                                env=env, stdout=subprocess.PIPE, stderr=err, text=True, start_new_session=True)
+        cl = Client("stall_probe")
+        try:
+            deadline = time.monotonic() + SESSION_TIMEOUT_S
+            while not _advanced(log.read_text()) and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.2)
+            assert proc.poll() is None, f"the session ended before the test paused it: {log.read_text()[-3000:]}"
+            assert cl.call(SetBool, "/cvt/sim_node/pause", SetBool.Request(data=True)).success
+            t_paused = time.monotonic()
+            out, _ = proc.communicate(timeout=STALL_TEST_S + STALL_WAIT_S)
+        finally:
+            cl.close()
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.communicate()
+    text = log.read_text()
+    assert proc.returncode == 1, text[-3000:]
+    assert "the plant stopped advancing at t = " in text, text[-3000:]
+    assert time.monotonic() - t_paused >= STALL_TEST_S
+    assert _verify(env, rrd)[0] == 0
+    assert json.loads(out)["status_records"] > 0
+
+
+def test_the_stall_bound_must_be_positive(tmp_path, env):
+    p = subprocess.run(_cmd(tmp_path, tmp_path / "x.rrd", "--stall", "0"), env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "--stall 0.0: must be a positive number" in p.stderr, p.stderr[-2000:]

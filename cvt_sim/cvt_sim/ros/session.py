@@ -180,7 +180,7 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
 
 def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str | None = None,
                 timeout_s: float | None = None, progress: bool = True, env: dict | None = None,
-                err=sys.stderr) -> tuple[int, dict | None]:
+                err=sys.stderr, stall_s: float = STALL_S) -> tuple[int, dict | None]:
     """Run the product on ``scenario``; (exit status, summary).  Status 130 after a signal."""
     from ..params import ConfigError
     from . import bringup
@@ -256,10 +256,10 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                 now = time.monotonic()
                 if sim_t and sim_t != last_t:
                     last_t, last_change = sim_t, now
-                elif last_t is not None and now - last_change > STALL_S:
+                elif last_t is not None and now - last_change > stall_s:
                     rc = 1
                     print(f"cvt-sim session: the plant stopped advancing at t = {last_t:.3f} s (no new status for "
-                          f"{STALL_S:g} s of wall time; its last log line follows)", file=err)
+                          f"{stall_s:g} s of wall time; its last log line follows)", file=err)
                     break
                 if bar is not None and sim_t:
                     first_t = first_t if first_t is not None else sim_t
@@ -299,8 +299,10 @@ def cmd_session(a) -> int:
     from ..telemetry.recording import check_writable
     try:
         rrd = check_writable(a.rrd, "--rrd")
+        if not (a.stall > 0):
+            raise SessionError(f"--stall {a.stall}: must be a positive number of seconds")
         rc, sm = run_session(a.scenario, rrd, mode=a.mode, params=a.params, timeout_s=a.timeout,
-                             progress=not a.quiet)
+                             progress=not a.quiet, stall_s=a.stall)
     except SessionError as exc:
         print(f"cvt-sim: error: {exc}", file=sys.stderr)
         return 2
@@ -323,6 +325,8 @@ def add_parser(sub) -> None:
     s.add_argument("--rrd", default=str(Path("out") / "session.rrd"), help="recording to write")
     s.add_argument("--params", help="ROS parameter file (default: the shipped configs/ros/default.yaml)")
     s.add_argument("--timeout", type=float, default=None, help="stop after this many wall seconds")
+    s.add_argument("--stall", type=float, default=STALL_S, help="end with an error (status 1) when the plant's "
+                   "simulated time has not advanced for this many wall seconds (a paused or faulted plant)")
     s.add_argument("--json", action="store_true", help="print the summary as JSON")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=cmd_session)
