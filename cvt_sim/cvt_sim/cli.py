@@ -103,16 +103,19 @@ def cmd_run_scenario(a: argparse.Namespace) -> int:
                        duration_s=a.duration, sink_factory=sink_factory)
     if out is not None:
         res.save_npz(out)
-    summary = dict(res.meta, **res.summary(), out=str(out) if out else None)
+    from .sil import describe_shift_figures, shift_figures
+    figures = shift_figures(res.series, scenario).as_dict()
+    summary = dict(res.meta, **res.summary(), shift_figures=figures, out=str(out) if out else None)
     if a.json:
         print(jsonsafe.dumps(summary, indent=2))
     else:
         print(f"cvt-sim run: scenario {scenario.name} on {cfg.name}, TCU period {a.period:g} s, "
               f"{res.meta['integrator']} dt = {res.meta['dt_s']:.4g} s ({res.meta['steps_per_period']} steps a period)")
         print(f"  {summary['duration_s']:.3f} s simulated in {res.meta['wall_s']:.1f} s wall; ratio error after the "
-              f"spin-up: max {summary['ratio_error_max_rel']:.2%}, RMS {summary['ratio_error_rms_rel']:.2%}; speed vs "
-              f"geometric ratio within {summary['speed_vs_geometric_ratio_max_rel']:.2%}; thrust ratio commanded "
+              f"spin-up (the steps' transients included): max {summary['ratio_error_max_rel']:.2%}, RMS "
+              f"{summary['ratio_error_rms_rel']:.2%}; thrust ratio commanded "
               f"{summary['thrust_ratio_command_range'][0]:.3g}-{summary['thrust_ratio_command_range'][1]:.3g}")
+        print(f"  shift figures: {describe_shift_figures(figures)}")
         if out is not None:
             print(f"  wrote {out}")
         if a.rrd:

@@ -102,6 +102,8 @@ def shift_figures(series: dict[str, np.ndarray], scenario: Scenario, exclude_s: 
         return min(later + [float(t[-1])])
     steps, ramps, torques, quiet = [], [], [], t >= exclude_s
     for i in range(1, len(ts)):
+        if ts[i - 1] >= t[-1]:            # the run ended before this event (a shortened or interrupted run)
+            break
         dt_row = ts[i] - ts[i - 1]
         step = dt_row <= STEP_MAX_S
         if step and (abs(rat[i] - rat[i - 1]) >= RATIO_STEP_MIN or abs(tq[i] - tq[i - 1]) >= TORQUE_STEP_MIN_NM):
@@ -131,6 +133,21 @@ def shift_figures(series: dict[str, np.ndarray], scenario: Scenario, exclude_s: 
                           "judged": bool(ts[i - 1] >= exclude_s)})      # a shift during the spin-up is not
     slip = np.abs(series["ratio_speed"][quiet] / series["ratio_geometric"][quiet] - 1.0)
     return ShiftFigures(tuple(steps), tuple(ramps), tuple(torques), float(slip.max()) if slip.size else math.nan)
+
+
+def describe_shift_figures(fig: dict) -> str:
+    """One line of :meth:`ShiftFigures.as_dict` for people (``cvt-sim run --scenario``, the session summary)."""
+    parts = [f"step {st['from']:g} -> {st['to']:g} " + (f"into 2 % in {st['settling_time_s']:.2f} s"
+                                                         if math.isfinite(st["settling_time_s"])
+                                                         else "not settled into 2 % before the next change")
+             for st in fig["ratio_steps"]]
+    judged = [r["error_max_rel"] for r in fig["ramps"] if r["judged"]]
+    if judged:
+        parts.append(f"ramps' largest error {100 * max(judged):.1f} %")
+    if fig["torque_steps"]:
+        parts.append(f"held through torque steps within {100 * max(q['error_max_rel'] for q in fig['torque_steps']):.2f} %")
+    parts.append(f"speed vs geometric ratio within {100 * fig['slip_max_rel']:.1f} %")
+    return "; ".join(parts)
 
 
 SERIES = ("t", "ratio_setpoint", "ratio_measured", "ratio_geometric", "ratio_speed", "torque_demand_Nm",

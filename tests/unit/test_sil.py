@@ -70,3 +70,15 @@ def test_ratio_step_is_followed_and_held_offline(settled):
     slip = np.abs(s["ratio_speed"][late] / s["ratio_geometric"][late] - 1.0)
     assert np.max(slip) <= GROSS_SLIP_TOL
 
+
+
+def test_shift_figures_judge_only_the_events_a_run_reached():
+    """A run shortened (``--duration``) or interrupted before the kickdown lists no kickdown: an event after the
+    run's end has no samples, which read as settled in 0 s."""
+    from cvt_sim.sil import shift_figures
+    sc = load_scenario("kickdown")
+    t = np.arange(0.0, 2.5, 1e-3)
+    r = np.interp(t, sc.times_s, [row[sc.channels.index("ratio")] for row in sc.values])
+    fig = shift_figures({"t": t, "ratio_setpoint": r, "ratio_measured": r, "ratio_geometric": r, "ratio_speed": r}, sc)
+    assert fig.ratio_steps == () and fig.torque_steps == (), fig
+    assert all(ramp["t_s"] < t[-1] for ramp in fig.ramps), fig.ramps

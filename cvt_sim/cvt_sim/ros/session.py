@@ -13,7 +13,6 @@ factor, messages lost.  Ctrl-C stops everything the same way and keeps the recor
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
@@ -155,19 +154,9 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
                   file=out)
     print(f"  ratio tracking error: rms {f('ratio_error_rms', '.4f')}, max {f('ratio_error_max', '.4f')} "
           f"(geometric ratio vs the controller's setpoint, spin-up skipped; the steps' transients included)", file=out)
-    fig = sm.get("shift_figures")
-    if fig:
-        parts = [f"step {st['from']:g} -> {st['to']:g} " + (f"into 2 % in {st['settling_time_s']:.2f} s"
-                                                             if math.isfinite(st['settling_time_s'] or math.inf)
-                                                             else "not settled into 2 % before the next change")
-                 for st in fig["ratio_steps"]]
-        judged = [r["error_max_rel"] for r in fig["ramps"] if r["judged"]]
-        if judged:
-            parts.append(f"ramps' largest error {100 * max(judged):.1f} %")
-        if fig["torque_steps"]:
-            parts.append(f"held through torque steps within {100 * max(q['error_max_rel'] for q in fig['torque_steps']):.2f} %")
-        parts.append(f"speed vs geometric ratio within {100 * fig['slip_max_rel']:.1f} %")
-        print("  shift figures: " + "; ".join(parts), file=out)
+    if sm.get("shift_figures"):
+        from ..sil import describe_shift_figures
+        print("  shift figures: " + describe_shift_figures(sm["shift_figures"]), file=out)
     print(f"  efficiency: {f('efficiency', '.4f')} cumulative, {f('efficiency_mean_under_load', '.4f')} mean "
           "under load", file=out)
     print(f"  slip: {f('pins_slipping_mean', '.1f')} of {f('pins_in_contact_mean', '.1f')} pins in contact "
