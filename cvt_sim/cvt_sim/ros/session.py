@@ -152,6 +152,8 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
                               else "; the rest went to telemetry and waiting for the CPU"))
             print("  real time: NOT held" + (": " + "; ".join(why) if why else " (no diagnostics in the recording)"),
                   file=out)
+            print("    the commands reached the plant late, so the figures below are the rig's, not the controller's; "
+                  "on this machine run '--mode lockstep' for the controller's own", file=out)
     print(f"  ratio tracking error: rms {f('ratio_error_rms', '.4f')}, max {f('ratio_error_max', '.4f')} "
           f"(geometric ratio vs the controller's setpoint, spin-up skipped; the steps' transients included)", file=out)
     if sm.get("shift_figures"):
