@@ -41,12 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import (declare, make_executor, ParamSpec, positive, quiet_rosidl_import, report_startup_error, shutdown_ros,
-                      start_ros, StartupError, StopFlag)
+from .runtime import (declare, make_executor, ParamSpec, positive, quiet_rosidl_import, report_startup_error,
+                      shutdown_ros, spin_slice, start_ros, StartupError, StopFlag)
 
 PROG = "rerun_logger"
 LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
 DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
+SPIN_SLICE_S = 0.05           # the executor hands messages to the callbacks for this long, then block writes are due
+DRAIN_SLICE_S = 0.02          # ... and while draining at a stop
 DRAIN_IDLE_S = 0.5            # at a stop, keep taking queued messages until none came for this long
 DRAIN_MAX_S = 20.0            # ... or this long at most
 MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened), per topic
@@ -596,13 +598,13 @@ def main(argv: list[str] | None = None) -> int:
         executor = make_executor()
         executor.add_node(node)
         while not stop:
-            executor.spin_once(timeout_sec=0.05)
+            spin_slice(executor, SPIN_SLICE_S)
             logger.tick()
         # drain: what DDS already holds for us (a backlog when the plant was faster) goes in the recording too
         deadline = time.monotonic() + DRAIN_MAX_S
         last_n, last_change = logger.received, time.monotonic()
         while time.monotonic() < deadline and time.monotonic() - last_change < DRAIN_IDLE_S:
-            executor.spin_once(timeout_sec=0.02)
+            spin_slice(executor, DRAIN_SLICE_S)
             logger.tick()
             if logger.received != last_n:
                 last_n, last_change = logger.received, time.monotonic()

@@ -18,9 +18,11 @@ import sys
 import threading
 import time
 
-from .runtime import early_stop_flag, report_startup_error, run_interruptible, shutdown_ros, StartupError
+from .runtime import (early_stop_flag, report_startup_error, run_interruptible, shutdown_ros, spin_slice,
+                      StartupError)
 
 PROG = "sim_node"
+SPIN_SLICE_S = 0.1             # the executor hands messages to the callbacks in slices this long (stop checked between)
 GIL_SWITCH_INTERVAL_S = 2e-4   # a thread waiting for the GIL (the stepping loop after advance) asks for it after this
                                # long (CPython's default 5 ms would let a busy executor callback delay a 1 ms period)
 WRONG_TYPE_CHECK_S = 1.0       # wall seconds between checks for command publishers of the wrong message type
@@ -315,7 +317,7 @@ def _spin(executor, stop) -> None:
     from rclpy.executors import ExternalShutdownException
     try:
         while not stop:
-            executor.spin_once(timeout_sec=0.1)
+            spin_slice(executor, SPIN_SLICE_S)
     except (ExternalShutdownException, KeyboardInterrupt):
         pass
     except Exception as exc:     # an executor failure must not leave a zombie plant

@@ -18,11 +18,12 @@ import math
 import sys
 import threading
 
-from .runtime import (declare, early_stop_flag, interval, make_executor, non_negative, one_of, params_file_spec, ParamSpec,
-                      positive, quiet_rosidl_import, report_startup_error, shutdown_ros, start_ros, StartupError,
-                      StopFlag)
+from .runtime import (declare, early_stop_flag, interval, make_executor, non_negative, one_of, params_file_spec,
+                      ParamSpec, positive, quiet_rosidl_import, report_startup_error, shutdown_ros, spin_slice,
+                      start_ros, StartupError, StopFlag)
 
 PROG = "tcu_node"
+SPIN_SLICE_S = 0.1             # the executor hands messages to the callbacks in slices this long (stop checked between)
 RATIO_RANGE = (0.3, 3.0)        # accepted ratio setpoints (the wrap covers about 0.45-2.2)
 TORQUE_RANGE = (-1e4, 1e4)      # accepted torque demands [N m]
 STAMP_GRID_TOL_NS = 1000        # a status stamp within 1 us of the controller grid is on it (ns rounding)
@@ -228,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         executor.add_node(node)
         stop.started()
         while not stop:
-            executor.spin_once(timeout_sec=0.1)
+            spin_slice(executor, SPIN_SLICE_S)
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
