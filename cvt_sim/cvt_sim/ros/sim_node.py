@@ -223,15 +223,37 @@ class SimNode:
         if want <= 0:
             return
         topic = self.T.qualified(self.T.STATUS, self.node.get_namespace())
+        writer = self._status_writer()
+        # the status writer's own matches where this process writes (else the ROS graph's count)
+        count = writer.get_subscription_count if writer is not None else lambda: self.node.count_subscribers(topic)
         t0 = time.monotonic()
-        while not self.stop and self.node.count_subscribers(topic) < want:
+        while not self.stop and count() < want:
             if time.monotonic() - t0 > limit:
-                self.log.warning(f"{self.node.count_subscribers(topic)} of {want} subscribers on {topic} after "
+                self.log.warning(f"{count()} of {want} subscribers on {topic} after "
                                  f"{limit:g} s (wait_for_subscribers): starting anyway")
                 return
             time.sleep(0.02)
         if not self.stop:
             self.log.info(f"{want} subscriber(s) on {topic} after {time.monotonic() - t0:.2f} s: starting")
+
+    def _status_writer(self):
+        from .messages import B_STATUS
+        return self.out.pubs.get(B_STATUS) if self.out.ring is None else None
+
+    def _first_period_acknowledged(self) -> None:
+        """``wait_for_subscribers``: the first period's status reaches the readers that were waited for.  The
+        writer matches a reader before the reader has matched the writer (discovery runs both ways, seconds apart
+        on a loaded machine), and in fast mode the next periods push the first out of a shallow history before
+        that: so the run goes on once its reliable readers acknowledged it (at most the wait's timeout)."""
+        writer = self._status_writer()
+        if int(self.p["wait_for_subscribers"]) <= 0 or writer is None:
+            return
+        from rclpy.duration import Duration
+        self.out.handoff()
+        limit = float(self.p["wait_for_subscribers_timeout"])
+        if not writer.wait_for_all_acked(Duration(nanoseconds=int(limit * 1e9))):
+            self.log.warning(f"the first status was not acknowledged by every reader within {limit:g} s "
+                             "(wait_for_subscribers): running on")
 
     def run(self, start_s: float = 0.0, from_cache: bool = False) -> None:
         import gc
@@ -250,6 +272,7 @@ class SimNode:
         def on_start():
             if first[0]:
                 first[0] = False
+                self._first_period_acknowledged()
                 # everything alive now leaves the cyclic collector's scans (its full collections would walk them
                 # mid-period); every other thread has started: the output process goes with them
                 gc.collect()
