@@ -71,7 +71,8 @@ class _Template:
 
 
 class RawDecoder:
-    """``decoder(raw) -> (stamp_ns or None, payload)`` for one topic; ``fast`` / ``slow`` count the paths."""
+    """``decoder(raw) -> (stamp_ns or None, payload)`` for one topic; ``fast`` / ``slow`` count the paths.  Bytes
+    that are not a readable message of the topic's type and layout raise ``ValueError``."""
 
     def __init__(self, kind: _Kind):
         from rclpy.serialization import deserialize_message
@@ -94,8 +95,11 @@ class RawDecoder:
         except Exception as exc:          # rclpy's RMWError: bytes that are no message of this type
             raise ValueError(f"not a {k.msg_type.__name__} message ({len(raw)} bytes): "
                              f"{' '.join(str(exc).split())[:160]}") from None
-        payload = k.slow(msg)
-        t_ns = k.stamp(msg) if k.stamp else None
+        try:                              # a message of the type but not of the layout: one error type for callers
+            payload = k.slow(msg)
+            t_ns = k.stamp(msg) if k.stamp else None
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise ValueError(f"{k.msg_type.__name__} of another layout: {exc}") from None
         self.template = self._template(raw, msg, payload, t_ns)
         return t_ns, payload
 

@@ -272,7 +272,7 @@ class RerunLogger:
             if decode is not None:
                 try:
                     t_ns, payload = decode(raw)   # status, tcu/status: values; joint states; element points; poses
-                except (ValueError, TypeError, KeyError, IndexError) as exc:
+                except ValueError as exc:
                     self.unreadable += 1          # another layout, or no message of this type: skipped, said once a s
                     self.log.error(f"unreadable message on {name} skipped: {exc}", throttle_duration_sec=1.0)
                     return

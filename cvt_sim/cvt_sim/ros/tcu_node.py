@@ -163,12 +163,8 @@ class Tcu:
     def _on_status_raw(self, raw: bytes) -> None:
         try:
             ns, values = self._decode(raw)
-        except (ValueError, TypeError) as exc:
+        except ValueError as exc:         # the decoder requires every status field (convert.status_from_msg)
             self.log.error(f"unreadable status: {exc}", throttle_duration_sec=1.0)
-            return
-        missing = [f for f in self.C.STATUS_FIELDS if f not in values]
-        if missing:
-            self.log.error(f"unreadable status: missing field(s) {', '.join(missing[:5])}", throttle_duration_sec=1.0)
             return
         self._on_record(ns, self.C.Record(self._seconds(ns), values))
 
