@@ -56,13 +56,12 @@ def rk4_stable_h_omega(zeta: float) -> float:
 def _synced_leapfrog_radius(x: float, zeta: float) -> float:
     """Spectral radius of kick-drift on ``q'' = -w^2 q - 2 zeta w q'`` with the damping at the
     synchronised rate ``1.5 v_n - 0.5 v_{n-1}`` (state ``q, v_n, v_{n-1}``; ``x = h w``)."""
-    vp = (-x * x, 1.0 - 3.0 * zeta * x, zeta * x)
-    amp = np.array([[1.0 + vp[0], vp[1], vp[2]], vp, (0.0, 1.0, 0.0)])
-    return float(np.max(np.abs(np.linalg.eigvals(amp))))
+    return float(_synced_leapfrog_radii(np.array([float(x)]), zeta)[0])
 
 
 def _synced_leapfrog_radii(xs: np.ndarray, zeta: float) -> np.ndarray:
-    """:func:`_synced_leapfrog_radius` at every ``x`` of ``xs``."""
+    """:func:`_synced_leapfrog_radius` at every ``x`` of ``xs``: the amplification matrix of the state
+    ``(q, v_n, v_{n-1})`` with ``v' = (-x^2, 1 - 3 zeta x, zeta x)`` (rates), ``q' = q + v'``, ``v_{n-1}' = v_n``."""
     amp = np.zeros((xs.size, 3, 3))
     amp[:, 0, 0] = 1.0 - xs * xs
     amp[:, 0, 1] = amp[:, 1, 1] = 1.0 - 3.0 * zeta * xs

@@ -18,10 +18,9 @@ from .params import Config
 from .scenario import Scenario
 from .simulate import Simulator
 from .period import steps_per_period
-from .tcu import stamp_seconds, TcuLaw
+from .tcu import NS_PER_S, stamp_seconds, TcuLaw
 
 DEFAULT_PERIOD_S = 0.001
-NS_PER_S = 1_000_000_000
 SETTLE_EXCLUDE_S = 1.0      # tracking figures leave out the spin-up
 
 
