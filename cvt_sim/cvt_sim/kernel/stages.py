@@ -38,7 +38,7 @@ from .layout import (
     G_PC_P, G_PC_S, G_Q_P, G_Q_S, H_CYL, H_VALVE, HYD_IDEAL, NHYD, o_hyd,
 )
 from .actuator import valve_cylinder
-from .util import FASTMATH
+from .util import FASTMATH, rotations_strided
 from .util import norm2 as _norm2
 
 
@@ -49,11 +49,8 @@ def kinematics(mk, y, ws, el, trig_ready=False):
     external loads, ``el`` cleared."""
     n = mk.n
     oth = B_TH * n
-    if not trig_ready:
-        for i in range(n):
-            th = y[oth + i]
-            ws[i, W_COS] = math.cos(th)
-            ws[i, W_SIN] = math.sin(th)
+    if not trig_ready:          # the same bits as the steppers' vectorised rotations (util.rotations)
+        rotations_strided(y, oth, n, ws, W_COS, W_SIN)
     for i in range(n):
         ws[i, W_FX] = mk.ext[i, 0]
         ws[i, W_FY] = mk.ext[i, 1]

@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .util import FASTMATH
+from .util import FASTMATH, rotations
 
 from .assembly import deriv
 from .friction import elastoplastic_project
@@ -104,13 +104,14 @@ def _kick_others(ip, y, k1, dt, n):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, exact=False):
+def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, scratch, exact=False):
     """Drift: every coordinate (and the friction anchors) with the new rates.
 
     The clamp cylinders' pressures (valve mode) drift like coordinates too: their oil-spring term
     ``beta_e A z_s' / V`` takes the new sheave rate (the flow ``Q`` is the step's explicit one),
     so the sheave on its oil column is stepped as symplectic Euler steps a spring, not as explicit
-    Euler (which gains energy every step).
+    Euler (which gains energy every step).  ``scratch``: float64[>= 2 n], free between steps (the exact
+    drift computes the new rotations in it).
     """
     b = o_glob(n)
     oanc = o_anchor(n)
@@ -135,7 +136,7 @@ def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, exact=False):
     sin_b = math.sin(p[P_BETA])
     cos_b = math.cos(p[P_BETA])
     if exact:
-        _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b)
+        _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b, scratch)
     for i in range(n):
         if exact or el[i, E_INC] == 0.0:
             continue
@@ -179,7 +180,7 @@ def _small_angle(s, c):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b):
+def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b, scratch):
     """Anchor drift from the pin point's motion over the step (``linear_implicit_2``).
 
     The slip integrates to ``int u_g dt = cos b (rho_{n+1} - rho_n) - sin b dz_0`` and
@@ -195,11 +196,7 @@ def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b):
     half_cd = 0.5 * p[P_CD]
     cx0 = p[P_CX]
     cy0 = p[P_CY]
-    oth = B_TH * n
-    for i in range(n):
-        th = y[oth + i]
-        ws[i, W_COS] = math.cos(th)
-        ws[i, W_SIN] = math.sin(th)
+    rotations(y, B_TH * n, n, ws, W_COS, W_SIN, scratch)
     for i in range(n):
         if el[i, E_INC] == 0.0:
             continue
@@ -232,7 +229,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[2])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -637,7 +634,7 @@ def _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap):
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, trap)
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[2], trap)   # wy[2]: RK4's alone
 
 
 @njit(cache=True, fastmath=FASTMATH)
