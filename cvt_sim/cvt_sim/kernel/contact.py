@@ -29,7 +29,11 @@ def hertz_series_force(delta, kappa, k_pin, k13=-1.0, k23=-1.0):
     if k13 < 0.0:
         k13 = np.cbrt(kappa)
         k23 = k13 * k13
-    x = min(k13 * math.sqrt(delta), np.cbrt(k_pin * delta))
+    # the smaller of the two bounds; the pin's needs a cube root, taken only where it is the smaller
+    # (x_H^3 > k_pin delta; the physical sets: about 3/4 of the approach is Hertzian, never)
+    x = k13 * math.sqrt(delta)
+    if x * x * x > k_pin * delta:
+        x = np.cbrt(k_pin * delta)
     for _ in range(HERTZ_SERIES_HALLEY_ITERATIONS):
         h = x * x / k23 + x * x * x / k_pin - delta
         d1 = 2.0 * x / k23 + 3.0 * x * x / k_pin
