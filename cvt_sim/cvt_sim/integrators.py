@@ -71,6 +71,20 @@ def _synced_leapfrog_radii(xs: np.ndarray, zeta: float) -> np.ndarray:
     return np.max(np.abs(np.linalg.eigvals(amp)), axis=1)
 
 
+def _synced_leapfrog_within(xs, zeta: float, r: float):
+    """Whether every eigenvalue of :func:`_synced_leapfrog_radii`'s amplification matrix lies strictly inside
+    radius ``r``, at every ``x`` of ``xs`` (an array, or one float), without an eigenvalue solve: its characteristic polynomial is
+    ``z^3 - (2 - x^2 - 3 zeta x) z^2 + (1 - 4 zeta x) z + zeta x``; scaled to ``z = r w`` it goes through
+    the Jury (Schur-Cohn) test of a cubic ``w^3 + b2 w^2 + b1 w + b0``: ``P(1) > 0``, ``-P(-1) > 0``,
+    ``|b0| < 1`` and ``|b0^2 - 1| > |b0 b2 - b1|`` (tested against the eigenvalues)."""
+    zx = zeta * xs
+    b2 = -(2.0 - xs * xs - 3.0 * zx) / r
+    b1 = (1.0 - 4.0 * zx) / (r * r)
+    b0 = zx / (r * r * r)
+    return ((1.0 + b2 + b1 + b0 > 0.0) & (1.0 - b2 + b1 - b0 > 0.0) & (np.abs(b0) < 1.0)
+            & (np.abs(b0 * b0 - 1.0) > np.abs(b0 * b2 - b1)))
+
+
 @lru_cache(maxsize=4096)
 def synced_stable_h_omega(zeta: float) -> float:
     """Largest ``h omega`` at which the synchronised-rate kick-drift step is stable for a mode of damping
@@ -78,20 +92,25 @@ def synced_stable_h_omega(zeta: float) -> float:
     1.24), because the extrapolated rate amplifies the damping force's phase error."""
     if zeta <= 0.0:
         return KICK_DRIFT_UNDAMPED_BOUND
-    # the scan x = STEP, 2 STEP, ... (accumulated as a loop would) up to the undamped bound, as one batched
-    # eigenvalue call (the same 3x3 LAPACK solves, ~20x faster than one call per x)
+    # the scan x = STEP, 2 STEP, ... (accumulated as a loop would) up to the undamped bound, then bisection;
+    # stability within 1 + SYNCED_RADIUS_TOL by the Jury test (no 3x3 eigenvalue solves: ~100x faster)
+    r = 1.0 + SYNCED_RADIUS_TOL
+
+    def stable(x: float) -> bool:           # the same formula on one float (no array per bisection step)
+        return bool(_synced_leapfrog_within(x, zeta, r))
+
     xs = np.add.accumulate(np.full(int(KICK_DRIFT_UNDAMPED_BOUND / RK4_SCAN_STEP) + 2, RK4_SCAN_STEP))
-    out = np.flatnonzero(_synced_leapfrog_radii(xs, zeta) > 1.0 + SYNCED_RADIUS_TOL)
+    out = np.flatnonzero(~_synced_leapfrog_within(xs, zeta, r))
     if out.size:
         x = float(xs[out[0]])
     else:                                   # not left within the undamped bound: scan on, one x at a time
         x = float(xs[-1])
-        while _synced_leapfrog_radius(x, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
+        while stable(x):
             x += RK4_SCAN_STEP
     lo, hi = x - RK4_SCAN_STEP, x
     while hi - lo > SYNCED_BISECTION_TOL:
         mid = 0.5 * (lo + hi)
-        if _synced_leapfrog_radius(mid, zeta) <= 1.0 + SYNCED_RADIUS_TOL:
+        if stable(mid):
             lo = mid
         else:
             hi = mid

@@ -1,9 +1,11 @@
-"""The step-limit search: the pruned minimum over modes is the full minimum, and the batched kick-drift scan
-is the one-x-at-a-time scan."""
+"""The step-limit search: the pruned minimum over modes is the full minimum, the batched kick-drift scan
+is the one-x-at-a-time scan, and the Jury test the bound is searched with decides as the eigenvalues."""
 import numpy as np
 import pytest
 
-from cvt_sim.integrators import INTEGRATORS, _synced_leapfrog_radii, _synced_leapfrog_radius, ZETA_RANGE
+from cvt_sim.integrators import (INTEGRATORS, RK4_SCAN_STEP, SYNCED_BISECTION_TOL, SYNCED_RADIUS_TOL, ZETA_RANGE,
+                                 _synced_leapfrog_radii, _synced_leapfrog_radius, _synced_leapfrog_within,
+                                 synced_stable_h_omega)
 from cvt_sim.steplimit import _min_h, h_omega_floor
 
 FINE_ZETAS = np.linspace(*ZETA_RANGE, 401)      # 4x finer than the floor's grid, plus its own points
@@ -33,3 +35,36 @@ def test_the_batched_scan_gives_the_scalar_radii():
     for zeta in (1e-4, 0.3, 1.0):
         one = np.array([_synced_leapfrog_radius(float(x), zeta) for x in xs])
         assert np.array_equal(_synced_leapfrog_radii(xs, zeta), one), f"zeta = {zeta}"
+
+
+# the Jury test and the eigenvalues' round-off may disagree only this close to the radius tested
+JURY_BOUNDARY_BAND = 1e-9
+
+
+def test_the_jury_test_decides_as_the_eigenvalues():
+    xs = np.linspace(1e-3, 2.3, 3000)
+    r = 1.0 + SYNCED_RADIUS_TOL
+    for zeta in np.linspace(1e-4, 1.0, 60):
+        rad = _synced_leapfrog_radii(xs, float(zeta))
+        inside = _synced_leapfrog_within(xs, float(zeta), r)
+        clear = np.abs(rad - r) > JURY_BOUNDARY_BAND
+        wrong = xs[(inside != (rad < r)) & clear]
+        assert wrong.size == 0, f"zeta = {zeta}: Jury and eigenvalues disagree at h omega = {wrong[:3]}"
+        assert _synced_leapfrog_within(float(xs[7]), float(zeta), r) == inside[7], "a float is not an array entry"
+
+
+def _bound_by_eigenvalues(zeta: float) -> float:
+    """The bound searched as before the Jury test: first exit of the scan, bisection on the radii."""
+    xs = np.add.accumulate(np.full(2002, RK4_SCAN_STEP))
+    x = float(xs[np.flatnonzero(_synced_leapfrog_radii(xs, zeta) > 1.0 + SYNCED_RADIUS_TOL)[0]])
+    lo, hi = x - RK4_SCAN_STEP, x
+    while hi - lo > SYNCED_BISECTION_TOL:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _synced_leapfrog_radius(mid, zeta) <= 1.0 + SYNCED_RADIUS_TOL else (lo, mid)
+    return lo
+
+
+@pytest.mark.parametrize("zeta", [1e-4, 0.01, 0.137, 0.5, 0.7071, 1.0])
+def test_the_synced_bound_is_the_eigenvalue_search_s(zeta):
+    assert synced_stable_h_omega.__wrapped__(zeta) == pytest.approx(_bound_by_eigenvalues(zeta),
+                                                                     abs=SYNCED_BISECTION_TOL)
