@@ -133,3 +133,18 @@ def test_linear_implicit_2_power_balance_closes_with_the_numerical_entry(settled
     assert e0["E_numerical"] == 0.0
     assert work - e["E_numerical"] == pytest.approx(d_mech, abs=1e-9 * e["E_in"] + 1e-12)
     assert math.isfinite(e["E_numerical"])
+
+
+@pytest.mark.parametrize("method", ["linear_implicit_synced", "linear_implicit_2", "linear_implicit_2d"])
+def test_the_synchronised_rates_stay_valid_from_step_to_step(settled_physical, method):
+    """``wy[2, 0] = 1`` marks the previous step's rates valid; a step that used ``wy[2]`` as scratch (the
+    vectorised rotations once did) silently turned the synchronised rates off: first-order rates, the
+    friction loss 19 % off RK4's in ``cvt-sim bench --accuracy``."""
+    cfg, st = settled_physical
+    sim = Simulator.from_config(cfg, method=method, dt=CHUNK_TEST_DT_S, settled=st)
+    for _ in range(3):
+        sim.advance(7)
+        assert sim._wy[2, 0] == 1.0, "the synchronised-rate history was overwritten during a step"
+        n = sim.model.n
+        prev, y = sim._wy[1], sim.state.y
+        assert np.any(prev[3 * n:6 * n] != y[3 * n:6 * n]), "the kept rates are not the previous step's"

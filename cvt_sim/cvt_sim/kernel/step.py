@@ -229,7 +229,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[2])
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[3])
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -634,7 +634,7 @@ def _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap):
             y[4 * n + i] += R[i, 1, 0]
             y[5 * n + i] += R[i, 2, 0]
     _kick_others(ip, y, k1, dt, n)
-    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[2], trap)   # wy[2]: RK4's alone
+    _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[3], trap)   # wy[3]: RK4's alone (wy[2, 0] flags the synced rates)
 
 
 @njit(cache=True, fastmath=FASTMATH)
