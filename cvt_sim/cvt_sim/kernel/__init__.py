@@ -42,7 +42,10 @@ def _configure_numba_cache() -> None:
     if base:
         root, prefix = Path(base), "cvt_sim-"
     else:
-        root, prefix = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cvt_sim", "numba-"
+        try:
+            root, prefix = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "cvt_sim", "numba-"
+        except RuntimeError:   # no home directory to be found: numba's own default location
+            return
     here = root / f"{prefix}{jit_source_digest()}"
     config.CACHE_DIR = str(here)
     try:                       # best effort: a read-only or missing cache is numba's business
