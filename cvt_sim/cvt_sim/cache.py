@@ -43,14 +43,9 @@ def code_digest() -> str:
     """SHA-256 of the core's settling code (computed once per process)."""
     global _code_digest
     if _code_digest is None:
+        from .kernel import sources_digest
         root = Path(__file__).resolve().parent
-        h = hashlib.sha256()
-        files = [root / m for m in CODE_MODULES] + sorted((root / "kernel").glob("*.py"))
-        for f in files:
-            if f.exists():
-                h.update(f.name.encode())
-                h.update(f.read_bytes())
-        _code_digest = h.hexdigest()
+        _code_digest = sources_digest([root / m for m in CODE_MODULES] + sorted((root / "kernel").glob("*.py")))
     return _code_digest
 
 

@@ -27,13 +27,19 @@ _PACKAGE = Path(__file__).resolve().parent.parent
 JIT_SOURCES = (_PACKAGE / "geometry.py", *sorted((_PACKAGE / "kernel").glob("*.py")))
 
 
-def jit_source_digest() -> str:
-    """SHA-256 (16 hex digits) of the compiled modules' sources: names the numba cache directory."""
+def sources_digest(files) -> str:
+    """SHA-256 (hex) of source files, each by its name and bytes; a missing file is left out."""
     h = hashlib.sha256()
-    for f in JIT_SOURCES:
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()[:16]
+    for f in files:
+        if f.exists():
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def jit_source_digest() -> str:
+    """The compiled modules' :func:`sources_digest` (16 hex digits): names the numba cache directory."""
+    return sources_digest(JIT_SOURCES)[:16]
 
 
 def _configure_numba_cache() -> None:

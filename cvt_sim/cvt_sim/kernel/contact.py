@@ -30,7 +30,7 @@ def hertz_series_force(delta, kappa, k_pin, k13=-1.0, k23=-1.0):
         k13 = np.cbrt(kappa)
         k23 = k13 * k13
     # the smaller of the two bounds; the pin's needs a cube root, taken only where it is the smaller
-    # (x_H^3 > k_pin delta; the physical sets: about 3/4 of the approach is Hertzian, never)
+    # (x_H^3 > k_pin delta), which on the physical sets it never is (3/4 of the approach there is Hertzian)
     x = k13 * math.sqrt(delta)
     if x * x * x > k_pin * delta:
         x = np.cbrt(k_pin * delta)

@@ -34,7 +34,6 @@ def stamp_ns(t: float) -> int:
     return int(round(t * NS_PER_S))
 
 
-
 _BLAS_CONTROLLER = None
 
 
@@ -47,6 +46,7 @@ def _blas_controller():
         from threadpoolctl import ThreadpoolController
         _BLAS_CONTROLLER = ThreadpoolController()
     return _BLAS_CONTROLLER
+
 
 class Outlet(Protocol):
     def publish(self) -> None: ...                         # every output due at the loop's current tick
