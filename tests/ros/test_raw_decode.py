@@ -41,6 +41,9 @@ def _reference(name: str, raw: bytes):
     if name == T.PULLEY_JOINT_STATES:
         m = deserialize_message(raw, JointState)
         return C.stamp_to_ns(m.header.stamp), C.joint_states_from_msg(m)
+    if name == T.CMD_ACTUATORS:
+        from std_msgs.msg import Float64MultiArray
+        return None, np.array(deserialize_message(raw, Float64MultiArray).data, dtype=float)
     m = deserialize_message(raw, Clock)
     return C.stamp_to_ns(m.clock), None
 
@@ -76,12 +79,15 @@ def _stream(name: str, rng):
     if name == T.PULLEY_JOINT_STATES:
         s = C.JointStatesSerializer()
         return [s.arrays_to_bytes(k * 1e-3, *rng.normal(size=(3, 2))) for k in range(MESSAGES)]
+    if name == T.CMD_ACTUATORS:
+        s = C.ActuatorsSerializer()
+        return [s.to_bytes(*rng.normal(size=4)) for _ in range(MESSAGES)]
     s = C.ClockSerializer()
     return [s.to_bytes(k * 1e-3) for k in range(MESSAGES)]
 
 
 @pytest.mark.parametrize("name", [T.STATUS, T.TCU_STATUS, T.CHAIN_ELEMENTS, T.CHAIN_POSES, T.PULLEY_JOINT_STATES,
-                                  T.CLOCK])
+                                  T.CLOCK, T.CMD_ACTUATORS])
 def test_read_from_the_bytes_equals_rclpy_and_the_converters(name):
     rng = np.random.default_rng(3)
     dec = RD.decoders()[name]
@@ -128,3 +134,23 @@ def test_equal_value_blocks_wait_for_a_message_that_tells_them_apart():
         raw = s.arrays_to_bytes(k * 1e-3, np.array([1.0, 2.0]), np.array([3.0, 4.0]), np.array([5.0, 6.0 + k]))
         assert _same(dec(raw)[1], _reference(T.PULLEY_JOINT_STATES, raw)[1])
     assert dec.slow == 4 and dec.fast == 2
+
+
+def test_an_unstamped_message_is_checked_from_its_first_byte():
+    """cmd/actuators has no stamp: the bytes a stamp would take (its layout's dimension count and data offset)
+    are compared like any field, so a message with another layout, or another number of values, is read by
+    rclpy, never through the four-value template."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    dec = RD.decoders()[T.CMD_ACTUATORS]
+    s = C.ActuatorsSerializer()
+    four = [s.to_bytes(1.0, 2.0, 3.0, 4.0), s.to_bytes(5.0, 6.0, 7.0, 8.0)]
+    offset = Float64MultiArray(data=[1.0, 2.0, 3.0, 4.0])
+    offset.layout.data_offset = 7                   # the same length, another layout field where a stamp would be
+    dims = Float64MultiArray(data=[1.0, 2.0, 3.0, 4.0])
+    dims.layout.dim = [MultiArrayDimension(label="x", size=4, stride=4)]
+    three = serialize_message(Float64MultiArray(data=[9.0, 8.0, 7.0]))
+    for raw in [*four, serialize_message(offset), four[1], serialize_message(dims), three, four[0]]:
+        t, payload = dec(raw)
+        assert t is None and _same(payload, _reference(T.CMD_ACTUATORS, raw)[1])
+    assert dec.slow == 6 and dec.fast == 1           # new: 4, offset, 4, dims, 3, 4; repeated: the second 4

@@ -31,8 +31,8 @@ from cvt_msgs_py import topics as T  # noqa: E402
 
 from cvt_sim.telemetry import load_run  # noqa: E402
 from cvt_sim.telemetry.reader import _rows, read_chunks  # noqa: E402
-from cvt_sim.telemetry.schema import (MIN_INPUT_ENERGY_J, MIN_INPUT_POWER_W, STATUS_EXTRA,  # noqa: E402
-                                      STATUS_SERIES, TCU_PREFIX)
+from cvt_sim.telemetry.schema import (COMMAND_PREFIX, MIN_INPUT_ENERGY_J, MIN_INPUT_POWER_W,  # noqa: E402
+                                      STATUS_EXTRA, STATUS_SERIES, TCU_PREFIX)
 
 pytestmark = pytest.mark.ros
 
@@ -40,6 +40,7 @@ N = 75
 PERIODS = 300                 # 0.3 s of simulated time at 1 kHz
 CHAIN_EVERY = 20              # 50 Hz: the plant's default rate of chain/*, which the logger counts gaps against
 LOW_POWER_PERIODS = 100      # status input power ~0 W for the first 0.1 s (efficiency shown as NaN)
+MALFORMED_EVERY = 50          # every 50th cmd/actuators carries 3 values, not 4 (a faulty controller)
 START_WAIT_S = 90.0           # logger start-up (imports, DDS discovery) on a loaded machine
 DRAIN_WAIT_S = 60.0
 LOGGER = Path(sys.executable).with_name("rerun_logger")
@@ -78,7 +79,7 @@ class Player:
         from geometry_msgs.msg import PoseArray
         from rosgraph_msgs.msg import Clock
         from sensor_msgs.msg import JointState, PointCloud2
-        from std_msgs.msg import Float64
+        from std_msgs.msg import Float64, Float64MultiArray
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=int(env["ROS_DOMAIN_ID"]))
@@ -88,7 +89,8 @@ class Player:
         self.pubs = {T.STATUS: mk(PointCloud2, T.STATUS, qos), T.PULLEY_JOINT_STATES: mk(JointState,
                      T.PULLEY_JOINT_STATES, qos), T.CHAIN_ELEMENTS: mk(PointCloud2, T.CHAIN_ELEMENTS, qos),
                      T.CHAIN_POSES: mk(PoseArray, T.CHAIN_POSES, qos), T.CLOCK: mk(Clock, T.CLOCK, qos),
-                     T.TCU_STATUS: mk(PointCloud2, T.TCU_STATUS, qos), T.RATIO: mk(Float64, T.RATIO, qos)}
+                     T.TCU_STATUS: mk(PointCloud2, T.TCU_STATUS, qos), T.RATIO: mk(Float64, T.RATIO, qos),
+                     T.CMD_ACTUATORS: mk(Float64MultiArray, T.CMD_ACTUATORS, qos)}
         self.rng = np.random.default_rng(7)
         self.sent: dict[str, list] = {k: [] for k in self.pubs}
         self.t_first_ns = None                     # wall clock at the first publication
@@ -147,6 +149,10 @@ class Player:
         ratio = float(r.normal())
         self._publish(T.RATIO, C.float64_msg(ratio))
         self.sent[T.RATIO].append((t, ratio))
+        from std_msgs.msg import Float64MultiArray
+        act = r.normal(size=3 if k % MALFORMED_EVERY == MALFORMED_EVERY - 1 else len(T.ACTUATOR_ORDER))
+        self._publish(T.CMD_ACTUATORS, Float64MultiArray(data=act.tolist()))
+        self.sent[T.CMD_ACTUATORS].append((t, act))
         if k % CHAIN_EVERY == 0:
             el = C.ChainElements.empty(N, t)
             for f in C.ELEMENT_FIELDS:
@@ -271,6 +277,14 @@ def test_every_received_message_reads_back_equal(tmp_path, ros_env):
         parts = temporal[f"{TCU_PREFIX}/{f}"]["Scalars:scalars"]
         got = np.concatenate([c.flatten().to_numpy() for _, c in parts])
         assert np.array_equal(got, np.array([v[f] for _, v in tcu])), f
+    # cmd/actuators (read from its bytes): the four-value messages as the commands' series; the faulty
+    # three-value ones neither there nor a crash of the block write
+    act = np.stack([v for _, v in player.sent[T.CMD_ACTUATORS] if len(v) == len(T.ACTUATOR_ORDER)])
+    assert len(act) == PERIODS - PERIODS // MALFORMED_EVERY
+    for j, f in enumerate(T.ACTUATOR_ORDER):
+        got = np.concatenate([c.flatten().to_numpy() for _, c in temporal[f"{COMMAND_PREFIX}/{f}"]["Scalars:scalars"]])
+        assert np.array_equal(got, act[:, j]), f
+    assert dec[T.CMD_ACTUATORS]["fast"] >= 0.9 * len(act), dec[T.CMD_ACTUATORS]
     poses = np.concatenate([_rows(c) for _, c in temporal["/ros/chain_poses"]["poses"]]).reshape(-1, N, 3)
     assert np.allclose(poses, np.stack([p for _, p in player.sent[T.CHAIN_POSES]]), rtol=0, atol=1e-12)
 
@@ -387,7 +401,7 @@ def test_plant_reset_closes_the_recording_and_opens_the_next(tmp_path, ros_env):
 TYPES = {T.STATUS: "sensor_msgs/msg/PointCloud2", T.PULLEY_JOINT_STATES: "sensor_msgs/msg/JointState",
          T.CHAIN_ELEMENTS: "sensor_msgs/msg/PointCloud2", T.CHAIN_POSES: "geometry_msgs/msg/PoseArray",
          T.CLOCK: "rosgraph_msgs/msg/Clock", T.TCU_STATUS: "sensor_msgs/msg/PointCloud2",
-         T.RATIO: "std_msgs/msg/Float64"}
+         T.RATIO: "std_msgs/msg/Float64", T.CMD_ACTUATORS: "std_msgs/msg/Float64MultiArray"}
 
 
 # each topic reaches the logger on its own reader: the latest /clock when a ratio arrives can be a few

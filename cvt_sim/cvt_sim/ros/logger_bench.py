@@ -6,7 +6,8 @@ Two runs of ``sim_node`` at its default publish rates (isolated on a random ROS 
    nothing else);
 2. with ``rerun_logger`` saving a recording (and its rosbag2 bag): the plant's real-time factor
    again, and the logger's messages received per second of wall time against those published (the
-   stamped streams' slots at their rates over the simulated span), its missed count, its peak
+   stamped streams' slots at their rates over the simulated span), its missed count, its CPU over the
+   window (cores, and CPU seconds per simulated second at the plant's real-time factor), its peak
    resident memory (``VmHWM``) and the sizes of the recording and the bag;
 3. with ``--compare-bag``: the same without the bag (``--no-bag``), to show what the bag costs.
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import signal
@@ -29,8 +31,20 @@ STARTUP_TIMEOUT_S = 300.0
 WARMUP_S = 3.0
 
 
-def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float] | None:
-    """Spin a diagnostics-only subscriber; (sim time at start, at end of the window, last plant RTF)."""
+def _cpu_s(pid: int | None) -> float:
+    """CPU seconds (user + system) the process ``pid`` has used so far (NaN: none, or gone)."""
+    if pid is None:
+        return math.nan
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return math.nan
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _diag_rtf(env: dict, seconds: float, stop_when, cpu_pid: int | None = None):
+    """Spin a diagnostics-only subscriber; (sim time at start, at end of the window, last plant RTF, CPU
+    seconds of process ``cpu_pid`` over the window) or None."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
@@ -50,8 +64,12 @@ def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float
         while not seen and time.monotonic() < t_end and not stop_when():
             ex.spin_once(timeout_sec=0.1)
         w0 = time.monotonic() + WARMUP_S
+        while time.monotonic() < w0 and not stop_when():
+            ex.spin_once(timeout_sec=0.05)
+        cpu0 = _cpu_s(cpu_pid)
         while time.monotonic() < w0 + seconds and not stop_when():
             ex.spin_once(timeout_sec=0.05)
+        cpu1 = _cpu_s(cpu_pid)
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
@@ -59,7 +77,7 @@ def _diag_rtf(env: dict, seconds: float, stop_when) -> tuple[float, float, float
     if len(win) < 2:
         return None
     a, b = win[0], win[-1]
-    return float(a["sim_time_s"]), float(b["sim_time_s"]), float(b.get("real_time_factor", "nan"))
+    return float(a["sim_time_s"]), float(b["sim_time_s"]), float(b.get("real_time_factor", "nan")), cpu1 - cpu0
 
 
 def _peak_rss_mb(pid: int) -> float | None:
@@ -101,7 +119,7 @@ def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool, bag: bool
     procs.append(plant)
     try:
         t_start = time.monotonic()
-        res = _diag_rtf(env, seconds, lambda: plant.poll() is not None)
+        res = _diag_rtf(env, seconds, lambda: plant.poll() is not None, procs[0].pid if with_logger else None)
         wall = time.monotonic() - t_start
         peak = _peak_rss_mb(procs[0].pid) if with_logger else None
     finally:
@@ -114,8 +132,11 @@ def _run(env, tmp: Path, seconds: float, mode: str, with_logger: bool, bag: bool
                     os.killpg(p.pid, signal.SIGKILL)
     out = {"with_logger": with_logger, "bag": with_logger and bag, "wall_s": wall}
     if res is not None:
-        s0, s1, rtf = res
+        s0, s1, rtf, cpu = res
         out.update(sim_window_s=s1 - s0, plant_rtf_window=(s1 - s0) / seconds, plant_rtf_diag=rtf)
+        if with_logger:
+            out["logger_cores"] = cpu / seconds
+            out["logger_cpu_s_per_sim_s"] = cpu / seconds / rtf if rtf > 0 else math.nan
     if with_logger:
         out["logger"] = json.loads(prog.read_text()) if prog.exists() else None
         out["logger_peak_rss_mb"] = peak
@@ -168,6 +189,9 @@ def _report_logger(r: dict) -> None:
               f"real-time factor while logging {lg.get('real_time_factor') or float('nan'):.3f}; peak resident "
               f"memory {r.get('logger_peak_rss_mb') or float('nan'):.0f} MB; recording {r['rrd_mb']:.1f} MB"
               + (f", bag {r['bag_mb']:.1f} MB ({lg.get('bag_messages', 0)} messages)" if r["bag"] else ""))
+    if "logger_cores" in r:
+        print(f"    its CPU over the window: {r['logger_cores']:.3f} cores, "
+              f"{r['logger_cpu_s_per_sim_s']:.3f} CPU-s per simulated second")
 
 
 if __name__ == "__main__":

@@ -48,12 +48,13 @@ class _Kind:
 
 
 class _Template:
-    def __init__(self, raw: bytes, offsets: list[int], sizes: list[int], ref):
+    def __init__(self, raw: bytes, offsets: list[int], sizes: list[int], ref, stamped: bool = True):
         self.raw = raw
         self.mv = memoryview(raw)
         self.offsets = offsets
         self.ref = ref
-        varying = sorted([STAMP] + [(o, o + n) for o, n in zip(offsets, sizes)])
+        # an unstamped message's first bytes are fields like any other: compared, not skipped
+        varying = sorted(([STAMP] if stamped else []) + [(o, o + n) for o, n in zip(offsets, sizes)])
         fixed, pos = [], 0
         for a, b in varying:
             if a > pos:
@@ -114,7 +115,7 @@ class RawDecoder:
                 return None                           # not found, or not once: try again with the next message
             offsets.append(i)
             sizes.append(len(b))
-        tp = _Template(raw, offsets, sizes, payload)
+        tp = _Template(raw, offsets, sizes, payload, stamped=k.stamp is not None)
         try:
             again = k.fast(memoryview(raw), offsets, payload)
         except (ValueError, IndexError):
@@ -213,6 +214,18 @@ def _clock_kind():
                  lambda m: C.stamp_to_ns(m.clock))
 
 
+def _actuators_kind():
+    """``cmd/actuators``: the four commands of a period (``Float64MultiArray``, empty layout), as a float array."""
+    from std_msgs.msg import Float64MultiArray
+
+    def fast(mv, offs, ref):
+        return np.frombuffer(mv, dtype="<f8", count=len(ref), offset=offs[0]).copy()
+
+    return _Kind(Float64MultiArray, lambda m: np.array(m.data, dtype=float),
+                 lambda m, p: [p.astype("<f8").tobytes()], fast,
+                 lambda a, b: a.shape == b.shape and a.tobytes() == b.tobytes(), None)
+
+
 def decoders() -> dict[str, RawDecoder]:
     """A decoder for each fixed-layout topic the logger reads (the others: rclpy as usual)."""
     from cvt_msgs_py import convert as C
@@ -222,4 +235,5 @@ def decoders() -> dict[str, RawDecoder]:
             T.CHAIN_ELEMENTS: RawDecoder(_elements_kind()),
             T.CHAIN_POSES: RawDecoder(_poses_kind()),
             T.PULLEY_JOINT_STATES: RawDecoder(_joint_states_kind()),
-            T.CLOCK: RawDecoder(_clock_kind())}
+            T.CLOCK: RawDecoder(_clock_kind()),
+            T.CMD_ACTUATORS: RawDecoder(_actuators_kind())}

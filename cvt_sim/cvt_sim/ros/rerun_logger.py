@@ -14,8 +14,10 @@ to start in).
 Messages are buffered and written in blocks through :mod:`cvt_sim.telemetry.tree` (the entity
 tree and blueprint of the offline recordings), on the ``sim_time`` timeline from the message
 stamps (unstamped topics -- ``ratio``, the commands -- take the latest ``/clock``) and on
-``wall_time``, the arrival time.  The subscriptions are reliable with a deep history
-(``LOGGER_QOS_DEPTH``) so that a block write never overflows the reader's queue; a message
+``wall_time``, the arrival time (DDS's reception time of the sample).  The subscriptions are reliable
+with a deep history (``LOGGER_QOS_DEPTH``), left out of the executor and taken in batches every
+``POLL_PERIOD_S``, in arrival order (:func:`~cvt_sim.ros.runtime.polled_node`: no thread wake-up per
+message), so that a block write never overflows the reader's queue; a message
 missing from a stamped stream at its known publish rate (parameters ``rate_*``, the plant's
 defaults) is counted as missed, reported at exit, on ``/diagnostics`` and in the recording.
 A stamp that goes back (the plant's ``~/reset``) closes the recording, valid, and opens the
@@ -41,14 +43,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .runtime import (declare, make_executor, ParamSpec, positive, quiet_rosidl_import, report_startup_error,
-                      shutdown_ros, spin_slice, start_ros, StartupError, StopFlag)
+from .runtime import (declare, make_executor, ParamSpec, polled_node, polled_subscription, positive,
+                      quiet_rosidl_import, report_startup_error, shutdown_ros, spin_slice, start_ros, StartupError,
+                      StopFlag, take_in_arrival_order)
 
 PROG = "rerun_logger"
 LOGGER_QOS_DEPTH = 5000       # reader history: 5 s of a 1 kHz topic, far beyond a block write (~0.1 s)
 DIAGNOSTIC_NAME = "cvt_sim: rerun_logger"
-SPIN_SLICE_S = 0.05           # the executor hands messages to the callbacks for this long, then block writes are due
-DRAIN_SLICE_S = 0.02          # ... and while draining at a stop
+POLL_PERIOD_S = 0.02          # the messages DDS received are taken this often (the executor serves the rest meanwhile)
 DRAIN_IDLE_S = 0.5            # at a stop, keep taking queued messages until none came for this long
 DRAIN_MAX_S = 20.0            # ... or this long at most
 MAX_GAPS_KEPT = 20            # gaps listed in the counts (where a loss happened), per topic
@@ -225,8 +227,8 @@ class RerunLogger:
         from .raw_decode import decoders
         self.decoders = decoders()
         # serialized (raw) messages: the bag takes them as they came, the recording deserializes them
-        self.subs = {name: node.create_subscription(types[name], name, self._callback(name), qos, raw=True)
-                     for name in types}
+        self.subs = {name: polled_subscription(node, types[name], name, qos, raw=True) for name in types}
+        self._handlers = {name: self._callback(name) for name in types}
         self.diag_pub = node.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
         self.last_flush = time.monotonic()
         self.last_diag = time.monotonic()
@@ -260,15 +262,21 @@ class RerunLogger:
         self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
         self._open()
 
-    # ---- callbacks: cheap, under the lock ----------------------------------------------------
+    # ---- taking the messages: cheap, under the lock -------------------------------------------
+    def poll(self) -> int:
+        """Take every message received since the last call, in arrival order; the number taken."""
+        got = take_in_arrival_order(self.subs)
+        for wall, name, raw in got:
+            self._handlers[name](raw, wall)
+        return len(got)
+
     def _callback(self, name: str):
         from rclpy.serialization import deserialize_message
         from cvt_msgs_py import topics as T
         msg_type = self.types[name]
         decode = self.decoders.get(name)          # fixed-layout topics: read from the bytes (raw_decode)
 
-        def cb(raw: bytes) -> None:
-            wall = time.time_ns()
+        def cb(raw: bytes, wall: int) -> None:
             if decode is not None:
                 try:
                     t_ns, payload = decode(raw)   # status, tcu/status: values; joint states; element points; poses
@@ -278,6 +286,8 @@ class RerunLogger:
                     return
                 if name == T.CLOCK:
                     self.clock_ns = t_ns
+                elif t_ns is None:
+                    t_ns = self.clock_ns                  # unstamped (cmd/actuators): the latest /clock
             else:
                 payload = deserialize_message(raw, msg_type)
                 if name == T.DIAGNOSTICS and payload.status and \
@@ -408,13 +418,14 @@ class RerunLogger:
                 stream.send_columns(f"{schema.COMMAND_PREFIX}/{name.split('/')[-1]}",
                                     indexes=[tree.sim_time(t), tree.wall_time(w)],
                                     columns=rr.Scalars.columns(scalars=vals))
-        t, w, msgs = taken[T.CMD_ACTUATORS]     # the four commands of a period in one message: the same series
-        if len(t):                             # as the single topics, named by T.ACTUATOR_ORDER
-            vals = np.array([list(m.data) for m in msgs], dtype=float)
-            if vals.ndim == 2 and vals.shape[1] == len(T.ACTUATOR_ORDER):
-                for j, f in enumerate(T.ACTUATOR_ORDER):
-                    stream.send_columns(f"{schema.COMMAND_PREFIX}/{f}", indexes=[tree.sim_time(t), tree.wall_time(w)],
-                                        columns=rr.Scalars.columns(scalars=vals[:, j]))
+        t, w, msgs = taken[T.CMD_ACTUATORS]     # the four commands of a period in one message (raw_decode: a float
+        keep = [i for i, m in enumerate(msgs) if len(m) == len(T.ACTUATOR_ORDER)]   # array): the same series as the
+        if keep:                               # single topics, named by T.ACTUATOR_ORDER; other lengths (which the
+            vals = np.stack([msgs[i] for i in keep])   # plant rejects) are in the bag only
+            idx = [tree.sim_time(t[keep]), tree.wall_time(w[keep])]
+            for j, f in enumerate(T.ACTUATOR_ORDER):
+                stream.send_columns(f"{schema.COMMAND_PREFIX}/{f}", indexes=idx,
+                                    columns=rr.Scalars.columns(scalars=vals[:, j]))
         t, w, msgs = taken[T.DIAGNOSTICS]
         for ti, wi, m in zip(t.tolist(), w.tolist(), msgs):
             d = C.diagnostic_values(m)
@@ -566,7 +577,6 @@ def _parse(argv: list[str]) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     quiet_rosidl_import()
-    import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.utilities import remove_ros_args
     from cvt_msgs_py import topics as T
@@ -575,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = start_ros(args)
     node = logger = executor = None
     try:
-        node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
+        node = polled_node(PROG, namespace=T.DEFAULT_NAMESPACE)
         try:
             params = declare(node, _specs())
             save = ours.save or params["save"] or None
@@ -598,13 +608,15 @@ def main(argv: list[str] | None = None) -> int:
         executor = make_executor()
         executor.add_node(node)
         while not stop:
-            spin_slice(executor, SPIN_SLICE_S)
+            spin_slice(executor, POLL_PERIOD_S)
+            logger.poll()
             logger.tick()
         # drain: what DDS already holds for us (a backlog when the plant was faster) goes in the recording too
         deadline = time.monotonic() + DRAIN_MAX_S
         last_n, last_change = logger.received, time.monotonic()
         while time.monotonic() < deadline and time.monotonic() - last_change < DRAIN_IDLE_S:
-            spin_slice(executor, DRAIN_SLICE_S)
+            spin_slice(executor, POLL_PERIOD_S)
+            logger.poll()
             logger.tick()
             if logger.received != last_n:
                 last_n, last_change = logger.received, time.monotonic()

@@ -243,6 +243,55 @@ def take_pending(subscriptions) -> int:
     return n
 
 
+def polled_node(name: str, **kwargs):
+    """An rclpy node whose subscriptions made by :func:`polled_subscription` are left out of every executor:
+    the owner's loop takes their samples in batches (:func:`take_in_arrival_order`).
+
+    An executor wakes a thread for every sample it hands over: on this 2-core VM that cost a reader about
+    20 us a message beside the ~20 us of Fast DDS's own receive thread (``cvt-sim ros bench`` era figures
+    in docs/benchmarks.md), i.e. a tenth of a core for the logger's ~5 000 messages a second.  A recorder
+    needs every sample, not its callback at once.  The subscriptions stay the node's own in the ROS graph
+    (``ros2 node info``) and are destroyed with it; services, parameters and timers run on the executor
+    as usual."""
+    from rclpy.node import Node
+
+    class PolledNode(Node):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            self._polled: set = set()
+
+        @property
+        def subscriptions(self):
+            return (s for s in super().subscriptions if s not in self._polled)
+
+    return PolledNode(name, **kwargs)
+
+
+def polled_subscription(node, msg_type, topic: str, qos, *, raw: bool = True):
+    """A subscription of a :func:`polled_node` that no executor takes from (its callback never runs)."""
+    sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=raw)
+    node._polled.add(sub)
+    return sub
+
+
+def _never_called(msg) -> None:
+    raise RuntimeError("a polled subscription's callback ran: it was handed to an executor")
+
+
+def take_in_arrival_order(subscriptions: dict) -> list[tuple[int, Any, Any]]:
+    """Every sample the subscriptions (``{key: Subscription}``) hold, as ``(received_ns, key, message)``
+    sorted by the time DDS received it (``received_timestamp``, ns since the epoch; where the middleware
+    gives none, 0, the time of the take), i.e. in the order an executor would have handed them over."""
+    out = []
+    for key, sub in subscriptions.items():
+        h = sub.handle
+        with h:
+            while (got := h.take_message(sub.msg_type, sub.raw)) is not None:
+                out.append((got[1].get("received_timestamp") or time.time_ns(), key, got[0]))
+    out.sort(key=lambda r: r[0])
+    return out
+
+
 def _descriptor(spec: ParamSpec, declared: dict):
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     d = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
