@@ -38,7 +38,8 @@ def test_divergence_is_reported_and_reset_recovers():
     rclpy.init(context=ctx, args=["sim_node", "--ros-args", "-p", "mode:=fast", "-p", "diagnostics_period:=0.2",
                                   "-p", "rate_joint_states:=100.0", "-p", "rate_status:=100.0",
                                   "-p", "rate_ratio:=100.0", "-p", "rate_chain:=20.0"])
-    node = rclpy.create_node("sim_node", namespace="/cvt", context=ctx)
+    from cvt_sim.ros.runtime import polled_node
+    node = polled_node("sim_node", namespace="/cvt", context=ctx)   # as sim_node's main makes it (polled commands)
     stop = StopFlag()
     plant = S.SimNode(node, declare(node, specs()), stop)
     ex = SingleThreadedExecutor(context=ctx)

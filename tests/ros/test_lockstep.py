@@ -113,9 +113,10 @@ class Controller:
                 "clock": list(self.clock)}
 
 
-def _plant(publisher: str, log):
+def _plant(publisher: str, log, ns: str = "/cvt"):
     return NodeProcess("sim_node", {"mode": "lockstep", "ready_timeout": READY_TIMEOUT_S, "diagnostics_period": 0.2,
-                                    "command_timeout": 0.0, "publisher": publisher, "rate_chain": CHAIN_HZ}, log=log)
+                                    "command_timeout": 0.0, "publisher": publisher, "rate_chain": CHAIN_HZ}, log=log,
+                       extra=["-r", f"__ns:={ns}"])
 
 
 @pytest.fixture(scope="module", params=["inline", "process"])
@@ -129,6 +130,7 @@ def lockstep(request, tmp_path_factory):
     try:
         # the plant publishes period 0 and re-publishes it while it waits: a late controller still finds it
         client.spin_until(lambda: 0 in ctl.status, what="sim_node start-up", proc=proc)
+        ctl.startup_status = ctl.status[0].copy()
         helpers = children(proc.proc.pid)         # the output process (and multiprocessing's resource tracker)
         assert len(output_processes(proc.proc.pid)) == (request.param == "process")
         yield client, proc, ctl, request.param
@@ -140,37 +142,47 @@ def lockstep(request, tmp_path_factory):
     assert not alive, alive
 
 
-def test_take_pending_runs_every_received_sample_in_order_without_an_executor():
-    """What the plant's cmd/ready callback relies on: every command sample DDS holds is taken, oldest first
-    (the executor alone may run ready before a command published and received ahead of it)."""
+def test_polled_commands_are_taken_in_order_from_another_process():
+    """What the plant's loop and its cmd/ready callback rely on: every command sample DDS holds for a polled
+    subscription (``runtime.polled_node``) is taken, oldest first, across the topics, by
+    ``take_in_arrival_order`` alone (the subscriber's node is served by no executor here)."""
     from std_msgs.msg import Float64
     from cvt_msgs_py import topics as T
-    from cvt_sim.ros.runtime import take_pending
-    pub_side, sub_side = Client("take_pending_pub"), Client("take_pending_sub")
+    from cvt_sim.ros import runtime
+    pub_side = Client("polled_pub")
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
     try:
-        got: list[float] = []
-        sub = sub_side.node.create_subscription(Float64, "take_pending_probe", lambda m: got.append(m.data),
-                                                T.COMMAND_QOS)
-        pub = pub_side.node.create_publisher(Float64, "take_pending_probe", T.COMMAND_QOS)
-        pub_side.spin_until(lambda: pub.get_subscription_count() >= 1, what="the probe subscription to match")
-        sent = [float(k) for k in range(5)]
-        for v in sent:
-            pub.publish(Float64(data=v))
+        node = runtime.polled_node("polled_sub", namespace="/cvt", context=ctx)
+        subs = {k: runtime.polled_subscription(node, Float64, f"polled_probe_{k}", T.COMMAND_QOS, raw=False)
+                for k in ("a", "b")}
+        pubs = {k: pub_side.node.create_publisher(Float64, f"polled_probe_{k}", T.COMMAND_QOS) for k in subs}
+        # matched both ways: a sample sent before the reader knows the writer comes later, by repair
+        pub_side.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
+                            and all(s.get_publisher_count() >= 1 for s in subs.values()),
+                            what="the probe subscriptions to match")
+        sent = [("a", 0.0), ("b", 1.0), ("b", 2.0), ("a", 3.0), ("b", 4.0)]
+        for k, v in sent:
+            pubs[k].publish(Float64(data=v))
+            time.sleep(0.002)
+        got: list = []
         end = time.monotonic() + WALL_TIMEOUT_S
         while len(got) < len(sent) and time.monotonic() < end:
-            take_pending([sub])             # the subscription's node is never spun: only this takes
+            got += runtime.take_in_arrival_order(subs)
             time.sleep(0.01)
-        assert got == sent
-        assert take_pending([sub]) == 0
+        assert [(k, m.data) for _, k, m in got] == sent
+        assert runtime.take_in_arrival_order(subs) == []
+        node.destroy_node()
     finally:
         pub_side.close()
-        sub_side.close()
+        rclpy.shutdown(context=ctx)
 
 
-def _reset(client, ctl):
+def _reset(client, ctl, ns: str = "/cvt"):
     from std_srvs.srv import Trigger
     ctl.clear()
-    assert client.call(Trigger, "/cvt/sim_node/reset", Trigger.Request()).success
+    assert client.call(Trigger, f"{ns}/sim_node/reset", Trigger.Request()).success
 
 
 def _differing(x: np.ndarray, y: np.ndarray) -> str:
@@ -190,6 +202,9 @@ def test_two_runs_with_the_same_commands_are_bit_identical(lockstep):
     b = ctl.run(proc)
     ks = sorted(a["status"])
     assert ks == [k * PERIOD_NS for k in range(N_PERIODS + 1)]          # one status per period, on the grid
+    # ~/reset starts as the node did: its first status equals the start-up one (the outputs of the inputs in effect)
+    assert a["status"][0].tobytes() == ctl.startup_status.tobytes(), \
+        f"status at t = 0 after a reset: {_differing(a['status'][0], ctl.startup_status)}"
     assert sorted(a["joints"]) == ks
     assert sorted(a["elements"]) == [k * PERIOD_NS for k in range(0, N_PERIODS + 1, 5)]   # CHAIN_HZ
     for key in ("status", "joints", "elements"):
@@ -226,14 +241,18 @@ def test_a_controller_that_stops_sending_ready_leaves_the_plant_paused_with_a_wa
     assert proc.alive()
 
 
+ONE_RUN_NS = "/cvt_one_run"    # not the module fixture's plant's: a plant left waiting there re-publishes its period
+                               # and would answer this controller's commands (and ready) too
+
+
 def _one_run(publisher: str, log) -> dict:
     """One controller run of N_PERIODS against a fresh plant with ``publisher``, from its settled state."""
-    proc = _plant(publisher, log)
-    client = Client(f"lockstep_controller_{publisher}")
+    proc = _plant(publisher, log, ONE_RUN_NS)
+    client = Client(f"lockstep_controller_{publisher}", namespace=ONE_RUN_NS)
     try:
         ctl = Controller(client)
         client.spin_until(lambda: 0 in ctl.status, what=f"sim_node start-up (publisher {publisher})", proc=proc)
-        _reset(client, ctl)
+        _reset(client, ctl, ONE_RUN_NS)
         return ctl.run(proc)
     finally:
         client.close()

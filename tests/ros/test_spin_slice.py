@@ -74,7 +74,7 @@ def test_a_polled_node_leaves_its_subscriptions_to_the_owner_in_arrival_order(ki
         assert {s.topic_name for s in node._subscriptions} >= {"/spin_slice/a", "/spin_slice/b"}
         pubs = {name: node.create_publisher(Float64, name, 10) for name in ("a", "b", "served")}
         for _ in range(DELIVERY_SLICES):
-            if all(p.get_subscription_count() for p in pubs.values()):
+            if all(p.get_subscription_count() for p in pubs.values()) and all(s.get_publisher_count() for s in subs.values()):
                 break
             runtime.spin_slice(ex, SLICE_S)
         t0 = time.time_ns()

@@ -118,3 +118,24 @@ def test_a_diverging_model_is_a_fault_not_a_dead_loop(settled_physical):
     pl.stop.event.set()
     th.join(JOIN_S)
     assert pl.fault and any(lvl == "error" for lvl, _ in pl.log.lines)
+
+
+def test_the_loop_takes_the_commands_itself_before_each_period(settled_physical):
+    """``Plant.take_commands`` (sim_node: its polled subscriptions) runs at each period's start, before the
+    commands are applied: a command it offers there acts from that period on."""
+    pl = _plant(settled_physical)
+    calls = []
+
+    def take() -> int:
+        calls.append(pl.k)
+        if pl.k == 3:
+            pl.offer("primary_torque", 4.0)
+            return 1
+        return 0
+    pl.take_commands = take
+    out, th = _run(pl, 8)
+    th.join(JOIN_S)
+    assert not th.is_alive()
+    assert calls[:8] == list(range(8))                              # once a period, before its advance
+    assert [tq for k, _, tq in out.ticks if k >= 4] == [4.0] * (len(out.ticks) - 4)
+    assert all(tq != 4.0 for k, _, tq in out.ticks if k < 4)

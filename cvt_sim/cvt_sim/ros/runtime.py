@@ -222,27 +222,6 @@ def shutdown_ros(executor, node) -> None:
         rclpy.try_shutdown()
 
 
-def take_pending(subscriptions) -> int:
-    """Run the callback of every sample already received by ``subscriptions``, oldest first, in this
-    (the executor's) thread; the number of samples taken.
-
-    rclpy's executor takes one sample per subscription per wait, in creation order of the entities its wait
-    saw ready; a callback that must see everything published before its own message (lockstep's
-    ``cmd/ready`` after the period's commands) drains the others first.  The executor's later take of a
-    drained subscription finds nothing and runs no callback."""
-    from rclpy.subscription import Subscription
-    n = 0
-    for sub in subscriptions:
-        with sub.handle:
-            while (got := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
-                if sub._callback_type is Subscription.CallbackType.MessageOnly:
-                    sub.callback(got[0])
-                else:
-                    sub.callback(*got)
-                n += 1
-    return n
-
-
 def polled_node(name: str, **kwargs):
     """An rclpy node whose subscriptions made by :func:`polled_subscription` are left out of every executor:
     the owner's loop takes their samples in batches (:func:`take_in_arrival_order`).
@@ -269,6 +248,9 @@ def polled_node(name: str, **kwargs):
 
 def polled_subscription(node, msg_type, topic: str, qos, *, raw: bool = True):
     """A subscription of a :func:`polled_node` that no executor takes from (its callback never runs)."""
+    if not hasattr(node, "_polled"):
+        raise TypeError(f"a polled subscription ({topic}) needs a node made by cvt_sim.ros.runtime.polled_node, "
+                        f"not {type(node).__name__}")
     sub = node.create_subscription(msg_type, topic, _never_called, qos, raw=raw)
     node._polled.add(sub)
     return sub

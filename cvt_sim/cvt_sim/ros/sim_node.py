@@ -2,8 +2,10 @@
 
 Wiring only.  The decisions live in the ROS-free :mod:`cvt_sim.ros.plant` (parameters, commands,
 pacing, diagnostics, the stepping loop), the messages in :mod:`cvt_sim.ros.messages`.  Threads: the
-executor (subscriptions, services, parameter callbacks) spins in a background thread and only records
-into the plant; the main thread owns the simulator and runs the loop.
+executor (``cmd/ready``, services, parameter callbacks) spins in a background thread and only records
+into the plant; the main thread owns the simulator and runs the loop, and takes the command samples
+itself at each period's start (the command subscriptions are left out of the executor,
+:func:`~cvt_sim.ros.runtime.polled_node`: no thread wake-up and GIL hand-over per command message).
 
 Start-up is interruptible: SIGINT / SIGTERM end it at once with status 0 (the simulator is built on a
 worker thread while the main thread waits in short slices); afterwards they stop the loop in order.
@@ -18,8 +20,8 @@ import sys
 import threading
 import time
 
-from .runtime import (early_stop_flag, report_startup_error, run_interruptible, shutdown_ros, spin_slice,
-                      StartupError)
+from .runtime import (early_stop_flag, polled_node, report_startup_error, run_interruptible, shutdown_ros,
+                      spin_slice, StartupError)
 
 PROG = "sim_node"
 SPIN_SLICE_S = 0.1             # the executor hands messages to the callbacks in slices this long (stop checked between)
@@ -33,7 +35,8 @@ COMMAND_TYPES = {"cmd/primary_torque": "std_msgs/msg/Float64", "cmd/load_torque"
 
 
 class SimNode:
-    """The rclpy side of the plant: interfaces, parameter callbacks, the loop's outlet (messages, diagnostics)."""
+    """The rclpy side of the plant: interfaces, parameter callbacks, the loop's outlet (messages, diagnostics).
+    ``node``: made by :func:`~cvt_sim.ros.runtime.polled_node` (the loop takes the commands itself)."""
 
     def __init__(self, node, params: dict, stop, argv: list[str] | None = None, built=None):
         from cvt_msgs_py import topics as T
@@ -63,27 +66,37 @@ class SimNode:
         from std_msgs.msg import Float64, Float64MultiArray, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
-        from .runtime import coerce_doubles, take_pending
+        from .runtime import coerce_doubles, polled_subscription, take_in_arrival_order
         T, nd, pl = self.T, self.node, self.plant
         self.C = C
         self.pub_diag = nd.create_publisher(DiagnosticArray, T.DIAGNOSTICS, T.DIAGNOSTICS_QOS)
-        # Lockstep: the commands a controller published before its cmd/ready must be applied in that period.
-        # The executor takes one sample per subscription per wait, and a wait can see ready before a
-        # command that DDS had already received (measured: a pressure received 3.6 us before its ready was
-        # run after it), so the ready callback first takes every command sample waiting in DDS.
-        commands = []
+        # The command samples are taken by the plant (its loop at each period's start and while it waits) and,
+        # in lockstep, by the cmd/ready callback before it releases the period: the commands a controller
+        # published before its ready are applied in that period (an executor can run ready before a command
+        # DDS had received first: measured, a pressure received 3.6 us ahead of its ready was run after it).
+        # One lock makes each take-and-offer whole, so the two threads never reorder samples.
+        subs, handlers = {}, {}
         for topic, typ, name, field in ((T.CMD_PRIMARY_TORQUE, Float64, "primary_torque", "data"),
                                         (T.CMD_LOAD_TORQUE, Float64, "load_torque", "data"),
                                         (T.CMD_PRIMARY_PRESSURE, FluidPressure, "primary_pressure", "fluid_pressure"),
                                         (T.CMD_SECONDARY_PRESSURE, FluidPressure, "secondary_pressure",
                                          "fluid_pressure")):
-            commands.append(nd.create_subscription(typ, topic, lambda m, n=name, f=field: pl.offer(n, getattr(m, f)),
-                                                   T.COMMAND_QOS))
-        commands.append(nd.create_subscription(Float64MultiArray, T.CMD_ACTUATORS, lambda m: pl.offer_actuators(m.data),
-                                               T.COMMAND_QOS))
+            subs[topic] = polled_subscription(nd, typ, topic, T.COMMAND_QOS, raw=False)
+            handlers[topic] = lambda m, n=name, f=field: pl.offer(n, getattr(m, f))
+        subs[T.CMD_ACTUATORS] = polled_subscription(nd, Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS, raw=False)
+        handlers[T.CMD_ACTUATORS] = lambda m: pl.offer_actuators(m.data)
+        take_lock = threading.Lock()
+
+        def take_commands() -> int:
+            with take_lock:
+                got = take_in_arrival_order(subs)
+                for _, topic, msg in got:
+                    handlers[topic](msg)
+            return len(got)
+        pl.take_commands = take_commands
 
         def on_ready(m) -> None:
-            take_pending(commands)
+            take_commands()
             pl.on_ready(C.stamp_to_ns(m.stamp))
         nd.create_subscription(Header, T.CMD_READY, on_ready, T.COMMAND_QOS)
         # the graph query (six topics) runs on the executor thread: on the stepping thread it took up to a fifth of
@@ -290,7 +303,6 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv if argv is None else argv
     from .runtime import declare, make_executor, quiet_rosidl_import, start_ros
     quiet_rosidl_import()
-    import rclpy
     from rclpy.executors import ExternalShutdownException
     from cvt_msgs_py import topics as T
     from .plant.settings import RATE_PARAMS, rate_error, specs
@@ -299,7 +311,7 @@ def main(argv: list[str] | None = None) -> int:
     start_ros(args, stop)
     node = executor = spin = plant = None
     try:
-        node = rclpy.create_node(PROG, namespace=T.DEFAULT_NAMESPACE)
+        node = polled_node(PROG, namespace=T.DEFAULT_NAMESPACE)
         log = node.get_logger()
         try:
             params = declare(node, specs())

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from typing import Protocol
+from typing import Callable, Protocol
 
 from .commands import apply_to_inputs, CommandBook, stale_text
 from .pacing import Pacer
@@ -88,8 +88,11 @@ class Plant:
         self._published_k: int | None = None
         self._timeout_counted = False
         self._next_republish = 0.0
+        # the wiring's: offers every command sample received so far (in arrival order) and returns how many;
+        # the loop calls it at each period's start and while it waits (sim_node: its polled subscriptions)
+        self.take_commands: Callable[[], int] = lambda: 0
 
-    # ---- requests (executor thread) ------------------------------------------------------
+    # ---- requests (executor thread; the commands from whichever thread takes them) ----------
     def offer(self, name: str, value: float) -> bool:
         return self.commands.offer(name, value, self.sim.state.t, tuple(self.p[LIMIT_PARAMS[name]]),
                                    LIMIT_PARAMS[name])
@@ -150,6 +153,7 @@ class Plant:
         return True
 
     def apply_commands(self) -> None:
+        self.take_commands()
         p = self.p
         a = self.commands.take(self.sim.state.t, p["command_timeout"], p["safe_action"])
         if a.became_stale:
@@ -242,6 +246,7 @@ class Plant:
                 out.diagnostics(True)
             out.diagnostics(False)
             out.handoff()
+            self.take_commands()
             self.ready_event.wait(WAIT_SLICE_S)
             self.ready_event.clear()
         return False
@@ -271,6 +276,7 @@ class Plant:
             out.diagnostics(False)
             if self.fault or self.paused:
                 self.waiting_since = None
+                self.take_commands()
                 self._wait(WAIT_SLICE_S, out)
                 self._anchor()
                 self.restart_window()
@@ -359,5 +365,8 @@ def build(p: dict, log, progress=None) -> Built:
         inputs.primary_speed_rad_per_s = p["primary_speed"]
     inputs.primary_torque_Nm = 0.0      # no torque until commanded (also the safe action)
     inputs.load_torque_Nm = 0.0
+    # the way ~/reset starts (Plant._handle_requests): the outputs of the first status are those of the inputs in
+    # effect, not of the settling's (its applied torques and powers had shown a load the plant did not have)
     sim.inputs = inputs.copy()
+    sim.reset(settled)
     return Built(cfg, sim, n, settled, inputs, from_cache)
