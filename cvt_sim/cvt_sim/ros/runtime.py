@@ -226,10 +226,10 @@ def polled_node(name: str, **kwargs):
     """An rclpy node whose subscriptions made by :func:`polled_subscription` are left out of every executor:
     the owner's loop takes their samples in batches (:func:`take_in_arrival_order`).
 
-    An executor wakes a thread for every sample it hands over: on this 2-core VM that cost a reader about
-    20 us a message beside the ~20 us of Fast DDS's own receive thread (``cvt-sim ros bench`` era figures
-    in docs/benchmarks.md), i.e. a tenth of a core for the logger's ~5 000 messages a second.  A recorder
-    needs every sample, not its callback at once.  The subscriptions stay the node's own in the ROS graph
+    An executor wakes a thread for every sample it hands over: on the 2-core development VM that cost a
+    reader about 20 us a message beside the ~20 us of Fast DDS's own receive thread (docs/benchmarks.md,
+    "fourth pass"), a tenth of a core for the logger's ~5 000 messages a second.  A recorder needs every
+    sample, not its callback at once; a plant needs its commands at the start of a period.  The subscriptions stay the node's own in the ROS graph
     (``ros2 node info``) and are destroyed with it; services, parameters and timers run on the executor
     as usual."""
     from rclpy.node import Node
