@@ -149,9 +149,8 @@ class Player:
         ratio = float(r.normal())
         self._publish(T.RATIO, C.float64_msg(ratio))
         self.sent[T.RATIO].append((t, ratio))
-        from std_msgs.msg import Float64MultiArray
         act = r.normal(size=3 if k % MALFORMED_EVERY == MALFORMED_EVERY - 1 else len(T.ACTUATOR_ORDER))
-        self._publish(T.CMD_ACTUATORS, Float64MultiArray(data=act.tolist()))
+        self._publish(T.CMD_ACTUATORS, self.pubs[T.CMD_ACTUATORS].msg_type(data=act.tolist()))
         self.sent[T.CMD_ACTUATORS].append((t, act))
         if k % CHAIN_EVERY == 0:
             el = C.ChainElements.empty(N, t)

@@ -2,6 +2,8 @@
 keeps nothing on the future it waits for (one per slice would grow without bound in a node running for hours)."""
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 
 from rosutil import require_ros  # noqa: E402
@@ -15,19 +17,33 @@ SLICE_S = 0.005
 DELIVERY_SLICES = 400          # a message published to a matched reader arrives within this many slices
 
 
-@pytest.mark.parametrize("kind", ["events", "python"])
-def test_spin_slice_delivers_and_keeps_nothing(kind):
+@contextlib.contextmanager
+def _spun(kind: str, make_node):
+    """``(node, executor)`` in a context of their own: ``make_node(context)`` served by the events or the Python
+    executor; the executor, the node and the context end with the block."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
-    from std_msgs.msg import Float64
-    from cvt_sim.ros import runtime
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        node = rclpy.create_node(f"spin_slice_{kind}", namespace="/spin_slice", context=ctx)
+        node = make_node(ctx)
         ex = EventsExecutor(context=ctx) if kind == "events" else SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
+        yield node, ex
+        ex.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize("kind", ["events", "python"])
+def test_spin_slice_delivers_and_keeps_nothing(kind):
+    import rclpy
+    from std_msgs.msg import Float64
+    from cvt_sim.ros import runtime
+    with _spun(kind, lambda ctx: rclpy.create_node(f"spin_slice_{kind}", namespace="/spin_slice",
+                                                   context=ctx)) as (node, ex):
         got = []
         node.create_subscription(Float64, "x", lambda m: got.append(m.data), 10)
         pub = node.create_publisher(Float64, "x", 10)
@@ -45,10 +61,6 @@ def test_spin_slice_delivers_and_keeps_nothing(kind):
             runtime.spin_slice(ex, 0.0)
         if runtime._NEVER is not None:
             assert not getattr(runtime._NEVER, "_callbacks", []), "spin_slice left callbacks on its future"
-        ex.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)
 
 
 @pytest.mark.parametrize("kind", ["events", "python"])
@@ -57,17 +69,10 @@ def test_a_polled_node_leaves_its_subscriptions_to_the_owner_in_arrival_order(ki
     never takes from a polled subscription; ``take_in_arrival_order`` then returns every sample of two
     topics published alternately in the order they were received, with DDS's reception times."""
     import time
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.experimental import EventsExecutor
     from std_msgs.msg import Float64
     from cvt_sim.ros import runtime
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    try:
-        node = runtime.polled_node(f"polled_{kind}", namespace="/spin_slice", context=ctx)
-        ex = EventsExecutor(context=ctx) if kind == "events" else SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
+    with _spun(kind, lambda ctx: runtime.polled_node(f"polled_{kind}", namespace="/spin_slice",
+                                                     context=ctx)) as (node, ex):
         served = []
         node.create_subscription(Float64, "served", lambda m: served.append(m.data), 10)
         subs = {name: runtime.polled_subscription(node, Float64, name, 10) for name in ("a", "b")}
@@ -95,7 +100,3 @@ def test_a_polled_node_leaves_its_subscriptions_to_the_owner_in_arrival_order(ki
         assert stamps == sorted(stamps) and t0 <= stamps[0] <= time.time_ns()
         assert served == [9.0]
         assert runtime.take_in_arrival_order(subs) == []
-        ex.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=ctx)

@@ -31,23 +31,13 @@ STARTUP_TIMEOUT_S = 300.0
 WARMUP_S = 3.0
 
 
-def _cpu_s(pid: int | None) -> float:
-    """CPU seconds (user + system) the process ``pid`` has used so far (NaN: none, or gone)."""
-    if pid is None:
-        return math.nan
-    try:
-        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return math.nan
-    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def _diag_rtf(env: dict, seconds: float, stop_when, cpu_pid: int | None = None):
     """Spin a diagnostics-only subscriber; (sim time at start, at end of the window, last plant RTF, CPU
     seconds of process ``cpu_pid`` over the window) or None."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
+    from .runtime import process_cpu_s
     from cvt_msgs_py import convert as C
     from cvt_msgs_py import topics as T
     ctx = rclpy.Context()
@@ -66,10 +56,10 @@ def _diag_rtf(env: dict, seconds: float, stop_when, cpu_pid: int | None = None):
         w0 = time.monotonic() + WARMUP_S
         while time.monotonic() < w0 and not stop_when():
             ex.spin_once(timeout_sec=0.05)
-        cpu0 = _cpu_s(cpu_pid)
+        cpu0 = process_cpu_s(cpu_pid)
         while time.monotonic() < w0 + seconds and not stop_when():
             ex.spin_once(timeout_sec=0.05)
-        cpu1 = _cpu_s(cpu_pid)
+        cpu1 = process_cpu_s(cpu_pid)
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)

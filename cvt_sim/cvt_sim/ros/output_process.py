@@ -179,12 +179,8 @@ class OutputRing(RingWriter):
 
     def cpu_s(self) -> float:
         """CPU time the child has used (user + system), from /proc; NaN where that is not readable."""
-        try:
-            with open(f"/proc/{self.proc.pid}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-        except (OSError, IndexError, ValueError):
-            return float("nan")
+        from .runtime import process_cpu_s
+        return process_cpu_s(self.proc.pid)
 
     def claim(self) -> np.ndarray | None:
         return super().claim(self.alive)

@@ -222,6 +222,19 @@ def shutdown_ros(executor, node) -> None:
         rclpy.try_shutdown()
 
 
+def process_cpu_s(pid: int | None) -> float:
+    """CPU seconds (user + system) the process ``pid`` has used so far, from /proc; NaN where that is not
+    readable (no pid, the process gone, no /proc)."""
+    if pid is None:
+        return float("nan")
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def polled_node(name: str, **kwargs):
     """An rclpy node whose subscriptions made by :func:`polled_subscription` are left out of every executor:
     the owner's loop takes their samples in batches (:func:`take_in_arrival_order`).
@@ -229,9 +242,9 @@ def polled_node(name: str, **kwargs):
     An executor wakes a thread for every sample it hands over: on the 2-core development VM that cost a
     reader about 20 us a message beside the ~20 us of Fast DDS's own receive thread (docs/benchmarks.md,
     "fourth pass"), a tenth of a core for the logger's ~5 000 messages a second.  A recorder needs every
-    sample, not its callback at once; a plant needs its commands at the start of a period.  The subscriptions stay the node's own in the ROS graph
-    (``ros2 node info``) and are destroyed with it; services, parameters and timers run on the executor
-    as usual."""
+    sample, not its callback at once; a plant needs its commands at the start of a period.  The
+    subscriptions stay the node's own in the ROS graph (``ros2 node info``) and are destroyed with it;
+    services, parameters and timers run on the executor as usual."""
     from rclpy.node import Node
 
     class PolledNode(Node):
