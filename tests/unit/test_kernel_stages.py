@@ -307,3 +307,48 @@ def test_joint_space_solve_equals_the_element_space_solve(settled_physical, phys
         np.testing.assert_allclose(got[:, r], want[:, r], rtol=0.0, atol=JOINT_SPACE_REL_TOL * scale)
     if variant == "held":
         assert np.all(got[[0, 5, 6, 40]] == 0.0)
+
+
+# The ring solve against numpy's dense LU on the same well-conditioned ring (condition ~10-100):
+# both are backward stable, so they agree to a few hundred ulp of the solution's scale.
+RING_DENSE_REL_TOL = 1e-12
+
+
+def _random_joint_ring(n, nj, rng):
+    """``_joint_assemble``'s arrays for a random symmetric positive definite ring of ``nj`` 2x2 blocks
+    (diagonally dominant) in an ``n``-element workspace, and the same matrix dense."""
+    wb, wr = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4))
+    sd, se, rr = wb[0].reshape(n, 9), wb[1].reshape(n, 9), wr.reshape(n, 12)
+    dense = np.zeros((2 * nj, 2 * nj))
+    for j in range(nj):
+        e = rng.uniform(-1.0, 1.0, (2, 2)) if (j + 1 < nj or nj == n) else np.zeros((2, 2))
+        se[j, :4] = e.ravel()
+        jn = (j + 1) % nj
+        if nj > 1:
+            dense[2 * j:2 * j + 2, 2 * jn:2 * jn + 2] += e
+            dense[2 * jn:2 * jn + 2, 2 * j:2 * j + 2] += e.T
+    for j in range(nj):
+        a = rng.uniform(-0.5, 0.5)
+        d = np.array([[5.0 + rng.uniform(), a], [a, 5.0 + rng.uniform()]])
+        sd[j, :3] = d[0, 0], d[0, 1], d[1, 1]
+        dense[2 * j:2 * j + 2, 2 * j:2 * j + 2] += d
+    rr[:nj, :2] = rng.normal(size=(nj, 2))
+    return wb, wr, dense
+
+
+@pytest.mark.parametrize("nj,n", [(1, 1), (2, 2), (3, 3), (5, 5), (6, 6), (7, 7), (8, 8), (9, 10), (74, 75),
+                                  (75, 75), (150, 150)])
+def test_joint_ring_solve_equals_a_dense_solve(nj, n):
+    """Both ring solvers (two chains from TWO_CHAIN_MIN_JOINTS on, one bordered chain below), closed rings and
+    an open chain (``nj = n - 1``: no block between the last joint and the first), odd and even lengths."""
+    from cvt_sim.kernel import step as K
+    rng = np.random.default_rng(nj)
+    wb, wr, dense = _random_joint_ring(n, nj, rng)
+    c = wr.reshape(n, 12)[:nj, :2].ravel().copy()
+    want = np.linalg.solve(dense, c).reshape(nj, 2)
+    for solve in (K._solve_joint_ring, K._solve_joint_ring_bordered):
+        w, r = wb.copy(), wr.copy()
+        solve(w, r, nj)
+        got = r.reshape(n, 12)[:nj, :2]
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=RING_DENSE_REL_TOL * np.abs(want).max(),
+                                   err_msg=f"{solve.__name__}, {nj} joints of {n} elements")

@@ -47,6 +47,7 @@ METHOD_LINEAR_IMPLICIT_2D = 6       # the same family with rho_inf = 0.5 (damps 
 LI2_RHO_INF = 1.0
 LI2D_RHO_INF = 0.5
 ATAN_SERIES_MAX = 0.1        # |t| below which the anchor drift's atan(t) is a series (t^14/15 < 1e-14 relative)
+TWO_CHAIN_MIN_JOINTS = 6   # rings this long or longer are solved as two chains (_solve_joint_ring)
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
@@ -395,9 +396,215 @@ def _inv2s(d0, d1, d2):
     return d2 * r, -d1 * r, d0 * r
 
 
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00, g01, g10, g11):
+    """One row of a chain's forward elimination (scalars only: no array reference counting in the loop).
+
+    ``s`` the row's diagonal block, ``A`` the block from the previous row, ``c`` its right-hand side,
+    ``Dinv, z, g`` the previous row's.  Returns the row's ``L = A Dinv_prev``, ``Dinv``, ``z``, ``g``."""
+    l00 = a00 * p0 + a01 * p1
+    l01 = a00 * p1 + a01 * p2
+    l10 = a10 * p0 + a11 * p1
+    l11 = a10 * p1 + a11 * p2
+    q0, q1, q2 = _inv2s(s0 - (l00 * a00 + l01 * a01), s1 - (l00 * a10 + l01 * a11), s2 - (l10 * a10 + l11 * a11))
+    return (l00, l01, l10, l11, q0, q1, q2, c0 - (l00 * z0 + l01 * z1), c1 - (l10 * z0 + l11 * z1),
+            -(l00 * g00 + l01 * g10), -(l00 * g01 + l01 * g11), -(l10 * g00 + l11 * g10), -(l10 * g01 + l11 * g11))
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _solve_joint_ring(wb, wr, nj):
     """Solve ``S lambda = c`` (``_joint_assemble``'s ring of 2x2 blocks) in place: ``lambda`` into ``wr[:, 0:2]``.
+
+    The ring is cut at two border joints, ``b = nj - 1`` and ``m = b // 2``, into two chains: A (joints
+    ``0 .. m-1``, eliminated upward) and B (``nj-2 .. m+1``, downward).  Each chain is block-tridiagonal,
+    coupled to ``b`` at its first row and to ``m`` at its last.  A chain's factor ``T = L D L^T`` goes with
+    the fill ``g = L^-1 G`` of the border ``b`` (dense down the chain; ``m``'s fill is its last row only),
+    ``w = D^-1 z`` and ``h = D^-1 g``; the borders' 4x4 Schur complement ``S_bb - sum g^T h`` then gives
+    ``lambda_b, lambda_m``, and one back substitution per chain, ``x_i = w_i - h_i x_b - L_{i+1}^T x_{i+1}``
+    (``- D^-1 G_m x_m`` on the last row), the rest.  The two chains' rows run in one loop: each row waits for
+    the previous row's inverse (a division), so two independent chains keep the CPU twice as busy as the
+    single chain did (``_solve_joint_ring_bordered``, still used below ``TWO_CHAIN_MIN_JOINTS``).
+    """
+    if nj < TWO_CHAIN_MIN_JOINTS:
+        _solve_joint_ring_bordered(wb, wr, nj)
+        return
+    n = wr.shape[0]
+    sd = wb[0].reshape(n, 9)
+    se = wb[1].reshape(n, 9)
+    hg = wb[2].reshape(n, 9)
+    lm = wb[3].reshape(n, 9)
+    rr = wr.reshape(n, 12)
+    b = nj - 1                     # border 1: couples to joint 0 (chain A's start) and nj-2 (chain B's start)
+    m = b // 2                     # border 2: couples to m-1 (chain A's end) and m+1 (chain B's end)
+    la = m                         # chain A: joints 0 .. m-1 upward
+    lb = nj - 2 - m                # chain B: joints nj-2 .. m+1 downward
+    # start fills: A: T[0, b] = E_b^T; B: T[nj-2, b] = E_{nj-2}
+    pa0 = pa1 = pa2 = za0 = za1 = 0.0
+    l00 = l01 = l10 = l11 = 0.0
+    ga00 = se[b, 0]
+    ga01 = se[b, 2]
+    ga10 = se[b, 1]
+    ga11 = se[b, 3]
+    pb0 = pb1 = pb2 = zb0 = zb1 = 0.0
+    gb00 = se[b - 1, 0]
+    gb01 = se[b - 1, 1]
+    gb10 = se[b - 1, 2]
+    gb11 = se[b - 1, 3]
+    # the two chains' rows in one loop: two independent elimination chains for the CPU to overlap
+    for i in range(la):
+        r = i
+        if i == 0:
+            pa0, pa1, pa2 = _inv2s(sd[0, 0], sd[0, 1], sd[0, 2])
+            za0 = rr[0, 0]
+            za1 = rr[0, 1]
+        else:                     # A = T[r, r-1] = E_{r-1}^T
+            (l00, l01, l10, l11, pa0, pa1, pa2, za0, za1, ga00, ga01, ga10, ga11) = _chain_elim(
+                sd[r, 0], sd[r, 1], sd[r, 2], se[r - 1, 0], se[r - 1, 2], se[r - 1, 1], se[r - 1, 3],
+                rr[r, 0], rr[r, 1], pa0, pa1, pa2, za0, za1, ga00, ga01, ga10, ga11)
+            lm[r, 0] = l00
+            lm[r, 1] = l01
+            lm[r, 2] = l10
+            lm[r, 3] = l11
+        rr[r, 2] = pa0 * za0 + pa1 * za1          # w = Dinv z
+        rr[r, 3] = pa1 * za0 + pa2 * za1
+        hg[r, 0] = pa0 * ga00 + pa1 * ga10        # h = Dinv g
+        hg[r, 1] = pa0 * ga01 + pa1 * ga11
+        hg[r, 2] = pa1 * ga00 + pa2 * ga10
+        hg[r, 3] = pa1 * ga01 + pa2 * ga11
+        hg[r, 4] = ga00
+        hg[r, 5] = ga01
+        hg[r, 6] = ga10
+        hg[r, 7] = ga11
+        if i < lb:
+            r = b - 1 - i
+            if i == 0:
+                pb0, pb1, pb2 = _inv2s(sd[r, 0], sd[r, 1], sd[r, 2])
+                zb0 = rr[r, 0]
+                zb1 = rr[r, 1]
+            else:                 # A = T[r, r+1] = E_r
+                (l00, l01, l10, l11, pb0, pb1, pb2, zb0, zb1, gb00, gb01, gb10, gb11) = _chain_elim(
+                    sd[r, 0], sd[r, 1], sd[r, 2], se[r, 0], se[r, 1], se[r, 2], se[r, 3],
+                    rr[r, 0], rr[r, 1], pb0, pb1, pb2, zb0, zb1, gb00, gb01, gb10, gb11)
+                lm[r, 0] = l00
+                lm[r, 1] = l01
+                lm[r, 2] = l10
+                lm[r, 3] = l11
+            rr[r, 2] = pb0 * zb0 + pb1 * zb1
+            rr[r, 3] = pb1 * zb0 + pb2 * zb1
+            hg[r, 0] = pb0 * gb00 + pb1 * gb10
+            hg[r, 1] = pb0 * gb01 + pb1 * gb11
+            hg[r, 2] = pb1 * gb00 + pb2 * gb10
+            hg[r, 3] = pb1 * gb01 + pb2 * gb11
+            hg[r, 4] = gb00
+            hg[r, 5] = gb01
+            hg[r, 6] = gb10
+            hg[r, 7] = gb11
+    # border blocks: S_bb - sum g^T h, t_b - sum g^T w (over both chains; every row but the borders)
+    f00 = sd[b, 0]
+    f01 = sd[b, 1]
+    f11 = sd[b, 2]
+    tf0 = rr[b, 0]
+    tf1 = rr[b, 1]
+    for r in range(nj - 1):
+        if r == m:
+            continue
+        h00 = hg[r, 0]
+        h01 = hg[r, 1]
+        h10 = hg[r, 2]
+        h11 = hg[r, 3]
+        g00 = hg[r, 4]
+        g01 = hg[r, 5]
+        g10 = hg[r, 6]
+        g11 = hg[r, 7]
+        f00 -= g00 * h00 + g10 * h10
+        f01 -= g00 * h01 + g10 * h11
+        f11 -= g01 * h01 + g11 * h11
+        tf0 -= g00 * rr[r, 2] + g10 * rr[r, 3]
+        tf1 -= g01 * rr[r, 2] + g11 * rr[r, 3]
+    # border 2 couples to the chains' last rows only: A's row m-1 through G = E_{m-1}, B's row m+1 through E_m^T
+    ra = m - 1
+    rb = m + 1
+    # G_A = E_{m-1}
+    ea00 = se[m - 1, 0]
+    ea01 = se[m - 1, 1]
+    ea10 = se[m - 1, 2]
+    ea11 = se[m - 1, 3]
+    # G_B = E_m^T
+    eb00 = se[m, 0]
+    eb01 = se[m, 2]
+    eb10 = se[m, 1]
+    eb11 = se[m, 3]
+    # hl = Dinv G (Dinv of the last rows: the loop's final pa, pb)
+    ha00 = pa0 * ea00 + pa1 * ea10
+    ha01 = pa0 * ea01 + pa1 * ea11
+    ha10 = pa1 * ea00 + pa2 * ea10
+    ha11 = pa1 * ea01 + pa2 * ea11
+    hb00 = pb0 * eb00 + pb1 * eb10
+    hb01 = pb0 * eb01 + pb1 * eb11
+    hb10 = pb1 * eb00 + pb2 * eb10
+    hb11 = pb1 * eb01 + pb2 * eb11
+    s00 = sd[m, 0] - (ea00 * ha00 + ea10 * ha10) - (eb00 * hb00 + eb10 * hb10)
+    s01 = sd[m, 1] - (ea00 * ha01 + ea10 * ha11) - (eb00 * hb01 + eb10 * hb11)
+    s11 = sd[m, 2] - (ea01 * ha01 + ea11 * ha11) - (eb01 * hb01 + eb11 * hb11)
+    tl0 = rr[m, 0] - (ea00 * rr[ra, 2] + ea10 * rr[ra, 3]) - (eb00 * rr[rb, 2] + eb10 * rr[rb, 3])
+    tl1 = rr[m, 1] - (ea01 * rr[ra, 2] + ea11 * rr[ra, 3]) - (eb01 * rr[rb, 2] + eb11 * rr[rb, 3])
+    # X = S_bm - sum g^T hl (S_bm = 0: b and m are not neighbours), from the two last rows
+    x00 = -(hg[ra, 4] * ha00 + hg[ra, 6] * ha10) - (hg[rb, 4] * hb00 + hg[rb, 6] * hb10)
+    x01 = -(hg[ra, 4] * ha01 + hg[ra, 6] * ha11) - (hg[rb, 4] * hb01 + hg[rb, 6] * hb11)
+    x10 = -(hg[ra, 5] * ha00 + hg[ra, 7] * ha10) - (hg[rb, 5] * hb00 + hg[rb, 7] * hb10)
+    x11 = -(hg[ra, 5] * ha01 + hg[ra, 7] * ha11) - (hg[rb, 5] * hb01 + hg[rb, 7] * hb11)
+    # 4x4: [[F, X], [X^T, S]] [xf; xl] = [tf; tl]; eliminate xf
+    i0, i1, i2 = _inv2s(f00, f01, f11)
+    y00 = i0 * x00 + i1 * x10        # F^-1 X
+    y01 = i0 * x01 + i1 * x11
+    y10 = i1 * x00 + i2 * x10
+    y11 = i1 * x01 + i2 * x11
+    u0 = i0 * tf0 + i1 * tf1         # F^-1 tf
+    u1 = i1 * tf0 + i2 * tf1
+    k0, k1, k2 = _inv2s(s00 - (x00 * y00 + x10 * y10), s01 - (x00 * y01 + x10 * y11),
+                        s11 - (x01 * y01 + x11 * y11))
+    v0 = tl0 - (x00 * u0 + x10 * u1)
+    v1 = tl1 - (x01 * u0 + x11 * u1)
+    xl0 = k0 * v0 + k1 * v1
+    xl1 = k1 * v0 + k2 * v1
+    xf0 = u0 - (y00 * xl0 + y01 * xl1)
+    xf1 = u1 - (y10 * xl0 + y11 * xl1)
+    # back substitution: x_i = w_i - h_i xf - [last] hl xl - L_{i+1}^T x_{i+1}
+    a0 = rr[ra, 2] - (hg[ra, 0] * xf0 + hg[ra, 1] * xf1) - (ha00 * xl0 + ha01 * xl1)
+    a1 = rr[ra, 3] - (hg[ra, 2] * xf0 + hg[ra, 3] * xf1) - (ha10 * xl0 + ha11 * xl1)
+    c0 = rr[rb, 2] - (hg[rb, 0] * xf0 + hg[rb, 1] * xf1) - (hb00 * xl0 + hb01 * xl1)
+    c1 = rr[rb, 3] - (hg[rb, 2] * xf0 + hg[rb, 3] * xf1) - (hb10 * xl0 + hb11 * xl1)
+    rr[ra, 0] = a0
+    rr[ra, 1] = a1
+    rr[rb, 0] = c0
+    rr[rb, 1] = c1
+    for i in range(la - 2, -1, -1):
+        r = i
+        ln = r + 1             # L of the next row up the chain
+        t0 = rr[r, 2] - (hg[r, 0] * xf0 + hg[r, 1] * xf1) - (lm[ln, 0] * a0 + lm[ln, 2] * a1)
+        t1 = rr[r, 3] - (hg[r, 2] * xf0 + hg[r, 3] * xf1) - (lm[ln, 1] * a0 + lm[ln, 3] * a1)
+        a0 = t0
+        a1 = t1
+        rr[r, 0] = a0
+        rr[r, 1] = a1
+        if i < lb - 1:
+            r = b - 1 - i
+            ln = r - 1
+            t0 = rr[r, 2] - (hg[r, 0] * xf0 + hg[r, 1] * xf1) - (lm[ln, 0] * c0 + lm[ln, 2] * c1)
+            t1 = rr[r, 3] - (hg[r, 2] * xf0 + hg[r, 3] * xf1) - (lm[ln, 1] * c0 + lm[ln, 3] * c1)
+            c0 = t0
+            c1 = t1
+            rr[r, 0] = c0
+            rr[r, 1] = c1
+    rr[b, 0] = xf0
+    rr[b, 1] = xf1
+    rr[m, 0] = xl0
+    rr[m, 1] = xl1
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _solve_joint_ring_bordered(wb, wr, nj):
+    """``_solve_joint_ring`` with one border joint (one elimination chain): for rings too short to cut in two.
 
     Joints ``0..nj-2`` form a block-tridiagonal ``T`` (off-diagonals ``E_k = S_{k,k+1}``); the last
     joint is the border, coupled through ``G_0 = E_{nj-1}^T`` and ``G_{nj-2} = E_{nj-2}`` (zero for an
