@@ -296,12 +296,12 @@ def test_joint_space_solve_equals_the_element_space_solve(settled_physical, phys
     wb_e, wr_e, wk = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4)), np.zeros((5, 3, 3))
     K._implicit_assemble(model.p, model.ip, model.free, y, state.mode, dt, el, ws, wy, wb_e, wr_e, False, rho_inf)
     K._solve_ring(wb_e[0], wb_e[1], wb_e[2], wb_e[3], wr_e, n, wk)
-    wb_j, wr_j = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4))
+    wb_j, wr_j = np.zeros((4, n, 9)), np.zeros((n, 12))         # advance's views of wb, wr
     K._joint_assemble(model.p, model.ip, model.free, y, dt, ws, wy, wb_j, wr_j, rho_inf)
     K._solve_joint_ring(wb_j, wr_j, K._n_joints(model.ip, n))
     K._joint_rates(model.p, model.ip, model.free, dt, ws, wy, wb_j, wr_j)
     want = wr_e[:, :, 0]
-    got = wr_j[:, :, 0]
+    got = wr_j.reshape(n, 3, 4)[:, :, 0]
     for r in range(3):
         scale = np.max(np.abs(want[:, r]))
         np.testing.assert_allclose(got[:, r], want[:, r], rtol=0.0, atol=JOINT_SPACE_REL_TOL * scale)
@@ -317,8 +317,8 @@ RING_DENSE_REL_TOL = 1e-12
 def _random_joint_ring(n, nj, rng):
     """``_joint_assemble``'s arrays for a random symmetric positive definite ring of ``nj`` 2x2 blocks
     (diagonally dominant) in an ``n``-element workspace, and the same matrix dense."""
-    wb, wr = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4))
-    sd, se, rr = wb[0].reshape(n, 9), wb[1].reshape(n, 9), wr.reshape(n, 12)
+    wb, wr = np.zeros((4, n, 9)), np.zeros((n, 12))               # advance's views of wb, wr
+    sd, se, rr = wb[0], wb[1], wr
     dense = np.zeros((2 * nj, 2 * nj))
     for j in range(nj):
         e = rng.uniform(-1.0, 1.0, (2, 2)) if (j + 1 < nj or nj == n) else np.zeros((2, 2))
@@ -344,11 +344,11 @@ def test_joint_ring_solve_equals_a_dense_solve(nj, n):
     from cvt_sim.kernel import step as K
     rng = np.random.default_rng(nj)
     wb, wr, dense = _random_joint_ring(n, nj, rng)
-    c = wr.reshape(n, 12)[:nj, :2].ravel().copy()
+    c = wr[:nj, :2].ravel().copy()
     want = np.linalg.solve(dense, c).reshape(nj, 2)
     for solve in (K._solve_joint_ring, K._solve_joint_ring_bordered):
         w, r = wb.copy(), wr.copy()
         solve(w, r, nj)
-        got = r.reshape(n, 12)[:nj, :2]
+        got = r[:nj, :2]
         np.testing.assert_allclose(got, want, rtol=0.0, atol=RING_DENSE_REL_TOL * np.abs(want).max(),
                                    err_msg=f"{solve.__name__}, {nj} joints of {n} elements")

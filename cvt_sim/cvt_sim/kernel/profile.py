@@ -133,18 +133,18 @@ def _loop_solve(wb, wr, wr0, wk, n_calls):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _loop_joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf, n_calls):
+def _loop_joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf, n_calls):
     for _ in range(n_calls):
-        _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf)
+        _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _loop_joint_solve(p, ip, free, dt, ws, wy, wb, wr, wr0, n_calls):
+def _loop_joint_solve(p, ip, free, dt, ws, wy, wj, wrj, wrj0, n_calls):
     nj = _n_joints(ip, free.shape[0])
     for _ in range(n_calls):
-        wr[:] = wr0
-        _solve_joint_ring(wb, wr, nj)
-        _joint_rates(p, ip, free, dt, ws, wy, wb, wr)
+        wrj[:] = wrj0
+        _solve_joint_ring(wj, wrj, nj)
+        _joint_rates(p, ip, free, dt, ws, wy, wj, wrj)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -154,6 +154,11 @@ def _loop_update(p, ip, free, y, y0, mode, u, dt, el, gl, ws, wy, wr, trap, n_ca
         y[:] = y0
         _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap)
         _post_step(p, ip, y, mode, el, n)
+
+
+def _joint_view(wb):
+    """The joint-space solve's (4, n, 9) view of the block workspace (``kernel.step.advance`` makes it once)."""
+    return wb.reshape(wb.shape[0], wb.shape[1], 9)
 
 
 def _per_call(fn, n_calls, repeats, *args) -> float:
@@ -217,13 +222,15 @@ def stage_costs(sim, n_calls: int = 20000, repeats: int = 5) -> dict[str, float]
         if stick:            # element space: 3x3 blocks (kernel.step._solve_ring)
             t("assemble", _loop_assemble, p, ip, free, y, mode, sim.dt, el, ws, wy, wb, wr, stick, rho_inf)
         else:                # joint space: 2x2 blocks (kernel.step._solve_joint_ring)
-            t("assemble", _loop_joint_assemble, p, ip, free, y, sim.dt, ws, wy, wb, wr, rho_inf)
+            t("assemble", _loop_joint_assemble, p, ip, free, y, sim.dt, ws, wy, _joint_view(wb),
+              wr.reshape(m.n, 12), rho_inf)
         wr0 = wr.copy()
         t_copy_r = _per_call(_loop_copy, n_calls, repeats, wr.reshape(-1), wr0.reshape(-1)) - over
         if stick:
             t("solve", _loop_solve, wb, wr, wr0, wk, extra=t_copy_r)
         else:
-            t("solve", _loop_joint_solve, p, ip, free, sim.dt, ws, wy, wb, wr, wr0, extra=t_copy_r)
+            t("solve", _loop_joint_solve, p, ip, free, sim.dt, ws, wy, _joint_view(wb), wr.reshape(m.n, 12),
+              wr0.reshape(m.n, 12), extra=t_copy_r)
             # for comparison, on the same state: the element-space assembly and 3x3-block ring solve (what
             # the joint-space solve replaced for every integrator but linear_implicit_stick)
             wb_e, wr_e = wb.copy(), wr.copy()

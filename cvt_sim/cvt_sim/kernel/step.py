@@ -234,7 +234,7 @@ def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, stick, synced,
+def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, stick, synced,
                          rho_inf=-1.0, trig_ready=False):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
 
@@ -273,10 +273,10 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
         _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf)
         _solve_ring(wb[0], wb[1], wb[2], wb[3], wr, n, wk)
     else:
-        _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf)
+        _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf)
         if p[P_K] > 0.0 or p[P_C] > 0.0:
-            _solve_joint_ring(wb, wr, _n_joints(ip, n))
-        _joint_rates(p, ip, free, dt, ws, wy, wb, wr)
+            _solve_joint_ring(wj, wrj, _n_joints(ip, n))
+        _joint_rates(p, ip, free, dt, ws, wy, wj, wrj)
     _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap)
 
 
@@ -301,7 +301,7 @@ def _joint_coefficients(p, dt, rho_inf):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf):
+def _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf):
     """The implicit joint system in joint space (2 unknowns per joint instead of 3 per element).
 
     ``(M + alpha J^T J) dv = h M a - J^T w`` (``a`` the explicit accelerations ``wy[0]``, ``w`` the
@@ -310,9 +310,10 @@ def _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf):
         (I / alpha + J M^-1 J^T) lambda = h J a + w / alpha,     dv = h a - M^-1 J^T lambda,
 
     (Woodbury's identity; ``M`` is diagonal).  ``S = I / alpha + J M^-1 J^T`` is a ring of 2x2 blocks:
-    diagonal ``S_jj`` (symmetric, stored ``s00, s01, s11`` in ``wb[0]``) from the two elements of
-    joint ``j``, off-diagonal ``S_{j,j+1}`` (``wb[1]``) through the element they share; a held
-    element takes no part (its column of ``J`` is zero).  Right-hand side into ``wr[:, 0:2]``.
+    diagonal ``S_jj`` (symmetric, stored ``s00, s01, s11`` in ``wj[0]``) from the two elements of
+    joint ``j``, off-diagonal ``S_{j,j+1}`` (``wj[1]``) through the element they share; a held
+    element takes no part (its column of ``J`` is zero).  Right-hand side into ``wrj[:, 0:2]``.
+    ``wj``, ``wrj``: the (4, n, 9) and (n, 12) views of the block workspaces ``wb``, ``wr`` (``advance``).
     """
     n = free.shape[0]
     nj = _n_joints(ip, n)
@@ -323,9 +324,9 @@ def _joint_assemble(p, ip, free, y, dt, ws, wy, wb, wr, rho_inf):
     im = 1.0 / p[P_M]
     ii = 1.0 / p[P_I]
     ia = 1.0 / alpha if alpha > 0.0 else 0.0
-    sd = wb[0].reshape(n, 9)
-    se = wb[1].reshape(n, 9)
-    rr = wr.reshape(n, 12)
+    sd = wj[0]
+    se = wj[1]
+    rr = wrj
     ovx = B_VX * n
     ovy = B_VY * n
     oom = B_OM * n
@@ -412,8 +413,8 @@ def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00,
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _solve_joint_ring(wb, wr, nj):
-    """Solve ``S lambda = c`` (``_joint_assemble``'s ring of 2x2 blocks) in place: ``lambda`` into ``wr[:, 0:2]``.
+def _solve_joint_ring(wj, wrj, nj):
+    """Solve ``S lambda = c`` (``_joint_assemble``'s ring of 2x2 blocks) in place: ``lambda`` into ``wrj[:, 0:2]``.
 
     The ring is cut at two border joints, ``b = nj - 1`` and ``m = b // 2``, into two chains: A (joints
     ``0 .. m-1``, eliminated upward) and B (``nj-2 .. m+1``, downward).  Each chain is block-tridiagonal,
@@ -426,14 +427,14 @@ def _solve_joint_ring(wb, wr, nj):
     single chain did (``_solve_joint_ring_bordered``, still used below ``TWO_CHAIN_MIN_JOINTS``).
     """
     if nj < TWO_CHAIN_MIN_JOINTS:
-        _solve_joint_ring_bordered(wb, wr, nj)
+        _solve_joint_ring_bordered(wj, wrj, nj)
         return
-    n = wr.shape[0]
-    sd = wb[0].reshape(n, 9)
-    se = wb[1].reshape(n, 9)
-    hg = wb[2].reshape(n, 9)
-    lm = wb[3].reshape(n, 9)
-    rr = wr.reshape(n, 12)
+    n = wrj.shape[0]
+    sd = wj[0]
+    se = wj[1]
+    hg = wj[2]
+    lm = wj[3]
+    rr = wrj
     b = nj - 1                     # border 1: couples to joint 0 (chain A's start) and nj-2 (chain B's start)
     m = b // 2                     # border 2: couples to m-1 (chain A's end) and m+1 (chain B's end)
     la = m                         # chain A: joints 0 .. m-1 upward
@@ -603,7 +604,7 @@ def _solve_joint_ring(wb, wr, nj):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _solve_joint_ring_bordered(wb, wr, nj):
+def _solve_joint_ring_bordered(wj, wrj, nj):
     """``_solve_joint_ring`` with one border joint (one elimination chain): for rings too short to cut in two.
 
     Joints ``0..nj-2`` form a block-tridiagonal ``T`` (off-diagonals ``E_k = S_{k,k+1}``); the last
@@ -613,12 +614,12 @@ def _solve_joint_ring_bordered(wb, wr, nj):
     """
     if nj <= 0:
         return
-    n = wr.shape[0]
-    sd = wb[0].reshape(n, 9)
-    se = wb[1].reshape(n, 9)
-    di = wb[2].reshape(n, 9)
-    lm = wb[3].reshape(n, 9)
-    rr = wr.reshape(n, 12)     # columns 0-1: right-hand side, 2-3 and 4-5: the two border columns
+    n = wrj.shape[0]
+    sd = wj[0]
+    se = wj[1]
+    di = wj[2]
+    lm = wj[3]
+    rr = wrj     # columns 0-1: right-hand side, 2-3 and 4-5: the two border columns
     nb = nj - 1
     if nb == 0:
         i0, i1, i2 = _inv2s(sd[0, 0], sd[0, 1], sd[0, 2])
@@ -710,15 +711,16 @@ def _solve_joint_ring_bordered(wb, wr, nj):
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
-def _joint_rates(p, ip, free, dt, ws, wy, wb, wr):
-    """``dv = h a - M^-1 J^T lambda`` into ``wr[:, r, 0]`` (the element-space solve's output slot)."""
+def _joint_rates(p, ip, free, dt, ws, wy, wj, wrj):
+    """``dv = h a - M^-1 J^T lambda`` into ``wr[:, r, 0]`` (the element-space solve's output slot; ``wrj`` is
+    ``wr`` as (n, 12))."""
     n = free.shape[0]
     nj = _n_joints(ip, n)
     k1 = wy[0]
     im = 1.0 / p[P_M]
     ii = 1.0 / p[P_I]
-    rr = wr.reshape(n, 12)
-    dv = wb[2].reshape(n, 9)           # the factor's scratch is free again: dv per element in columns 4-6
+    rr = wrj
+    dv = wj[2]           # the factor's scratch is free again: dv per element in columns 4-6
     no_joints = not (p[P_K] > 0.0 or p[P_C] > 0.0)     # then alpha = 0 and the joint rate term too: lambda = 0
     ovx = B_VX * n
     ovy = B_VY * n
@@ -742,9 +744,9 @@ def _joint_rates(p, ip, free, dt, ws, wy, wb, wr):
             dv[l, 5] -= lam1 * im
             dv[l, 6] -= (-ws[j, W_AWY] * lam0 + ws[j, W_AWX] * lam1) * ii
     for i in range(n):
-        wr[i, 0, 0] = dv[i, 4]
-        wr[i, 1, 0] = dv[i, 5]
-        wr[i, 2, 0] = dv[i, 6]
+        wrj[i, 0] = dv[i, 4]          # wr[i, r, 0] in the (n, 12) view: column 4 r
+        wrj[i, 4] = dv[i, 5]
+        wrj[i, 8] = dv[i, 6]
 
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
@@ -1039,23 +1041,27 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     """
     n = free.shape[0]
     oacc = o_acc(n)
+    # the joint-space solve's views of the block workspaces: (4, n, 9) and (n, 12), made once per call (a reshape
+    # is a call into numba's runtime, ~25 ns: ten a step were 2 % of it)
+    wj = wb.reshape(wb.shape[0], n, 9)
+    wrj = wr.reshape(n, 12)
     done = 0
     trig = False           # ws holds the rotations of y (left there by the exact anchor drift)
     for _ in range(n_steps):
         if method == METHOD_RK4:
             _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s)
         elif method == METHOD_LINEAR_IMPLICIT:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, False)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, False, False)
         elif method == METHOD_LINEAR_IMPLICIT_STICK:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, True, False)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, True, False)
         elif method == METHOD_LINEAR_IMPLICIT_SYNCED:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True)
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, False, True)
         elif method == METHOD_LINEAR_IMPLICIT_2:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, False, True,
                                   LI2_RHO_INF, trig)
             trig = True
         elif method == METHOD_LINEAR_IMPLICIT_2D:
-            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, False, True,
+            _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, False, True,
                                   LI2D_RHO_INF, trig)
             trig = True
         else:
