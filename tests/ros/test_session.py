@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rosutil import require_ros  # noqa: E402
@@ -174,3 +175,23 @@ def test_the_stall_bound_must_be_positive(tmp_path, env):
     p = subprocess.run(_cmd(tmp_path, tmp_path / "x.rrd", "--stall", "0"), env=env, capture_output=True, text=True,
                        timeout=120)
     assert p.returncode == 2 and "--stall 0.0: must be a positive number" in p.stderr, p.stderr[-2000:]
+
+
+def test_the_realtime_diagnosis_reads_the_stepping_cpu_per_step_from_the_diagnostics():
+    """From the plant's /diagnostics series: the stepping's share of the wall time and its CPU time per step
+    (here 2 s of CPU for 1 s simulated at dt = 1e-5 s: 20 us a step), and not held below real time."""
+    from io import StringIO
+
+    from cvt_sim.ros.session import _realtime, print_summary
+    s = {"diag_real_time_factor": np.array([1.0, 0.5, 0.5]), "diag_reanchors": np.array([0.0, 3.0, 7.0]),
+         "diag_wall_s": np.array([1.0, 2.0, 3.0]), "diag_stepping_wall_s": np.array([0.0, 0.6, 1.2]),
+         "diag_stepping_cpu_s": np.array([0.5, 1.5, 2.5]), "diag_sim_time_s": np.array([0.0, 0.5, 1.0]),
+         "diag_dt_s": np.array([1e-5, 1e-5, 1e-5]), "diag_process_cpu_s": np.array([0.0, 0.9, 1.8])}
+    rt = _realtime(s, 0.5)
+    assert rt["stepping_fraction"] == pytest.approx(0.6) and rt["plant_cpu_per_wall"] == pytest.approx(0.9)
+    assert rt["stepping_cpu_us_per_step"] == pytest.approx(20.0) and rt["reanchors"] == 7 and not rt["held"]
+    out = StringIO()
+    print_summary({"mode": "realtime", "realtime": rt, "recording": "x.rrd"}, out=out)
+    assert "60 % of the wall time (20.0 us of CPU a step" in out.getvalue(), out.getvalue()
+    del s["diag_stepping_cpu_s"]                  # a plant without that key (older recording): no figure, no error
+    assert "stepping_cpu_us_per_step" not in _realtime(s, 0.5)

@@ -121,6 +121,12 @@ def _realtime(s: dict, rtf: float | None) -> dict:
     pc = s.get("diag_process_cpu_s")
     if pc is not None and ws is not None and len(pc) > 1 and ws[-1] > ws[0]:
         d["plant_cpu_per_wall"] = float((pc[-1] - pc[0]) / (ws[-1] - ws[0]))
+    # the stepping thread's CPU time per step: against `cvt-sim bench`'s figure for the core alone, it tells a
+    # kernel slowed by the machine (its other load, the VM) from a plant that lost its time to telemetry
+    sc, st, dt = s.get("diag_stepping_cpu_s"), s.get("diag_sim_time_s"), s.get("diag_dt_s")
+    if sc is not None and st is not None and dt is not None and len(sc) > 1 and len(st) == len(sc) \
+            and st[-1] > st[0] and dt[-1] > 0:
+        d["stepping_cpu_us_per_step"] = float(1e6 * (sc[-1] - sc[0]) / ((st[-1] - st[0]) / dt[-1]))
     d["held"] = bool(rtf is not None and rtf >= REALTIME_HELD_RTF and d.get("reanchors", 0) == 0)
     return d
 
@@ -146,7 +152,9 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
             if rt.get("reanchors"):
                 why.append(f"it re-anchored its clock {rt['reanchors']} times (diagnostics ERROR)")
             if "stepping_fraction" in rt:
-                why.append(f"the core's stepping took {100 * rt['stepping_fraction']:.0f} % of the wall time, the "
+                per_step = (f" ({rt['stepping_cpu_us_per_step']:.1f} us of CPU a step; `cvt-sim bench` gives the core "
+                            "alone)" if "stepping_cpu_us_per_step" in rt else "")
+                why.append(f"the core's stepping took {100 * rt['stepping_fraction']:.0f} % of the wall time{per_step}, the "
                            f"plant process {rt.get('plant_cpu_per_wall', float('nan')):.2f} cores"
                            + ("; the machine is too slow or too loaded for this plant" if rt["stepping_fraction"] > 0.9
                               else "; the rest went to telemetry and waiting for the CPU"))

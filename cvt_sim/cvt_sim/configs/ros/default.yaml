@@ -30,7 +30,10 @@
 
 /**/tcu_node:
   ros__parameters:
-    use_sim_time: true               # its clock (logs) is the plant's /clock; updates use status stamps
+    # the mock TCU runs on the status stamps and reads no node clock (log stamps are wall time either way):
+    # use_sim_time would only subscribe it to /clock at 1 kHz, 0.05 of a core here. Your own controller:
+    # use_sim_time: true (docs/ros.md)
+    use_sim_time: false
     config: physical_involute        # the clamp rule's friction, sheave angle and piston areas
     mode: realtime                   # the plant's mode; lockstep: answer every period with cmd/ready
     period: 0.001                    # s; the plant's status rate must be at least 1 / period
