@@ -296,12 +296,13 @@ def test_joint_space_solve_equals_the_element_space_solve(settled_physical, phys
     wb_e, wr_e, wk = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4)), np.zeros((5, 3, 3))
     K._implicit_assemble(model.p, model.ip, model.free, y, state.mode, dt, el, ws, wy, wb_e, wr_e, False, rho_inf)
     K._solve_ring(wb_e[0], wb_e[1], wb_e[2], wb_e[3], wr_e, n, wk)
-    wb_j, wr_j = np.zeros((4, n, 9)), np.zeros((n, 12))         # advance's views of wb, wr
-    K._joint_assemble(model.p, model.ip, model.free, y, dt, ws, wy, wb_j, wr_j, rho_inf)
-    K._solve_joint_ring(wb_j, wr_j, K._n_joints(model.ip, n))
-    K._joint_rates(model.p, model.ip, model.free, dt, ws, wy, wb_j, wr_j)
+    wb_j, wr_j = np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4))
+    wj, wrj = K.joint_views(wb_j, wr_j)                          # advance's views of the same arrays
+    K._joint_assemble(model.p, model.ip, model.free, y, dt, ws, wy, wj, wrj, rho_inf)
+    K._solve_joint_ring(wj, wrj, K._n_joints(model.ip, n))
+    K._joint_rates(model.p, model.ip, model.free, dt, ws, wy, wj, wrj)
     want = wr_e[:, :, 0]
-    got = wr_j.reshape(n, 3, 4)[:, :, 0]
+    got = wr_j[:, :, 0]
     for r in range(3):
         scale = np.max(np.abs(want[:, r]))
         np.testing.assert_allclose(got[:, r], want[:, r], rtol=0.0, atol=JOINT_SPACE_REL_TOL * scale)
@@ -317,7 +318,8 @@ RING_DENSE_REL_TOL = 1e-12
 def _random_joint_ring(n, nj, rng):
     """``_joint_assemble``'s arrays for a random symmetric positive definite ring of ``nj`` 2x2 blocks
     (diagonally dominant) in an ``n``-element workspace, and the same matrix dense."""
-    wb, wr = np.zeros((4, n, 9)), np.zeros((n, 12))               # advance's views of wb, wr
+    from cvt_sim.kernel import step as K
+    wb, wr = K.joint_views(np.zeros((4, n, 3, 3)), np.zeros((n, 3, 4)))   # advance's views of its workspaces
     sd, se, rr = wb[0], wb[1], wr
     dense = np.zeros((2 * nj, 2 * nj))
     for j in range(nj):

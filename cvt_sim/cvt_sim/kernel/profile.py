@@ -26,7 +26,7 @@ from .assembly import deriv
 from .kmodel import unpack_model
 from .layout import FRICTION_ELASTOPLASTIC, I_FRICTION
 from .step import (_implicit_assemble, _implicit_update, _joint_assemble, _joint_rates, _n_joints, _post_step,
-                   _solve_joint_ring, _solve_ring, _synced_rates)
+                   _solve_joint_ring, _solve_ring, _synced_rates, joint_views)
 from .util import FASTMATH
 
 
@@ -156,11 +156,6 @@ def _loop_update(p, ip, free, y, y0, mode, u, dt, el, gl, ws, wy, wr, trap, n_ca
         _post_step(p, ip, y, mode, el, n)
 
 
-def _joint_view(wb):
-    """The joint-space solve's (4, n, 9) view of the block workspace (``kernel.step.advance`` makes it once)."""
-    return wb.reshape(wb.shape[0], wb.shape[1], 9)
-
-
 def _per_call(fn, n_calls, repeats, *args) -> float:
     """Median over ``repeats`` of the CPU time of this thread in ``fn(*args, n_calls)``, per call [s].
 
@@ -222,15 +217,15 @@ def stage_costs(sim, n_calls: int = 20000, repeats: int = 5) -> dict[str, float]
         if stick:            # element space: 3x3 blocks (kernel.step._solve_ring)
             t("assemble", _loop_assemble, p, ip, free, y, mode, sim.dt, el, ws, wy, wb, wr, stick, rho_inf)
         else:                # joint space: 2x2 blocks (kernel.step._solve_joint_ring)
-            t("assemble", _loop_joint_assemble, p, ip, free, y, sim.dt, ws, wy, _joint_view(wb),
-              wr.reshape(m.n, 12), rho_inf)
+            wj, wrj = joint_views(wb, wr)          # advance's views of the same arrays
+            t("assemble", _loop_joint_assemble, p, ip, free, y, sim.dt, ws, wy, wj, wrj, rho_inf)
         wr0 = wr.copy()
         t_copy_r = _per_call(_loop_copy, n_calls, repeats, wr.reshape(-1), wr0.reshape(-1)) - over
         if stick:
             t("solve", _loop_solve, wb, wr, wr0, wk, extra=t_copy_r)
         else:
-            t("solve", _loop_joint_solve, p, ip, free, sim.dt, ws, wy, _joint_view(wb), wr.reshape(m.n, 12),
-              wr0.reshape(m.n, 12), extra=t_copy_r)
+            t("solve", _loop_joint_solve, p, ip, free, sim.dt, ws, wy, wj, wrj, wr0.reshape(wrj.shape),
+              extra=t_copy_r)
             # for comparison, on the same state: the element-space assembly and 3x3-block ring solve (what
             # the joint-space solve replaced for every integrator but linear_implicit_stick)
             wb_e, wr_e = wb.copy(), wr.copy()

@@ -399,7 +399,7 @@ def _inv2s(d0, d1, d2):
 
 @njit(cache=True, fastmath=FASTMATH, inline="always")
 def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00, g01, g10, g11):
-    """One row of a chain's forward elimination (scalars only: no array reference counting in the loop).
+    """One row of a chain's forward elimination, on scalars (the caller loads the blocks and stores the results).
 
     ``s`` the row's diagonal block, ``A`` the block from the previous row, ``c`` its right-hand side,
     ``Dinv, z, g`` the previous row's.  Returns the row's ``L = A Dinv_prev``, ``Dinv``, ``z``, ``g``."""
@@ -410,6 +410,22 @@ def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00,
     q0, q1, q2 = _inv2s(s0 - (l00 * a00 + l01 * a01), s1 - (l00 * a10 + l01 * a11), s2 - (l10 * a10 + l11 * a11))
     return (l00, l01, l10, l11, q0, q1, q2, c0 - (l00 * z0 + l01 * z1), c1 - (l10 * z0 + l11 * z1),
             -(l00 * g00 + l01 * g10), -(l00 * g01 + l01 * g11), -(l10 * g00 + l11 * g10), -(l10 * g01 + l11 * g11))
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _chain_store(rr, hg, r, p0, p1, p2, z0, z1, g00, g01, g10, g11):
+    """A chain row's results for the border sums and the back substitution: ``w = Dinv z`` into
+    ``rr[r, 2:4]``, ``h = Dinv g`` and ``g`` into ``hg[r, 0:8]``."""
+    rr[r, 2] = p0 * z0 + p1 * z1
+    rr[r, 3] = p1 * z0 + p2 * z1
+    hg[r, 0] = p0 * g00 + p1 * g10
+    hg[r, 1] = p0 * g01 + p1 * g11
+    hg[r, 2] = p1 * g00 + p2 * g10
+    hg[r, 3] = p1 * g01 + p2 * g11
+    hg[r, 4] = g00
+    hg[r, 5] = g01
+    hg[r, 6] = g10
+    hg[r, 7] = g11
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -466,16 +482,7 @@ def _solve_joint_ring(wj, wrj, nj):
             lm[r, 1] = l01
             lm[r, 2] = l10
             lm[r, 3] = l11
-        rr[r, 2] = pa0 * za0 + pa1 * za1          # w = Dinv z
-        rr[r, 3] = pa1 * za0 + pa2 * za1
-        hg[r, 0] = pa0 * ga00 + pa1 * ga10        # h = Dinv g
-        hg[r, 1] = pa0 * ga01 + pa1 * ga11
-        hg[r, 2] = pa1 * ga00 + pa2 * ga10
-        hg[r, 3] = pa1 * ga01 + pa2 * ga11
-        hg[r, 4] = ga00
-        hg[r, 5] = ga01
-        hg[r, 6] = ga10
-        hg[r, 7] = ga11
+        _chain_store(rr, hg, r, pa0, pa1, pa2, za0, za1, ga00, ga01, ga10, ga11)
         if i < lb:
             r = b - 1 - i
             if i == 0:
@@ -490,16 +497,7 @@ def _solve_joint_ring(wj, wrj, nj):
                 lm[r, 1] = l01
                 lm[r, 2] = l10
                 lm[r, 3] = l11
-            rr[r, 2] = pb0 * zb0 + pb1 * zb1
-            rr[r, 3] = pb1 * zb0 + pb2 * zb1
-            hg[r, 0] = pb0 * gb00 + pb1 * gb10
-            hg[r, 1] = pb0 * gb01 + pb1 * gb11
-            hg[r, 2] = pb1 * gb00 + pb2 * gb10
-            hg[r, 3] = pb1 * gb01 + pb2 * gb11
-            hg[r, 4] = gb00
-            hg[r, 5] = gb01
-            hg[r, 6] = gb10
-            hg[r, 7] = gb11
+            _chain_store(rr, hg, r, pb0, pb1, pb2, zb0, zb1, gb00, gb01, gb10, gb11)
     # border blocks: S_bb - sum g^T h, t_b - sum g^T w (over both chains; every row but the borders)
     f00 = sd[b, 0]
     f01 = sd[b, 1]
@@ -1031,6 +1029,15 @@ def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     R[nb, 2, 0] = xb2
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def joint_views(wb, wr):
+    """The joint-space solve's views of the block workspaces ``wb`` (4, n, 3, 3) and ``wr`` (n, 3, 4): (4, n, 9) and
+    (n, 12).  ``advance`` makes them once per call (a reshape is a call into numba's runtime, ~25 ns: ten a step
+    were 2 % of it); ``kernel.profile`` gives the same views to the stages it times."""
+    n = wr.shape[0]
+    return wb.reshape(wb.shape[0], n, 9), wr.reshape(n, 12)
+
+
 @njit(cache=True, fastmath=FASTMATH, nogil=True)
 def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr, wk):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
@@ -1041,10 +1048,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     """
     n = free.shape[0]
     oacc = o_acc(n)
-    # the joint-space solve's views of the block workspaces: (4, n, 9) and (n, 12), made once per call (a reshape
-    # is a call into numba's runtime, ~25 ns: ten a step were 2 % of it)
-    wj = wb.reshape(wb.shape[0], n, 9)
-    wrj = wr.reshape(n, 12)
+    wj, wrj = joint_views(wb, wr)
     done = 0
     trig = False           # ws holds the rotations of y (left there by the exact anchor drift)
     for _ in range(n_steps):
