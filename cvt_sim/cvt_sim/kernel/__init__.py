@@ -11,6 +11,10 @@ unset, ``$XDG_CACHE_HOME/cvt_sim/numba-<digest>``, else ``~/.cache/...``), the d
 source file with compiled functions (``kernel/*.py`` and ``geometry.py``).  It is set here, before any
 compiled function of the package is defined (``geometry`` imports from ``kernel`` first).  Directories of
 other digests unused for ``JIT_CACHE_KEEP_DAYS`` are removed (another checkout's stay while it is used).
+
+Each compiled entry point (``advance``, ``deriv``, ...) runs only its own code: see
+:func:`_bind_linked_code_locally`.  Without it, a process's bits depended on what it had compiled or loaded
+before (a first run after a fresh compile gave other bits than the runs from the cache).
 """
 from __future__ import annotations
 
@@ -66,3 +70,49 @@ def _configure_numba_cache() -> None:
 
 
 _configure_numba_cache()
+
+
+def _bind_linked_code_locally() -> None:
+    """Make the copies of callees that numba links into a compiled function private to it (``internal``).
+
+    numba compiles each ``@njit`` function into its own library and links a copy of every callee's code
+    into its caller's, with ``linkonce_odr`` linkage: LLVM takes any two definitions of that symbol to be
+    equivalent.  They are not bit for bit: each copy is optimised again inside its caller, where the
+    fast-math flags (``reassoc``, ``contract``) regroup sums differently.  And the JIT binds a call to
+    the first definition of the symbol loaded in the process, so a caller ran either its own copies or
+    the standalone libraries compiled (or loaded) before it.  Measured: ``linear_implicit_stick`` gave
+    other bits after 3000 steps on the first run after a fresh compile than on every later run from the
+    cache, and a third result when ``advance`` alone was recompiled.  ``internal`` linkage binds every
+    call to the caller's own copy: a compiled function's bits are a function of its source alone, fresh
+    or cached, whatever else the process has loaded (``tests/unit/test_jit_linking.py``).  It changes no
+    speed measured (10.2-10.8 us per step against 10.3-10.6) nor the cold compile time (155 s).
+
+    It patches a private method of numba's CPU code library (numba is pinned); if a numba release
+    lacks it, a warning says the guarantee is gone and the test fails.
+    """
+    import warnings
+
+    import llvmlite.binding as ll
+    from numba.core import codegen
+
+    original = getattr(codegen.CPUCodeLibrary, "_optimize_final_module", None)
+    if original is None:
+        warnings.warn("cvt_sim.kernel: this numba has no CPUCodeLibrary._optimize_final_module; compiled "
+                      "functions may bind to other libraries' copies of their callees, and their bits may "
+                      "then depend on what the process compiled before", RuntimeWarning, stacklevel=2)
+        return
+    if getattr(original, "cvt_sim_local_linkage", False):
+        return
+
+    def _optimize_final_module(self):
+        # after the callees are linked in (CPUCodeLibrary.finalize), before the module is optimised
+        for fn in self._final_module.functions:
+            if not fn.is_declaration and fn.linkage == ll.Linkage.linkonce_odr:
+                fn.linkage = ll.Linkage.internal
+        original(self)
+
+    _optimize_final_module.cvt_sim_local_linkage = True
+    codegen.CPUCodeLibrary._optimize_final_module = _optimize_final_module
+
+
+_bind_linked_code_locally()
