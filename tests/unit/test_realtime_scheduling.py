@@ -34,6 +34,15 @@ def stepping():
     s.for_mode("realtime")
     out["realtime_policy"] = os.sched_getscheduler(0)
     out["state_realtime"] = s.state
+    def worker(released):
+        if released:
+            s.release_worker()
+        key = "released" if released else "inherited"
+        out[key + "_affinity"] = sorted(os.sched_getaffinity(0))
+        out[key + "_policy"] = os.sched_getscheduler(0)
+    for released in (False, True):        # started from the stepping thread in realtime, as the recheck is
+        w = threading.Thread(target=worker, args=(released,))
+        w.start(); w.join()
     s.for_mode("fast")
     out["fast_policy"] = os.sched_getscheduler(0)
     out["state_fast"] = s.state
@@ -65,6 +74,20 @@ def test_stepping_thread_alone_on_its_cpu_and_fifo_only_in_realtime():
     else:
         assert out["realtime_policy"] == os.SCHED_FIFO and "SCHED_FIFO 10" in out["state_realtime"]
     assert f"cpu {cpu}" in out["state_realtime"]
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="pinning apart needs two CPUs")
+def test_a_worker_of_the_stepping_thread_leaves_its_cpu_and_priority():
+    """A thread the stepping thread starts inherits its CPU and FIFO priority; ``release_worker`` undoes that
+    (left inherited, the step-limit recheck held the stepping thread off its CPU for 65 ms)."""
+    cpus = sorted(os.sched_getaffinity(0))
+    cpu = cpus[-1]
+    out = _child(cpu, 10)
+    assert out["inherited_affinity"] == [cpu]                    # what the release is for
+    assert out["released_affinity"] == [c for c in cpus if c != cpu]
+    assert out["released_policy"] == os.SCHED_OTHER
+    if not out["warnings"]:                                      # FIFO granted: the worker inherited it
+        assert out["inherited_policy"] == os.SCHED_FIFO
 
 
 def test_no_pinning_and_no_priority_change_nothing():

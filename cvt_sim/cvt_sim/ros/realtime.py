@@ -11,6 +11,10 @@ What a real-time ROS 2 process does on Linux, with the standard library only:
   A FIFO thread is not preempted by ordinary threads and has no timer slack, so its wake-up at
   each period's deadline is not delayed by the rest of the machine.
 * ``lock_memory``: ``mlockall`` (current and future pages): no page fault in a period.
+* a worker thread that the stepping thread starts (the step-limit recheck) inherits its CPU and its
+  ``SCHED_FIFO`` priority; :meth:`Scheduling.release_worker`, called first in the worker, gives it normal
+  scheduling on the other cores.  Left as inherited, a FIFO worker of equal priority on the stepping CPU
+  runs to its end before the stepping thread gets the CPU back (measured: 39 + 26 ms for one recheck).
 
 The operating system may refuse a priority or the memory lock (``CAP_SYS_NICE`` /
 ``CAP_IPC_LOCK``, or ``rtprio`` / ``memlock`` in ``/etc/security/limits.conf``): the node then
@@ -54,6 +58,7 @@ class Scheduling:
         self.memory_locked = False
         self.moved_threads = 0
         self._tid: int | None = None
+        self._others: set[int] | None = None
 
     def setup(self, other_pids=()) -> None:
         """Call once from the stepping thread, after every other thread of the process has started;
@@ -87,7 +92,22 @@ class Scheduling:
             except (ProcessLookupError, PermissionError):      # a thread that just ended; a foreign policy
                 pass
         os.sched_setaffinity(0, {self.cpu})
+        self._others = others
         self.pinned = True
+
+    def release_worker(self) -> None:
+        """Call first in a thread the stepping thread starts: ``SCHED_OTHER``, and the other CPUs when pinned.
+
+        A new thread inherits its creator's policy, priority and CPU mask (Linux), so without this a worker of
+        the pinned FIFO stepping thread would share its CPU at its priority.  Best effort: a refusal leaves
+        the worker as it is."""
+        try:
+            if os.sched_getscheduler(0) != os.SCHED_OTHER:
+                os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            if self._others is not None:
+                os.sched_setaffinity(0, self._others)
+        except OSError:
+            pass
 
     def for_mode(self, mode: str) -> None:
         """``SCHED_FIFO`` while ``mode`` is realtime and a priority is set; ``SCHED_OTHER`` otherwise."""

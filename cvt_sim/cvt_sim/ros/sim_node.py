@@ -51,6 +51,7 @@ class SimNode:
         argv = list(sys.argv if argv is None else argv)
         self.out = OutputWriter(node, self.plant, params, self.log, argv[1:])
         self.sched = Scheduling(params["cpu"], params["rt_priority"], params["lock_memory"], self.log)
+        self.plant.release_worker = self.sched.release_worker
         self._wrong_seen: list[str] = []          # command publishers of the wrong type (the executor's timer)
         self._make_interfaces()
         self._diag_wall = time.monotonic()

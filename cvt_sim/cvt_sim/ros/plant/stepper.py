@@ -75,6 +75,8 @@ class Plant:
         self.ready_timeouts = 0
         self.step_limit_violations = 0
         self.step_limit_rechecks = 0
+        # run first in a worker thread the loop starts (the node sets its scheduling's release_worker)
+        self.release_worker: Callable[[], None] = lambda: None
         self.step_limit_s = float(self.sim.limit.dt_limit_s[self.sim.integrator.name]) if self.sim.limit else math.nan
         self.waiting_since: float | None = None
         self.stepping_wall_s = 0.0         # wall time spent in the core's advance (the rest: ROS, waits)
@@ -181,8 +183,10 @@ class Plant:
         from ...steplimit import step_limit
         sim, state, inputs, method = self.sim, self.sim.state.copy(), inp.copy(), self.sim.integrator.name
         job: dict = {"pressures": now_p}
+        release = self.release_worker
 
         def work() -> None:
+            release()          # not at the stepping thread's CPU and priority, which it inherits
             try:
                 # one BLAS thread: a second one would run on the stepping thread's CPU
                 with _blas_controller().limit(limits=1, user_api="blas"):
