@@ -1,8 +1,8 @@
 """tcu_node + sim_node in lockstep playing the ``kickdown`` bench scenario (upshift ramp at 0.3 /s, kickdown
 0.5 -> 2.0, back to 1:1, torque step 20 -> 80 N m): the four TCU figures of the offline test
 (``tests/validation/test_tcu_figures.py``) hold over ROS, and the ratio trace is the one of the ROS-free
-software-in-the-loop run (``cvt-sim run --scenario kickdown``: the same controller code and plant), within
-``SIL_ROS_RATIO_TOL``."""
+software-in-the-loop run (``cvt-sim run --scenario kickdown``: the same controller code and plant), bit for
+bit."""
 from __future__ import annotations
 
 import math
@@ -27,12 +27,10 @@ RAMP_TRACK_TOL = 0.03               # issue: a 0.3 /s upshift ramp tracked withi
 TORQUE_HOLD_TOL = 0.01              # issue: held within 1 % through 20 -> 80 N m
 SLIP_TOL = 0.02                     # issue: speed ratio within 2 % of the geometric ratio
 # SIL vs ROS: both run TcuLaw on the same plant code with the same times (sil.stamped) and float64 values
-# carried exactly by DDS: on a machine where both processes run the same compiled kernel the traces are
-# bit-identical (checked on the development VM). In a fresh-clone CI run they differed from the first
-# period (last bits, cause not found: a kernel compiled in one process and loaded from numba's cache in the
-# other is the suspect), and the closed loop carried that to 0.74 % of ratio in the kickdown transient, where
-# the ratio moves 3 /s (a 2.5 ms shift). Bound: the figures' 2 % settling band.
-SIL_ROS_RATIO_TOL = 0.02
+# carried exactly by DDS, so the traces are bit-identical. (A fresh-clone CI run once found them apart from the
+# first period, and the test bounded it at 2 %: this process had compiled the kernel and sim_node loaded it from
+# numba's cache, which ran different copies of its callees. cvt_sim.kernel now binds every compiled function to
+# its own copies (tests/unit/test_jit_linking.py); a fresh-clone CI run since gives the same bits.)
 
 
 @pytest.fixture(scope="module")
@@ -138,8 +136,9 @@ def test_the_ros_session_gives_the_trace_of_the_ros_free_run(run, series):
     a, b = sil.series["ratio_geometric"][i_sil], series["ratio_geometric"][i_ros]
     diff = np.abs(a - b) / b
     worst = int(np.argmax(diff))
-    assert diff.max() <= SIL_ROS_RATIO_TOL, (f"ratio differs by {diff.max():.3%} at t = {common[worst] * 1e-9:.3f} s "
-                                             f"(first difference at t = {common[np.argmax(diff > 0)] * 1e-9:.3f} s)")
+    assert a.tobytes() == b.tobytes(), (f"ratio differs by up to {diff.max():.3e} (at t = {common[worst] * 1e-9:.3f} s; "
+                                        f"first difference at t = {common[np.argmax(a != b)] * 1e-9:.3f} s): the plant "
+                                        "or the controller computes differently over ROS")
 
 
 def test_controller_clamps_at_least_the_slip_safe_force(run):
