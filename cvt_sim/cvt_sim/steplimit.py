@@ -136,9 +136,26 @@ def h_omega_floor(name: str) -> float:
     return H_FLOOR_MARGIN * min(integ.stable_h_omega(float(z)) for z in np.linspace(*ZETA_RANGE, H_FLOOR_GRID))
 
 
+_BLAS_CONTROLLER = None
+
+
+def _blas_controller():
+    """One ``threadpoolctl.ThreadpoolController`` per process: finding the loaded BLAS libraries takes ~8 ms
+    (``threadpool_limits`` does it on every call), limiting through the found ones 0.1 ms."""
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER
+
+
 def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # scipy's LAPACK call releases the GIL (numpy's did not: beside the plant's stepping loop it took seconds)
-    lam = scipy.linalg.eigvals(jac, overwrite_a=True, check_finite=False)
+    # scipy's LAPACK call releases the GIL (numpy's did not: beside the plant's stepping loop it took seconds).
+    # One BLAS thread: the eigenvalues' last bits depend on the thread count, so a process allowed one CPU
+    # (taskset, a pinned parent) settled to other bits than one allowed two; now the same inputs give the
+    # same limit, hence the same settled state and dt, whatever the process's CPUs (tests/unit/test_steplimit.py)
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        lam = scipy.linalg.eigvals(jac, overwrite_a=True, check_finite=False)
     om = np.abs(lam)
     keep = om > OMEGA_FLOOR
     lam, om = lam[keep], om[keep]

@@ -66,7 +66,7 @@ def test_linked_code_is_private_to_its_caller():
 
     (LLVM inlines this small callee; numba's reference-count helpers, linked into every library that
     touches an array, are the copies that stay.)"""
-    import llvmlite.binding as ll
+    from numba.core.codegen import ll
     assert _caller(np.array([1.0, 2.0, 3.0])) == 6.0
     library = _caller.overloads[_caller.signatures[0]].library
     defined = [fn for fn in library._final_module.functions if not fn.is_declaration]

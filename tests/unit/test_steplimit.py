@@ -1,5 +1,7 @@
 """The step-limit search: the pruned minimum over modes is the full minimum, the batched kick-drift scan
 is the one-x-at-a-time scan, and the Jury test the bound is searched with decides as the eigenvalues."""
+import os
+
 import numpy as np
 import pytest
 
@@ -68,3 +70,19 @@ def _bound_by_eigenvalues(zeta: float) -> float:
 def test_the_synced_bound_is_the_eigenvalue_search_s(zeta):
     assert synced_stable_h_omega.__wrapped__(zeta) == pytest.approx(_bound_by_eigenvalues(zeta),
                                                                      abs=SYNCED_BISECTION_TOL)
+
+
+def test_the_limit_is_the_same_bits_whatever_the_blas_threads(settled_physical):
+    """LAPACK's eigenvalues depend in their last bits on its thread count: a process allowed one CPU settled
+    to other bits than one allowed two, until the eigenvalue solve was run on one thread itself."""
+    from threadpoolctl import threadpool_limits
+    from cvt_sim.model import ChainModel, Inputs
+    from cvt_sim.steplimit import step_limit
+    cfg, state = settled_physical
+    model, inputs = ChainModel.from_config(cfg), Inputs.from_config(cfg)
+    got = []
+    for threads in (1, max(2, len(os.sched_getaffinity(0)))):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            lim = step_limit(model, state, inputs, methods=("linear_implicit_2d",))
+        got.append((lim.omega_max_rad_per_s, lim.zeta_at_max, lim.dt_limit_s["linear_implicit_2d"]))
+    assert got[0] == got[1], f"step limit (omega_max, zeta, dt) with 1 and more BLAS threads: {got}"

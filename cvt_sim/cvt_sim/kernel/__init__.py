@@ -92,8 +92,8 @@ def _bind_linked_code_locally() -> None:
     """
     import warnings
 
-    import llvmlite.binding as ll
     from numba.core import codegen
+    ll = codegen.ll                    # numba's own llvmlite binding (llvmlite comes with numba)
 
     original = getattr(codegen.CPUCodeLibrary, "_optimize_final_module", None)
     if original is None:

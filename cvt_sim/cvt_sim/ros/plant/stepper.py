@@ -34,20 +34,6 @@ def stamp_ns(t: float) -> int:
     return int(round(t * NS_PER_S))
 
 
-_BLAS_CONTROLLER = None
-
-
-def _blas_controller():
-    """One ``threadpoolctl.ThreadpoolController`` per process: finding the loaded BLAS libraries takes
-    ~8 ms (``threadpool_limits`` does it on every call), limiting through the found ones 0.1 ms.  Made at
-    the first recheck, after ``steplimit`` has loaded scipy's LAPACK."""
-    global _BLAS_CONTROLLER
-    if _BLAS_CONTROLLER is None:
-        from threadpoolctl import ThreadpoolController
-        _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER
-
-
 class Outlet(Protocol):
     def publish(self) -> None: ...                         # every output due at the loop's current tick
 
@@ -187,10 +173,8 @@ class Plant:
 
         def work() -> None:
             release()          # not at the stepping thread's CPU and priority, which it inherits
-            try:
-                # one BLAS thread: a second one would run on the stepping thread's CPU
-                with _blas_controller().limit(limits=1, user_api="blas"):
-                    job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
+            try:               # (step_limit's eigenvalue solve runs on one BLAS thread)
+                job["limit"] = float(step_limit(sim.model, state, inputs, methods=(method,)).dt_limit_s[method])
             except Exception as exc:          # the check must never take the plant down
                 job["error"] = exc
         job["thread"] = threading.Thread(target=work, name="step-limit-recheck", daemon=True)
