@@ -151,9 +151,10 @@ def _blas_controller():
 
 def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # scipy's LAPACK call releases the GIL (numpy's did not: beside the plant's stepping loop it took seconds).
-    # One BLAS thread: the eigenvalues' last bits depend on the thread count, so a process allowed one CPU
-    # (taskset, a pinned parent) settled to other bits than one allowed two; now the same inputs give the
-    # same limit, hence the same settled state and dt, whatever the process's CPUs (tests/unit/test_steplimit.py)
+    # One BLAS thread: the eigenvalues' last bits depend on the thread count, so a process with one
+    # (OPENBLAS_NUM_THREADS=1, which a Dask LocalCluster leaves in its parent's environment, or one CPU) settled
+    # to other bits than one with two; now the same inputs give the same limit, settled state and dt whatever
+    # the BLAS threads (tests/unit/test_steplimit.py)
     with _blas_controller().limit(limits=1, user_api="blas"):
         lam = scipy.linalg.eigvals(jac, overwrite_a=True, check_finite=False)
     om = np.abs(lam)
