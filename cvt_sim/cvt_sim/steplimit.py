@@ -136,17 +136,12 @@ def h_omega_floor(name: str) -> float:
     return H_FLOOR_MARGIN * min(integ.stable_h_omega(float(z)) for z in np.linspace(*ZETA_RANGE, H_FLOOR_GRID))
 
 
-_BLAS_CONTROLLER = None
-
-
+@lru_cache(maxsize=None)
 def _blas_controller():
     """One ``threadpoolctl.ThreadpoolController`` per process: finding the loaded BLAS libraries takes ~8 ms
     (``threadpool_limits`` does it on every call), limiting through the found ones 0.1 ms."""
-    global _BLAS_CONTROLLER
-    if _BLAS_CONTROLLER is None:
-        from threadpoolctl import ThreadpoolController
-        _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER
+    from threadpoolctl import ThreadpoolController
+    return ThreadpoolController()
 
 
 def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
