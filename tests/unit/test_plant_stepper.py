@@ -139,3 +139,26 @@ def test_the_loop_takes_the_commands_itself_before_each_period(settled_physical)
     assert calls[:8] == list(range(8))                              # once a period, before its advance
     assert [tq for k, _, tq in out.ticks if k >= 4] == [4.0] * (len(out.ticks) - 4)
     assert all(tq != 4.0 for k, _, tq in out.ticks if k < 4)
+
+
+SETUP_S = 0.12             # a start-up action longer than the re-anchor threshold (50 periods of 1 ms)
+
+
+def test_realtime_starts_its_clock_after_the_start_up_actions(settled_physical):
+    """``on_start`` (the node's scheduling set-up: gc freeze, pinning, mlockall) runs before the first period is
+    stepped; the wall time it takes is no lateness of the plant, so the first period is not late by it (it was:
+    one re-anchor at every start with ``lock_memory``, and its lateness in the largest lateness)."""
+    import time
+    pl = _plant(settled_physical, mode="realtime")
+    out, th = _run_with_start(pl, 30, lambda: time.sleep(SETUP_S))
+    th.join(JOIN_S)
+    assert not th.is_alive()
+    assert pl.pacer.late.reanchors == 0, "the start-up actions' wall time was counted as the plant's lateness"
+    assert pl.pacer.late.max_lateness_s < SETUP_S / 2
+
+
+def _run_with_start(plant: Plant, stop_at: int, on_start):
+    out = Outlet(plant, stop_at)
+    th = threading.Thread(target=plant.run, args=(out, on_start), daemon=True)
+    th.start()
+    return out, th

@@ -26,7 +26,9 @@ WARMUP_WALL_S = 3.0          # after the first /clock: caches warm, discovery do
 STARTUP_TIMEOUT_S = 300.0    # settling + compile cache load on a loaded machine
 
 
-def core_rtf(config: str, control_period: float, seconds: float, method: str | None = None) -> dict:
+def _core_sim(config: str, control_period: float, method: str | None = None):
+    """The simulator the node would step, and its steps per period: the configuration's settled state, the
+    node's step rule, the inputs the node starts with (no torque)."""
     from ..params import load_config
     from ..simulate import Simulator
     cfg = load_config(config)
@@ -37,6 +39,11 @@ def core_rtf(config: str, control_period: float, seconds: float, method: str | N
     sim.inputs.primary_mode = "torque"
     sim.inputs.primary_torque_Nm = 0.0
     sim.inputs.load_torque_Nm = 0.0
+    return sim, n
+
+
+def core_rtf(config: str, control_period: float, seconds: float, method: str | None = None) -> dict:
+    sim, n = _core_sim(config, control_period, method)
     sim.advance(n * 20)
     t0, w0, c0 = sim.state.t, time.perf_counter(), time.thread_time()
     while time.perf_counter() - w0 < seconds:
@@ -45,6 +52,65 @@ def core_rtf(config: str, control_period: float, seconds: float, method: str | N
     return {"integrator": sim.integrator.name, "dt_s": sim.dt, "steps_per_period": n,
             "real_time_factor": (sim.state.t - t0) / wall, "us_per_step": 1e6 * wall / ((sim.state.t - t0) / sim.dt),
             "cpu_real_time_factor": (sim.state.t - t0) / cpu}
+
+
+def paced_core(sim, steps: int, seconds: float, cpu: int = -1, priority: int = 0) -> dict:
+    """The core alone paced at real time as the node's realtime loop paces it (:class:`~.plant.pacing.Pacer`:
+    ``steps`` steps a period, sleep to the period's deadline, re-anchor 50 periods behind), on a thread pinned to
+    ``cpu`` at ``SCHED_FIFO priority`` when given, for ``seconds`` of wall time; no ROS, no commands, no outputs.
+
+    The node's realtime loop does this work plus its telemetry, so its overruns cannot be fewer than these:
+    the floor that the machine leaves the plant.  On a VM the work itself slows when the host is busy, which the
+    wake-up probe (:func:`wakeup_latency`, sleep only) does not see.  Returns the per-period ``advance`` wall
+    times' quantiles and how many exceeded the period, and the node's own lateness counts."""
+    import threading
+    from .plant.pacing import Pacer
+    period = steps * sim.dt
+    res: dict = {}
+
+    def run():
+        from .realtime import Scheduling
+
+        class _Log:
+            def warning(self, msg):
+                res["warning"] = msg
+        sch = Scheduling(cpu, priority, False, _Log())
+        if cpu >= 0:
+            os.sched_setaffinity(0, {cpu})
+        sch.for_mode("realtime")
+        pacer = Pacer(period)
+        work = []
+        try:
+            sim.advance(steps)                       # warm: the first call after a pause is slower
+            w0 = time.monotonic()
+            pacer.anchor(sim.state.t)
+            while time.monotonic() - w0 < seconds:
+                w = time.perf_counter()
+                sim.advance(steps)
+                work.append(time.perf_counter() - w)
+                sleep = pacer.after_period(sim.state.t)
+                if sleep > 0:
+                    time.sleep(sleep)
+        finally:
+            sch.for_mode("fast")
+        work.sort()
+        k, late = len(work), pacer.late
+        res.update(periods=k, period_s=period, cpu=cpu, priority=priority, work_p50_s=work[k // 2],
+                   work_p99_s=work[int(0.99 * k)], work_p999_s=work[int(0.999 * k)], work_max_s=work[-1],
+                   work_over_period=sum(x > period for x in work), overruns=late.overruns,
+                   overrun_episodes=late.overrun_episodes, reanchors=late.reanchors,
+                   max_lateness_s=late.max_lateness_s)
+    t = threading.Thread(target=run, name="paced-core")
+    t.start()
+    t.join()
+    return res
+
+
+def core_paced(config: str, control_period: float, seconds: float, method: str | None = None, cpu: int = -1,
+               priority: int = 0) -> dict:
+    """:func:`paced_core` of the configuration's simulator as the node would step it."""
+    sim, n = _core_sim(config, control_period, method)
+    return paced_core(sim, n, seconds, cpu, priority)
 
 
 def core_rtf_neighbour_busy(config: str, control_period: float, seconds: float, method: str | None = None) -> dict:
@@ -271,6 +337,12 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
     return out
 
 
+def _per_thousand(count, periods) -> str:
+    if not isinstance(count, (int, float)) or not periods:
+        return "n/a per 1 000 periods"
+    return f"{1000 * count / periods:.1f} per 1 000 periods"
+
+
 def cmd_bench(a) -> int:
     from ..bench import _cpu_name
     from .runtime import quiet_rosidl_import
@@ -316,6 +388,10 @@ def cmd_bench(a) -> int:
         kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
         res["wakeup_probe"] = wakeup_latency(a.probe_seconds, 1e-3, int(kv.get("cpu", -1)),
                                              int(kv.get("rt_priority", 0)))
+    if a.paced_seconds > 0:
+        kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
+        res["paced_core"] = core_paced(a.config, 1e-3, a.paced_seconds, a.method, int(kv.get("cpu", -1)),
+                                       int(kv.get("rt_priority", 0)))
     if a.realtime_seconds > 0:
         res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics, params, raw,
                                         a.qos_depth)
@@ -364,13 +440,24 @@ def cmd_bench(a) -> int:
     print("  received / due in the window: " + ", ".join(f"{k} {v:.3f}" for k, v in f["received_fraction"].items()))
     if "node_realtime" in res:
         r = res["node_realtime"]
+        per = r["sim_s"] / 1e-3
         print(f"  sim_node realtime      {r['wall_s']:.0f} s: real-time factor {r['real_time_factor']:.4f}, overruns "
-              f"{r.get('overruns', 'n/a')} in {r.get('overrun_episodes', 'n/a')} episodes, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
+              f"{r.get('overruns', 'n/a')} ({_per_thousand(r.get('overruns'), per)}) in {r.get('overrun_episodes', 'n/a')} "
+              f"episodes, largest lateness {1e3 * r.get('max_lateness_s', float('nan')):.2f} ms, "
               f"re-anchors {r.get('reanchors', 'n/a')}")
     if "wakeup_probe" in res:
         w = res["wakeup_probe"]
         print(f"  machine wake-up probe  {w['periods']} periods of 1 ms (sleep only, cpu {w['cpu']}, priority "
-              f"{w['priority']}): {w['late_over_threshold']} (in {w['episodes']} episodes) woke more than {1e3 * w['threshold_s']:.1f} ms late, "
+              f"{w['priority']}): {w['late_over_threshold']} ({_per_thousand(w['late_over_threshold'], w['periods'])}, "
+              f"in {w['episodes']} episodes) woke more than {1e3 * w['threshold_s']:.1f} ms late, "
               f"p99 {1e3 * w['p99_s']:.3f} ms, p99.9 {1e3 * w['p999_s']:.3f} ms, max {1e3 * w['max_s']:.2f} ms "
               "(the floor of realtime overruns on this machine)")
+    if "paced_core" in res:
+        q = res["paced_core"]
+        print(f"  core paced (no ROS)    {q['periods']} periods at real time (cpu {q['cpu']}, priority {q['priority']}): "
+              f"advance per period p50 {1e3 * q['work_p50_s']:.3f} ms, p99 {1e3 * q['work_p99_s']:.3f}, p99.9 "
+              f"{1e3 * q['work_p999_s']:.3f}, max {1e3 * q['work_max_s']:.2f}; {q['work_over_period']} longer than the "
+              f"period; overruns {q['overruns']} ({_per_thousand(q['overruns'], q['periods'])}) in "
+              f"{q['overrun_episodes']} episodes, re-anchors {q['reanchors']} (the plant's own floor: the node does "
+              "this work and its telemetry)")
     return 0

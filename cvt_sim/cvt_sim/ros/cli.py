@@ -72,6 +72,9 @@ def add_parser(sub) -> None:
                         "second reader; fast and lockstep)")
     b.add_argument("--probe-seconds", type=float, default=10.0,
                    help="machine wake-up latency probe before the realtime window (0 = skip)")
+    b.add_argument("--paced-seconds", type=float, default=10.0,
+                   help="the core alone (no ROS) paced at real time with the node's cpu and rt_priority, before the "
+                        "realtime window: the plant's own floor of overruns (0 = skip)")
     b.add_argument("--topics", help="comma-separated topics the benchmark subscribes to (default: every output), "
                    "e.g. status for a plant that serves only a controller")
     b.add_argument("--method", help="integrator of the core and the node (default: the configuration's)")

@@ -244,23 +244,26 @@ class Plant:
         self._published_k = self.k
 
     def run(self, out: Outlet, on_start=None) -> None:
-        """The loop, until the stop flag is set.  ``on_start()`` runs after the first publication (scheduling)."""
+        """The loop, until the stop flag is set.  ``on_start()`` runs after the first publication and after a mode
+        change (scheduling), before the realtime clock is anchored."""
         from ...simulate import SimulationDiverged
-        self._anchor()
-        self.restart_window()
         self._publish_now(out)
         if on_start is not None:
             on_start()
+        # the clock starts after the start-up actions (gc freeze, pinning, mlockall: up to a few hundred ms), which
+        # are no lateness of the plant
+        self._anchor()
+        self.restart_window()
         while not self.stop:
             if self._handle_requests():
                 self._publish_now(out)
                 continue
             if self.mode_changed:
                 self.mode_changed = False
-                self._anchor()
-                self.restart_window()
                 if on_start is not None:
                     on_start()
+                self._anchor()
+                self.restart_window()
             out.diagnostics(False)
             if self.fault or self.paused:
                 self.waiting_since = None
