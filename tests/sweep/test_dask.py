@@ -45,9 +45,9 @@ SPEC = {"name": "t_sweep", "config": "physical_involute",
 
 @pytest.fixture(scope="module")
 def cluster():
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=N_WORKERS, threads_per_worker=1, processes=True,
-                                  dashboard_address=":0") as c:
+    pytest.importorskip("distributed")
+    from cvt_sim.sweep.engine import local_cluster
+    with local_cluster(n_workers=N_WORKERS, threads_per_worker=1, processes=True, dashboard_address=":0") as c:
         yield c
 
 
@@ -145,13 +145,23 @@ def test_unreachable_scheduler_is_one_clear_error(tmp_path, capsys):
     assert err.startswith("cvt-sim: error: --scheduler tcp://127.0.0.1:9") and len(err.splitlines()) == 1
 
 
-def test_map_2x2x2_default_local_cluster(tmp_path, capsys):
+NANNY_ENVIRON = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MALLOC_TRIM_THRESHOLD_")
+
+
+def test_map_2x2x2_default_local_cluster(tmp_path, capsys, monkeypatch):
+    import os
+    for k in NANNY_ENVIRON:           # what a LocalCluster's nannies set to spawn their workers
+        monkeypatch.delenv(k, raising=False)
+    env = dict(os.environ)
     out = tmp_path / "map"
     rc = main(["map", "--torque", "10,60", "--speed", "30,50", "--ratio", "0.8,1.25", "--warmup", str(MAP_WARMUP_S),
                "--window", "0.02", "--steady-tolerance", str(MAP_STEADY_TOL), "--workers", str(N_WORKERS),
                "--set", f"initial.settle_max_time_s={MAP_SETTLE_MAX_S}",
                "--out", str(out), "--quiet", "--json"])
     assert rc == 0
+    # the LocalCluster's nannies set OPENBLAS_NUM_THREADS=1 etc. in this process to spawn the workers
+    changed = {k for k in set(env) | set(os.environ) if env.get(k) != os.environ.get(k)}
+    assert not changed, f"the sweep left the environment changed: {sorted(changed)}"
     s = json.loads(capsys.readouterr().out)
     assert s["status"] == {"ok": 8} and s["workers"] == N_WORKERS
     doc = json.loads((out / "map_lookup.json").read_text())

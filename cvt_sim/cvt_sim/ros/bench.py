@@ -384,14 +384,12 @@ def cmd_bench(a) -> int:
     if "cpu_real_time_factor" in res["node_fast"]:
         cpu_mean = 0.5 * (res["core"]["cpu_real_time_factor"] + res["core_after"]["cpu_real_time_factor"])
         res["telemetry_cost_cpu"] = 1.0 - res["node_fast"]["cpu_real_time_factor"] / cpu_mean
+    kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
+    cpu, priority = int(kv.get("cpu", -1)), int(kv.get("rt_priority", 0))     # the stepping thread's, for the probes
     if a.probe_seconds > 0:
-        kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
-        res["wakeup_probe"] = wakeup_latency(a.probe_seconds, 1e-3, int(kv.get("cpu", -1)),
-                                             int(kv.get("rt_priority", 0)))
+        res["wakeup_probe"] = wakeup_latency(a.probe_seconds, 1e-3, cpu, priority)
     if a.paced_seconds > 0:
-        kv = dict(prm.split(":=", 1) for prm in params if ":=" in prm)
-        res["paced_core"] = core_paced(a.config, 1e-3, a.paced_seconds, a.method, int(kv.get("cpu", -1)),
-                                       int(kv.get("rt_priority", 0)))
+        res["paced_core"] = core_paced(a.config, 1e-3, a.paced_seconds, a.method, cpu, priority)
     if a.realtime_seconds > 0:
         res["node_realtime"] = node_run("realtime", a.realtime_seconds, a.config, env, log_dir, topics, params, raw,
                                         a.qos_depth)
@@ -451,7 +449,7 @@ def cmd_bench(a) -> int:
               f"{w['priority']}): {w['late_over_threshold']} ({_per_thousand(w['late_over_threshold'], w['periods'])}, "
               f"in {w['episodes']} episodes) woke more than {1e3 * w['threshold_s']:.1f} ms late, "
               f"p99 {1e3 * w['p99_s']:.3f} ms, p99.9 {1e3 * w['p999_s']:.3f} ms, max {1e3 * w['max_s']:.2f} ms "
-              "(the floor of realtime overruns on this machine)")
+              "(the machine's wake-up floor)")
     if "paced_core" in res:
         q = res["paced_core"]
         print(f"  core paced (no ROS)    {q['periods']} periods at real time (cpu {q['cpu']}, priority {q['priority']}): "
@@ -459,5 +457,5 @@ def cmd_bench(a) -> int:
               f"{1e3 * q['work_p999_s']:.3f}, max {1e3 * q['work_max_s']:.2f}; {q['work_over_period']} longer than the "
               f"period; overruns {q['overruns']} ({_per_thousand(q['overruns'], q['periods'])}) in "
               f"{q['overrun_episodes']} episodes, re-anchors {q['reanchors']} (the plant's own floor: the node does "
-              "this work and its telemetry)")
+              "this work and its telemetry)" + (f"; {q['warning']}" if "warning" in q else ""))
     return 0

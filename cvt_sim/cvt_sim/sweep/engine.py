@@ -164,6 +164,28 @@ def consolidate(out_dir: str | Path, points: Sequence[Mapping[str, Any]],
     return df
 
 
+def restore_environ(kept: dict[str, str]) -> None:
+    """Make ``os.environ`` ``kept`` again (variables added since removed, changed ones restored)."""
+    for k in set(os.environ) - set(kept):
+        del os.environ[k]
+    os.environ.update(kept)
+
+
+def local_cluster(**kwargs):
+    """A ``distributed.LocalCluster`` that leaves this process's environment as it was.
+
+    Its nannies set their ``pre-spawn-environ`` (``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``,
+    ``OPENBLAS_NUM_THREADS`` = 1, ``MALLOC_TRIM_THRESHOLD_``) in the parent's ``os.environ`` to spawn the
+    workers, and leave them there: every process the parent starts afterwards (a node, a benchmark's
+    subprocess) then ran its BLAS on one thread.  The workers have them; this process gets its own back."""
+    from distributed import LocalCluster
+    kept = dict(os.environ)
+    try:
+        return LocalCluster(**kwargs)
+    finally:
+        restore_environ(kept)
+
+
 def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[str, Any]], dict],
                out_dir: str | Path, *, scheduler: str | None = None, workers: int | None = None,
                serial: bool = False, warm: Callable[[], Any] | None = None, progress: bool = True,
@@ -234,13 +256,14 @@ def run_points(points: Sequence[Mapping[str, Any]], point_fn: Callable[[Mapping[
 
 def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None, workers: int | None,
               warm: Callable[[], Any] | None, connect_timeout_s: float) -> int:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
 
     cluster = None
+    env_kept = dict(os.environ)
     if scheduler is None:
         n = workers or os.cpu_count() or 1
         # processes, one thread each: the kernel is single-threaded and holds the GIL
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
+        cluster = local_cluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout=connect_timeout_s)
@@ -262,3 +285,4 @@ def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None
         client.close()
         if cluster is not None:
             cluster.close()
+            restore_environ(env_kept)           # a nanny restarted mid-run sets its variables again
