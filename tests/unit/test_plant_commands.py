@@ -109,3 +109,14 @@ def test_actuators_carry_the_four_commands_each_checked_like_its_topic():
     assert b.offer_all([1.0, 2.0, 3.0], 0.3, limits, names) == 0                   # not four values: whole
     c = b.counts
     assert (c.rejected_nonfinite, c.rejected_out_of_range, c.rejected_malformed, c.rejected) == (1, 1, 1, 3)
+
+
+def test_unreadable_actuators_bytes_are_counted_malformed_and_warned_once_per_burst():
+    log = Log()
+    b = CommandBook(log)
+    b.reject_actuators("bytes that are no readable message (not a Float64MultiArray message (3 bytes))")
+    b.reject_actuators("bytes that are no readable message (not a Float64MultiArray message (3 bytes))")
+    assert (b.counts.rejected_malformed, b.counts.rejected) == (2, 2)
+    warned = [m for k, m in log.lines if k == "warning"]
+    assert len(warned) == 1 and warned[0].startswith("rejected cmd/actuators with bytes that are no readable message")
+    assert all(s.value is None for s in b.slots.values())                    # nothing taken

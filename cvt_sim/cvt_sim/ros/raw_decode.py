@@ -226,6 +226,11 @@ def _actuators_kind():
                  lambda a, b: a.shape == b.shape and a.tobytes() == b.tobytes(), None)
 
 
+def actuators_decoder() -> RawDecoder:
+    """The decoder of ``cmd/actuators`` alone (the plant's command path)."""
+    return RawDecoder(_actuators_kind())
+
+
 def decoders() -> dict[str, RawDecoder]:
     """A decoder for each fixed-layout topic the logger reads (the others: rclpy as usual)."""
     from cvt_msgs_py import convert as C
@@ -236,4 +241,4 @@ def decoders() -> dict[str, RawDecoder]:
             T.CHAIN_POSES: RawDecoder(_poses_kind()),
             T.PULLEY_JOINT_STATES: RawDecoder(_joint_states_kind()),
             T.CLOCK: RawDecoder(_clock_kind()),
-            T.CMD_ACTUATORS: RawDecoder(_actuators_kind())}
+            T.CMD_ACTUATORS: actuators_decoder()}

@@ -67,6 +67,7 @@ class SimNode:
         from std_msgs.msg import Float64, Float64MultiArray, Header
         from std_srvs.srv import SetBool, Trigger
         from cvt_msgs_py import convert as C
+        from .raw_decode import actuators_decoder
         from .runtime import coerce_doubles, polled_subscription, take_in_arrival_order
         T, nd, pl = self.T, self.node, self.plant
         self.C = C
@@ -84,8 +85,19 @@ class SimNode:
                                          "fluid_pressure")):
             subs[topic] = polled_subscription(nd, typ, topic, T.COMMAND_QOS, raw=False)
             handlers[topic] = lambda m, n=name, f=field: pl.offer(n, getattr(m, f))
-        subs[T.CMD_ACTUATORS] = polled_subscription(nd, Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS, raw=False)
-        handlers[T.CMD_ACTUATORS] = lambda m: pl.offer_actuators(m.data)
+        # the TCU's path, every period: read from the serialized bytes (raw_decode's checked template), as rclpy's
+        # message object cost about 20 us more a message
+        subs[T.CMD_ACTUATORS] = polled_subscription(nd, Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS, raw=True)
+        actuators = actuators_decoder()
+
+        def on_actuators(raw: bytes) -> None:
+            try:
+                values = actuators(raw)[1]
+            except ValueError as exc:
+                pl.commands.reject_actuators(f"bytes that are no readable message ({exc})")
+                return
+            pl.offer_actuators(values)
+        handlers[T.CMD_ACTUATORS] = on_actuators
         take_lock = threading.Lock()
 
         def take_commands() -> int:

@@ -97,11 +97,14 @@ class CommandBook:
         whole.  The number of values taken."""
         values = list(values)
         if len(values) != len(COMMANDS):
-            self.counts.rejected_malformed += 1
-            self._warn_burst("actuators", f"rejected cmd/actuators with {len(values)} values (expected "
-                             f"{len(COMMANDS)}: {', '.join(COMMANDS)}); the previous values hold")
+            self.reject_actuators(f"{len(values)} values (expected {len(COMMANDS)}: {', '.join(COMMANDS)})")
             return 0
         return sum(self.offer(n, v, t_now, limits[n], limit_params[n]) for n, v in zip(COMMANDS, values))
+
+    def reject_actuators(self, why: str) -> None:
+        """A ``cmd/actuators`` message that carries no four commands (``why``): counted, warned once per burst."""
+        self.counts.rejected_malformed += 1
+        self._warn_burst("actuators", f"rejected cmd/actuators with {why}; the previous values hold")
 
     def _warn_burst(self, name: str, msg: str) -> None:
         now = time.monotonic()
