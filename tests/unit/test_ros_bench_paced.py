@@ -29,3 +29,16 @@ def test_paced_core_runs_the_core_to_real_time_deadlines_and_counts_like_the_nod
     if r["overruns"] == 0:
         assert r["max_lateness_s"] <= OVERRUN_JITTER * PERIOD
     assert (r["cpu"], r["priority"]) == (-1, 0) and "warning" not in r
+
+
+def test_cpu_budget_splits_the_window_and_scales_the_rest_with_the_rate():
+    from cvt_sim.ros.bench import cpu_budget
+    run = {"real_time_factor": 0.9, "cpu_real_time_factor": 1.8, "process_cpu_per_wall": 0.8,
+           "peer_cores": {"tcu_node": 0.3, "rerun_logger": 0.4}, "reader_cores": 0.3}
+    b = cpu_budget(run, target_rtf=1.8, cores=2)
+    assert b["stepping"] == 0.5                      # ran half the wall time: it shared its CPU
+    assert abs(b["used"] - 1.8) < 1e-12
+    assert abs(b["others"] - 1.3) < 1e-12            # everything but the stepping thread
+    assert abs(b["needed"] - (1.0 + 1.3 * 2.0)) < 1e-12   # twice the rate: the rest needs twice the cores
+    missing = cpu_budget({"real_time_factor": 0.9}, 1.8, 2)
+    assert missing["stepping"] != missing["stepping"] and missing["needed"] != missing["needed"]   # NaN, not 0

@@ -180,38 +180,47 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
 class _Sink:
     """Subscribes to every output of the contract; counts messages and reads diagnostics.
 
-    ``raw`` (the default) takes the serialized messages as they arrive (rclpy ``raw=True``) and only counts
-    them (the stamp of ``/clock`` read from its CDR bytes): the benchmark measures the node, and a
-    deserializing Python reader on the same two cores would measure itself.  ``raw=False`` builds every
-    message as a Python object, as a typical rclpy client does.
+    ``raw`` (the default) takes the serialized messages (rclpy ``raw=True``) and only counts them (the stamp
+    of ``/clock`` read from its CDR bytes): the benchmark measures the node, and a deserializing Python reader
+    on the same two cores would measure itself.  ``raw=False`` builds every message as a Python object, as a
+    typical rclpy client does.  The outputs are taken in batches (:meth:`take`, every ``SINK_POLL_S``), as the
+    logger takes them, not by an executor's callback per message: that cost this reader about 0.45 of a core
+    at the main job's rate on the 2-core development VM, a core the node and its peers then lacked.
     """
 
     def __init__(self, node, ns: str, topics: list[str] | None = None, raw: bool = True, depth: int = 0):
         from diagnostic_msgs.msg import DiagnosticArray
         from cvt_msgs_py import convert as C
         from cvt_msgs_py import topics as T
+        from .runtime import polled_subscription
         self.C = C
         every = (T.CHAIN_POSES, T.CHAIN_ELEMENTS, T.PULLEY_JOINT_STATES, T.RATIO, T.STATUS, T.CLOCK)
         self.count = {name: 0 for name in every if topics is None or name in topics or name == T.CLOCK}
         self.clock_t = None
         self.diag = None
         self.raw = raw
+        self.clock = T.CLOCK
+        self.subs = {}
         for name in self.count:
             typ = T.TOPICS[name].type
-            qos = T.with_depth(T.qos_for(name), depth) if depth else T.qos_for(name)
-            node.create_subscription(typ, T.qualified(name, ns), self._cb(name), qos, raw=raw)
+            qos = T.with_depth(T.qos_for(name), max(depth, SINK_MIN_DEPTH))
+            self.subs[name] = polled_subscription(node, typ, T.qualified(name, ns), qos, raw=raw)
         node.create_subscription(DiagnosticArray, T.DIAGNOSTICS, self._on_diag, T.DIAGNOSTICS_QOS)
 
-    def _cb(self, name):
-        def f(msg):
+    def take(self) -> None:
+        """Count what every output's reader holds; the latest ``/clock`` gives the simulated time."""
+        from .runtime import take_in_arrival_order
+        last = None
+        for _, name, msg in take_in_arrival_order(self.subs):
             self.count[name] += 1
-            if name == "/clock":
-                if self.raw:       # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32, uint32)
-                    sec, nsec = struct.unpack_from("<iI", msg, 4)
-                    self.clock_t = sec + 1e-9 * nsec
-                else:
-                    self.clock_t = self.C.seconds(msg.clock)
-        return f
+            if name == self.clock:
+                last = msg
+        if last is not None:
+            if self.raw:       # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32, uint32)
+                sec, nsec = struct.unpack_from("<iI", last, 4)
+                self.clock_t = sec + 1e-9 * nsec
+            else:
+                self.clock_t = self.C.seconds(last.clock)
 
     def _on_diag(self, msg):
         d = self.C.diagnostic_values(msg)
@@ -219,7 +228,12 @@ class _Sink:
             self.diag = d
 
 
+SINK_POLL_S = 0.01         # the benchmark's reader takes its samples this often (10 of a 1 kHz topic)
+SINK_MIN_DEPTH = 200       # its history per topic: 20 polls of a 1 kHz topic, so a late poll loses nothing
+
+
 BENCH_NS = "/cvt_bench"
+TELEMETRY_GOAL = 0.20       # the issue's goal: sim_node in fast mode costs less than this share of the core's speed
 
 
 def product_peers(mode: str, log_dir: str, ns: str = BENCH_NS) -> list[list[str]]:
@@ -246,7 +260,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
     """Start sim_node in ``mode`` (and ``peers``: more processes, e.g. :func:`product_peers`), subscribe to
     everything, measure over ``seconds`` of wall time."""
     import rclpy
-    from .runtime import find_executable
+    from .runtime import find_executable, process_cpu_s
     exe = find_executable("cvt_sim", "sim_node")
     ns = BENCH_NS
     proc = subprocess.Popen([exe, "--ros-args", "-r", f"__ns:={ns}", "-p", f"mode:={mode}", "-p",
@@ -259,32 +273,38 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
               for c in peers or ()]
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx)
-    node = rclpy.create_node("cvt_bench_sink", context=ctx)
-    from rclpy.executors import SingleThreadedExecutor
-    ex = SingleThreadedExecutor(context=ctx)
+    from .runtime import polled_node
+    node = polled_node("cvt_bench_sink", context=ctx)
+    from .runtime import make_executor, spin_slice
+    ex = make_executor(ctx)
     ex.add_node(node)
     sink = _Sink(node, ns, topics, raw, depth)
+
+    def pump(seconds: float) -> None:          # diagnostics on the executor, the outputs taken in batches
+        w_end = time.monotonic() + seconds
+        while True:
+            spin_slice(ex, SINK_POLL_S)
+            sink.take()
+            if time.monotonic() >= w_end:
+                return
+
     try:
         t_end = time.monotonic() + STARTUP_TIMEOUT_S
         while sink.clock_t is None:
             if proc.poll() is not None or time.monotonic() > t_end:
                 raise RuntimeError(f"sim_node did not start (see {log_dir})")
-            ex.spin_once(timeout_sec=0.1)
-        w_end = time.monotonic() + WARMUP_WALL_S
-        while time.monotonic() < w_end:
-            ex.spin_once(timeout_sec=0.05)
+            pump(0.1)
+        pump(WARMUP_WALL_S)
         c0, t0, w0 = dict(sink.count), sink.clock_t, time.monotonic()
         d0 = dict(sink.diag or {})
-        while time.monotonic() - w0 < seconds:
-            ex.spin_once(timeout_sec=0.05)
+        pc0, r0 = [process_cpu_s(p.pid) for p in others], time.process_time()
+        pump(seconds)
         wall = time.monotonic() - w0
+        pc1, r1 = [process_cpu_s(p.pid) for p in others], time.process_time()
         t1 = sink.clock_t
         got = {k: sink.count[k] - c0[k] for k in sink.count}
-        d1 = None
-        w_end = time.monotonic() + 2.0          # one more diagnostics record covering the window
-        while time.monotonic() < w_end:
-            ex.spin_once(timeout_sec=0.05)
-            d1 = sink.diag
+        pump(2.0)                              # one more diagnostics record covering the window
+        d1 = sink.diag
     finally:
         for p in others + [proc]:               # the controller first, the logger before the plant: as the session
             if p.poll() is None:
@@ -295,6 +315,7 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+        ex.shutdown()
         node.destroy_node()
         rclpy.shutdown(context=ctx)
     sim_s = t1 - t0
@@ -308,7 +329,10 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
     out = {"mode": mode, "wall_s": wall, "sim_s": sim_s, "real_time_factor": sim_s / wall,
            "received": got, "received_fraction": {k: got[k] / due[k] if due[k] else float("nan") for k in got},
            "exit_code": proc.returncode, "peers": [Path(c[0]).name for c in peers or ()],
-           "peer_exit_codes": [p.returncode for p in others]}
+           "peer_exit_codes": [p.returncode for p in others],
+           # cores each peer process and this benchmark's reader used over the window
+           "peer_cores": {Path(c[0]).name: (b - a) / wall for c, a, b in zip(peers or (), pc0, pc1)},
+           "reader_cores": (r1 - r0) / wall}
     if d1 and d0:
         out["overruns"] = int(d1.get("overruns", 0)) - int(d0.get("overruns", 0))
         out["overrun_episodes"] = int(d1.get("overrun_episodes", 0)) - int(d0.get("overrun_episodes", 0))
@@ -335,6 +359,26 @@ def node_run(mode: str, seconds: float, config: str, env: dict, log_dir: str,
         out["stepping_cpu_fraction"] = (float(d1["stepping_cpu_s"]) - float(d0["stepping_cpu_s"])) / dc if dc > 0 \
             else float("nan")
     return out
+
+
+def cpu_budget(run: dict, target_rtf: float, cores: int) -> dict:
+    """Where the CPU of a fast-mode window went, and how many cores the same work needs at ``target_rtf``.
+
+    In fast mode the stepping thread runs flat out and is not ``SCHED_FIFO`` (``rt_priority`` applies to
+    realtime mode), so it shares its CPU with whatever else is runnable.  ``stepping`` is the share of the wall
+    time it ran (its real-time factor over its CPU real-time factor); ``others`` the cores of everything else in
+    the window (the node's other threads and output process, the peers, the benchmark's reader), which work per
+    message and so scale with the simulated rate.  ``needed`` is one core for the stepping thread plus
+    ``others`` scaled to ``target_rtf``: what the machine must have for the plant to run at that rate without
+    sharing its CPU.  NaN where a figure is missing."""
+    nan = float("nan")
+    rtf, cpu_rtf = run.get("real_time_factor", nan), run.get("cpu_real_time_factor", nan)
+    stepping = rtf / cpu_rtf if cpu_rtf and cpu_rtf == cpu_rtf else nan
+    used = run.get("process_cpu_per_wall", nan) + sum(run.get("peer_cores", {}).values()) \
+        + run.get("reader_cores", nan)
+    others = used - stepping
+    return {"stepping": stepping, "used": used, "cores": cores, "others": others,
+            "target_rtf": target_rtf, "needed": 1.0 + others * target_rtf / rtf if rtf > 0 else nan}
 
 
 def _per_thousand(count, periods) -> str:
@@ -364,6 +408,7 @@ def cmd_bench(a) -> int:
     raw = not a.deserialize
     res["subscriber"] = "raw (counts serialized messages)" if raw else "deserializing rclpy subscriber"
     res["qos_depth"] = a.qos_depth or "contract (10)"
+    res["reader_depth"] = max(a.qos_depth, SINK_MIN_DEPTH)
     res["node_fast"] = node_run("fast", a.seconds, a.config, env, log_dir, topics, params, raw, a.qos_depth)
     if not a.no_product:
         # what the main job adds: the TCU's four commands every period and the logger reading every output (with
@@ -381,6 +426,8 @@ def cmd_bench(a) -> int:
     if "node_fast_product" in res:
         res["telemetry_cost_product"] = 1.0 - res["node_fast_product"]["real_time_factor"] / core_mean
         res["lockstep_cost_product"] = 1.0 - res["node_lockstep_product"]["real_time_factor"] / core_mean
+        res["cpu_budget_product"] = cpu_budget(res["node_fast_product"], (1.0 - TELEMETRY_GOAL) * core_mean,
+                                               os.cpu_count() or 1)
     if "cpu_real_time_factor" in res["node_fast"]:
         cpu_mean = 0.5 * (res["core"]["cpu_real_time_factor"] + res["core_after"]["cpu_real_time_factor"])
         res["telemetry_cost_cpu"] = 1.0 - res["node_fast"]["cpu_real_time_factor"] / cpu_mean
@@ -409,17 +456,26 @@ def cmd_bench(a) -> int:
     if "real_time_factor" in nb:
         print(f"  core, other CPUs busy  real-time factor {nb['real_time_factor']:.3f} (a process spinning on every "
               f"other CPU: what the machine itself takes from the core when the subscriber's CPU is busy)")
-    print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}, QoS depth {res['qos_depth']}; node parameters: "
+    print(f"  subscribed: {res['subscribed']} (+ /clock), {res['subscriber']}, taken every {1e3 * SINK_POLL_S:g} ms "
+          f"(history {res['reader_depth']}), writers' QoS depth {res['qos_depth']}; node parameters: "
           f"{' '.join(params) or 'defaults'}")
     print(f"  sim_node fast          real-time factor {f['real_time_factor']:.3f}  -> telemetry costs "
-          f"{100 * res['telemetry_cost']:.1f} % of the core's speed (mean of before and after; goal < 20 %)")
+          f"{100 * res['telemetry_cost']:.1f} % of the core's speed (mean of before and after; "
+          f"goal < {100 * TELEMETRY_GOAL:.0f} %)")
     if "node_fast_product" in res:
         fp, lp = res["node_fast_product"], res["node_lockstep_product"]
         print(f"  with the main job's traffic (tcu_node sending its commands every period, rerun_logger reading "
               f"every output and saving, {', '.join(fp['peers'])}):")
         print(f"    sim_node fast        real-time factor {fp['real_time_factor']:.3f}  -> telemetry costs "
-              f"{100 * res['telemetry_cost_product']:.1f} % of the core's speed (goal < 20 %); the node process "
-              f"used {fp.get('process_cpu_per_wall', float('nan')):.2f} cores")
+              f"{100 * res['telemetry_cost_product']:.1f} % of the core's speed (goal < {100 * TELEMETRY_GOAL:.0f} "
+              f"%); the node process used {fp.get('process_cpu_per_wall', float('nan')):.2f} cores")
+        b = res["cpu_budget_product"]
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in fp.get("peer_cores", {}).items())
+        print(f"    CPU in that window: sim_node {fp.get('process_cpu_per_wall', float('nan')):.2f}, {parts}, this "
+              f"reader {fp.get('reader_cores', float('nan')):.2f} cores: {b['used']:.2f} of {b['cores']}; the stepping "
+              f"thread ran {100 * b['stepping']:.0f} % of the wall time (fast mode: not SCHED_FIFO, it shares its CPU)")
+        print(f"    at the goal's rate (real-time factor {b['target_rtf']:.2f}) the same work needs {b['needed']:.1f} "
+              f"cores: one for the stepping thread, {b['needed'] - 1:.1f} for the rest (scaled with the rate)")
         print(f"    sim_node lockstep    real-time factor {lp['real_time_factor']:.3f} with tcu_node answering every "
               f"1 ms period ({100 * res['lockstep_cost_product']:.1f} % below the core: the round trip per period)")
     if "stepping_fraction" in f:

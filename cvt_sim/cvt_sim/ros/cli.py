@@ -81,8 +81,9 @@ def add_parser(sub) -> None:
     b.add_argument("--param", action="append", metavar="NAME:=VALUE",
                    help="further sim_node parameter (repeatable), e.g. publisher:=process")
     b.add_argument("--qos-depth", type=int, default=0,
-                   help="history depth of the node's writers and the benchmark's readers (default: the contract's 10); "
-                        "a reader that must receive everything on a busy machine needs more, e.g. 1000")
+                   help="history depth of the node's writers (default: the contract's 10) and the benchmark's readers "
+                        "(which take in batches and keep at least 200); a writer whose readers must receive "
+                        "everything on a busy machine needs more, e.g. 1000")
     b.add_argument("--deserialize", action="store_true",
                    help="the subscriber builds every message as a Python object (default: counts raw messages)")
     b.add_argument("--json", action="store_true")

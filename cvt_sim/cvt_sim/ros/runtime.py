@@ -176,18 +176,18 @@ def find_executable(pkg: str, exe: str) -> str:
                              f"{', '.join(looked)} and PATH)")
 
 
-def make_executor():
-    """rclpy's C++ events executor where this rclpy has it (Jazzy: ``rclpy.experimental``), else the Python
-    ``SingleThreadedExecutor``.  The Python executor rebuilds its wait set from every subscription, service and
-    QoS event handler of the node for each message: at the 1 kHz of the control period that took 0.3 of a core
-    in the plant (one command message a period), in the mock TCU and in the logger.  The events executor hands
-    each message to its callback from C++."""
+def make_executor(context=None):
+    """rclpy's C++ events executor (of ``context``, else the default one) where this rclpy has it (Jazzy:
+    ``rclpy.experimental``), else the Python ``SingleThreadedExecutor``.  The Python executor rebuilds its wait
+    set from every subscription, service and QoS event handler of the node for each message: at the 1 kHz of
+    the control period that took 0.3 of a core in the plant (one command message a period), in the mock TCU
+    and in the logger.  The events executor hands each message to its callback from C++."""
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:
         from rclpy.executors import SingleThreadedExecutor
-        return SingleThreadedExecutor()
-    return EventsExecutor()
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 _NEVER = None          # the Future no slice waits for (spin_slice)
