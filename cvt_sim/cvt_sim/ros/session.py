@@ -31,6 +31,19 @@ STOP_GRACE_S = 30.0           # SIGINT, then SIGKILL
 SPIN_UP_S = 1.0               # tracking statistics skip the scenario's first second (torque ramps in)
 REALTIME_HELD_RTF = 0.99      # "real time held": the run's own real-time factor at least this, and no re-anchor
 DIAG_RTF_WARN = 0.98          # a diagnostics window below this is "behind real time" (the plant's WARN threshold)
+SESSION_RT_PRIORITY = 80      # the plant's SCHED_FIFO priority in the main job (the HIL recipe of docs/ros.md)
+
+
+def realtime_overrides(mode: str, cpus=None) -> list[str]:
+    """The plant's real-time parameters for the main job in ``realtime`` mode, the HIL recipe of docs/ros.md: its
+    outputs written by a child process, its stepping thread alone on the last of this process's CPUs (``cpus``,
+    default the affinity mask) at ``SCHED_FIFO`` ``SESSION_RT_PRIORITY``, its memory locked.  Where the system
+    refuses the priority or the lock the plant says so and runs on at normal priority.  None on one CPU (the
+    plant would pin itself onto the controller's and the logger's only core) or outside realtime mode."""
+    cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
+    if mode != "realtime" or len(cpus) < 2:
+        return []
+    return ["publisher:=process", f"cpu:={cpus[-1]}", f"rt_priority:={SESSION_RT_PRIORITY}", "lock_memory:=true"]
 
 
 # sim_node's qos_depth comes from the launch file: with the logger its output writers keep 2000 samples (2 s
@@ -179,8 +192,11 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
 
 def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str | None = None,
                 timeout_s: float | None = None, progress: bool = True, env: dict | None = None,
-                err=sys.stderr, stall_s: float = STALL_S) -> tuple[int, dict | None]:
-    """Run the product on ``scenario``; (exit status, summary).  Status 130 after a signal."""
+                err=sys.stderr, stall_s: float = STALL_S, rt_scheduling: bool = True) -> tuple[int, dict | None]:
+    """Run the product on ``scenario``; (exit status, summary).  Status 130 after a signal.
+
+    ``rt_scheduling``: in realtime mode with the shipped parameter file (no ``params``), the plant gets
+    :func:`realtime_overrides`; a parameter file of one's own keeps its scheduling values."""
     from ..params import ConfigError
     from . import bringup
     from ..scenario import load_scenario
@@ -203,7 +219,8 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
     by_name = {Path(c[0]).name: c for c in cmds}
     logger_cmd = by_name["rerun_logger"] + ["-p", f"save:={rrd}", "-p", f"progress_file:={prog_file}",
                                              "-p", f"summary_file:={sum_file}"]
-    plant_cmd = by_name["sim_node"]
+    sched = realtime_overrides(mode) if rt_scheduling and not params else []
+    plant_cmd = by_name["sim_node"] + [a for prm in sched for a in ("-p", prm)]
     tcu_cmd = by_name["tcu_node"] + ["-p", "exit_after_scenario:=true"]
     procs: dict[str, subprocess.Popen] = {}
     logs = {name: open(tmp / f"{name}.log", "w") for name in ("rerun_logger", "sim_node", "tcu_node")}
@@ -227,6 +244,9 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
                                                start_new_session=True)
             print(f"cvt-sim session: scenario {sc.name} ({sc.duration_s:g} s simulated, mode {mode}); "
                   f"recording to {rrd}", file=err, flush=True)
+            if sched:
+                print(f"cvt-sim session: plant scheduling {' '.join(sched)} (--plain-scheduling: none)", file=err,
+                      flush=True)
             if progress:
                 from tqdm import tqdm
                 bar = tqdm(total=round(sc.duration_s, 3), desc="simulated time", unit="s", file=err, mininterval=0.5,
@@ -301,7 +321,7 @@ def cmd_session(a) -> int:
         if not (a.stall > 0):
             raise SessionError(f"--stall {a.stall}: must be a positive number of seconds")
         rc, sm = run_session(a.scenario, rrd, mode=a.mode, params=a.params, timeout_s=a.timeout,
-                             progress=not a.quiet, stall_s=a.stall)
+                             progress=not a.quiet, stall_s=a.stall, rt_scheduling=not a.plain_scheduling)
     except SessionError as exc:
         print(f"cvt-sim: error: {exc}", file=sys.stderr)
         return 2
@@ -323,6 +343,10 @@ def add_parser(sub) -> None:
     s.add_argument("--mode", choices=("realtime", "fast", "lockstep"), default="realtime")
     s.add_argument("--rrd", default=str(Path("out") / "session.rrd"), help="recording to write")
     s.add_argument("--params", help="ROS parameter file (default: the shipped configs/ros/default.yaml)")
+    s.add_argument("--plain-scheduling", action="store_true",
+                   help="realtime mode: leave the plant at normal scheduling (by default, with the shipped parameter "
+                        "file, it writes its outputs from a child process and its stepping thread runs alone on the "
+                        "last CPU at SCHED_FIFO 80 with its memory locked, where the system allows)")
     s.add_argument("--timeout", type=float, default=None, help="stop after this many wall seconds")
     s.add_argument("--stall", type=float, default=STALL_S, help="end with an error (status 1) when the plant's "
                    "simulated time has not advanced for this many wall seconds (a paused or faulted plant)")
