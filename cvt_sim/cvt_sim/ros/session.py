@@ -34,26 +34,39 @@ DIAG_RTF_WARN = 0.98          # a diagnostics window below this is "behind real 
 SESSION_RT_PRIORITY = 80      # the plant's SCHED_FIFO priority in the main job (the HIL recipe of docs/ros.md)
 
 
-def realtime_overrides(mode: str, cpus=None) -> list[str]:
+CAP_IPC_LOCK = 14              # <linux/capability.h>: lock memory beyond RLIMIT_MEMLOCK
+
+
+def _has_capability(bit: int, status: str = "/proc/self/status") -> bool:
+    """Whether this process's effective capabilities (``CapEff`` in ``status``) hold ``bit``; False where unreadable."""
+    try:
+        with open(status) as f:
+            for line in f:
+                if line.startswith("CapEff:"):
+                    return bool(int(line.split()[1], 16) >> bit & 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return False
+
+
+def realtime_overrides(mode: str, cpus=None, memlock_unlimited: bool | None = None) -> list[str]:
     """The plant's real-time parameters for the main job in ``realtime`` mode, the HIL recipe of docs/ros.md: its
     outputs written by a child process, its stepping thread alone on the last of this process's CPUs (``cpus``,
-    default the affinity mask) at ``SCHED_FIFO`` ``SESSION_RT_PRIORITY``, its memory locked.  Where the system
-    refuses the priority or the lock the plant says so and runs on at normal priority.  None on one CPU (the
-    plant would pin itself onto the controller's and the logger's only core) or outside realtime mode."""
+    default the affinity mask) at ``SCHED_FIFO`` ``SESSION_RT_PRIORITY``, and its memory locked where no memlock
+    limit applies (``memlock_unlimited``; default: ``RLIMIT_MEMLOCK`` unlimited, or ``CAP_IPC_LOCK``, which lifts
+    it).  Under a finite limit that the process fits at start, ``mlockall``'s future pages would make a later
+    allocation fail.  Where the system refuses the priority the plant says so and runs on at normal priority.
+    Nothing on one CPU (the plant would pin itself onto the controller's and the logger's only core) or outside
+    realtime mode."""
+    import resource
     cpus = sorted(os.sched_getaffinity(0) if cpus is None else cpus)
     if mode != "realtime" or len(cpus) < 2:
         return []
-    return ["publisher:=process", f"cpu:={cpus[-1]}", f"rt_priority:={SESSION_RT_PRIORITY}", "lock_memory:=true"]
-
-
-# sim_node's qos_depth comes from the launch file: with the logger its output writers keep 2000 samples (2 s
-# at 1 kHz).  The contract's depth of 10 loses samples for a reader 10 ms behind (seen on a loaded machine:
-# 425 of ~5000 in one session); the same reliability with a deep history lets the logger catch up, so
-# "messages lost: 0".
-
-
-class SessionError(ValueError):
-    pass
+    if memlock_unlimited is None:
+        memlock_unlimited = resource.getrlimit(resource.RLIMIT_MEMLOCK)[0] == resource.RLIM_INFINITY \
+            or _has_capability(CAP_IPC_LOCK)
+    return ["publisher:=process", f"cpu:={cpus[-1]}", f"rt_priority:={SESSION_RT_PRIORITY}",
+            *(["lock_memory:=true"] if memlock_unlimited else [])]
 
 
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S) -> int:
