@@ -316,6 +316,10 @@ def run_session(scenario: str, rrd: Path, *, mode: str = "realtime", params: str
             text = (tmp / f"{name}.log").read_text().strip().splitlines()
             if text:
                 print(f"  {name}: {text[-1]}", file=err)
+    if sched:       # what the system refused of the scheduling asked for (the plant ran on without it)
+        for line in (tmp / "sim_node.log").read_text(errors="replace").splitlines():
+            if "refused" in line:
+                print(f"cvt-sim session: the plant: {line.split(']: ', 1)[-1]}", file=err)
     import shutil
     shutil.rmtree(tmp, ignore_errors=True)
     if not rrd.exists():
