@@ -69,6 +69,16 @@ def realtime_overrides(mode: str, cpus=None, memlock_unlimited: bool | None = No
             *(["lock_memory:=true"] if memlock_unlimited else [])]
 
 
+# sim_node's qos_depth comes from the launch file: with the logger its output writers keep 2000 samples (2 s
+# at 1 kHz).  The contract's depth of 10 loses samples for a reader 10 ms behind (seen on a loaded machine:
+# 425 of ~5000 in one session); the same reliability with a deep history lets the logger catch up, so
+# "messages lost: 0".
+
+
+class SessionError(ValueError):
+    pass
+
+
 def _stop(proc: subprocess.Popen, sig=signal.SIGINT, grace: float = STOP_GRACE_S) -> int:
     if proc.poll() is None:
         try:
