@@ -21,6 +21,7 @@ pytestmark = pytest.mark.ros
 
 SCENARIO = "kickdown"
 CONTROL_PERIOD_S = 0.001            # the shipped TCU's period (the offline figures are measured at it)
+OBSERVER_DEPTH = 1000               # writers' and observer's history: a second of periods (see the fixture)
 RUN_WALL_TIMEOUT_S = 900.0          # 11 000 lockstep round trips on a loaded 2-core machine
 KICKDOWN_SETTLE_MAX_S = 1.5         # issue: 0.5 -> 2.0 within 2 % in <= 1.5 s
 RAMP_TRACK_TOL = 0.03               # issue: a 0.3 /s upshift ramp tracked within 3 %
@@ -43,16 +44,20 @@ def run(tmp_path_factory):
     from cvt_msgs_py import topics as T
     d = tmp_path_factory.mktemp("tcu")
     # the run starts when both tcu_node and this observer read status (a late observer missed the first 245 periods)
+    # the writers keep OBSERVER_DEPTH samples: with the contract's 10 a pause of this observer (its Python callbacks
+    # share the two cores with both nodes) lost records it then missed (a CI run: 142 status records, at t = 5.65 s)
     sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0,
-                                   "control_period": CONTROL_PERIOD_S, "wait_for_subscribers": 2}, log=d / "sim.log")
+                                   "control_period": CONTROL_PERIOD_S, "wait_for_subscribers": 2,
+                                   "qos_depth": OBSERVER_DEPTH}, log=d / "sim.log")
     from cvt_sim.ros import bringup            # the tcu gets the launch file's parameter file
     _, nodes = bringup.read_launch(bringup.launch_file_path(), {"mode": "lockstep", "scenario": SCENARIO})
     tcu_spec = next(n for n in nodes if n.executable == "tcu_node")
     tcu = NodeProcess("tcu_node", extra=["--params-file", tcu_spec.param_files[0], "-p", "mode:=lockstep",
-                                         "-p", f"scenario:={SCENARIO}", "-p", f"period:={CONTROL_PERIOD_S}"],
+                                         "-p", f"scenario:={SCENARIO}", "-p", f"period:={CONTROL_PERIOD_S}",
+                                         "-p", f"qos_depth:={OBSERVER_DEPTH}"],
                       log=d / "tcu.log")
     client = Client("tcu_test_observer")
-    q = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    q = QoSProfile(depth=OBSERVER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
     status: dict[int, dict] = {}
     tcu_status: dict[int, dict] = {}
     client.node.create_subscription(PointCloud2, T.STATUS,

@@ -30,6 +30,7 @@ STAMP_GRID_TOL_NS = 1000        # a status stamp within 1 us of the controller g
 
 
 def _specs() -> list[ParamSpec]:
+    from .plant.settings import QOS_DEPTH_RANGE
     from ..control import (DEFAULT_MIN_CLAMP_FORCE_N, DEFAULT_PRESSURE_RANGE_PA, DEFAULT_PRESSURE_RATE_PA_PER_S,
                            DEFAULT_RATE_FEEDFORWARD_S, DEFAULT_RATIO_KI, DEFAULT_RATIO_KP, DEFAULT_SAFETY_FACTOR,
                            DEFAULT_THRUST_RATIO_RANGE)
@@ -73,6 +74,9 @@ def _specs() -> list[ParamSpec]:
         ParamSpec("pressure.rate_limit", DEFAULT_PRESSURE_RATE_PA_PER_S, "pressure slew limit [Pa/s]", positive,
                   read_only=True),
         ParamSpec("exit_after_scenario", False, "exit (status 0) when the scenario has played", read_only=True),
+        ParamSpec("qos_depth", 10, "history depth of the tcu/status writer (contract: 10); a subscriber that must "
+                  "not lose a record on a busy machine may ask for more, e.g. 1000", read_only=True,
+                  range=QOS_DEPTH_RANGE),
     ]
 
 
@@ -109,7 +113,9 @@ class Tcu:
         self.pub_ps = nd.create_publisher(FluidPressure, T.CMD_SECONDARY_PRESSURE, T.COMMAND_QOS)
         self.pub_act = nd.create_publisher(Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS)
         self.pub_ready = nd.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
-        self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS, T.OUTPUT_QOS)
+        depth = int(self.p["qos_depth"])
+        self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS,
+                                              T.with_depth(T.OUTPUT_QOS, depth) if depth != T.QOS_DEPTH else T.OUTPUT_QOS)
         # both per-period messages go out from serialized templates (convert.Serialized): building them as Python
         # messages each period took a tenth of this node's CPU
         self._status_bytes = self.C.RecordSerializer(self.C.TCU_STATUS_FIELDS)
