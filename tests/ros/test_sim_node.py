@@ -180,9 +180,15 @@ class Plant:
         self.client.spin_until(lambda: self.col.t >= t, what=f"status at t >= {t}", proc=self.proc)
         return next(s for s in self.col.status if s.t >= t)
 
-    def diag_after(self, pred, what):
-        """Wait for a diagnostics record that satisfies ``pred``."""
-        self.client.spin_until(lambda: self.col.diag is not None and pred(self.col.diag), what=what, proc=self.proc)
+    def diag_after(self, pred, what, keep_sending=None):
+        """Wait for a diagnostics record that satisfies ``pred`` (``keep_sending``: re-send commands meanwhile)."""
+        keep_sending = _throttled(keep_sending)
+
+        def done():
+            if keep_sending:
+                keep_sending()
+            return self.col.diag is not None and pred(self.col.diag)
+        self.client.spin_until(done, what=what, proc=self.proc)
         return self.col.diag
 
 
@@ -407,7 +413,9 @@ def test_silent_controller_triggers_the_safe_action_then_recovers(plant):
     assert s["primary_pressure_Pa"] == p_p          # pressures held
     plant.wait_status(lambda s: s["applied_torque_primary_Nm"] == 3.0, "fresh command applied",
                       lambda: plant.send(primary_torque=3.0))
-    plant.diag_after(lambda d: d["stale"] == "false", "fresh commands")
+    # kept fresh until a diagnostics record (every DIAG_PERIOD_S of wall time) says so: in fast mode one command
+    # is stale again after command_timeout of simulated time, 0.2 s of wall here, and a CI run saw no record inside it
+    plant.diag_after(lambda d: d["stale"] == "false", "fresh commands", lambda: plant.send(primary_torque=3.0))
 
 
 def test_pause_stops_simulated_time_and_reset_returns_to_the_settled_state(plant):
