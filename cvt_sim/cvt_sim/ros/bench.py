@@ -11,6 +11,7 @@ Figures are printed with the load average: on a shared machine they are noisy.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import platform
@@ -54,6 +55,34 @@ def core_rtf(config: str, control_period: float, seconds: float, method: str | N
             "cpu_real_time_factor": (sim.state.t - t0) / cpu}
 
 
+@contextlib.contextmanager
+def _scheduled_as_the_stepping_thread(cpu: int, priority: int, res: dict):
+    """The calling (probe) thread pinned to ``cpu`` and at ``SCHED_FIFO priority`` as the node's stepping thread
+    in realtime mode (``Scheduling``; -1 / 0: not), back to normal scheduling on leaving; a refusal's warning
+    goes to ``res["warning"]``."""
+    from .realtime import Scheduling
+
+    class _Log:
+        def warning(self, msg):
+            res["warning"] = msg
+    sch = Scheduling(cpu, priority, False, _Log())
+    if cpu >= 0:
+        os.sched_setaffinity(0, {cpu})
+    sch.for_mode("realtime")
+    try:
+        yield
+    finally:
+        sch.for_mode("fast")
+
+
+def _run_on_a_thread(fn, name: str) -> None:
+    """``fn`` on a thread of its own, waited for (its pinning and priority leave the caller's as they are)."""
+    import threading
+    t = threading.Thread(target=fn, name=name)
+    t.start()
+    t.join()
+
+
 def paced_core(sim, steps: int, seconds: float, cpu: int = -1, priority: int = 0) -> dict:
     """The core alone paced at real time as the node's realtime loop paces it (:class:`~.plant.pacing.Pacer`:
     ``steps`` steps a period, sleep to the period's deadline, re-anchor 50 periods behind), on a thread pinned to
@@ -63,24 +92,14 @@ def paced_core(sim, steps: int, seconds: float, cpu: int = -1, priority: int = 0
     the floor that the machine leaves the plant.  On a VM the work itself slows when the host is busy, which the
     wake-up probe (:func:`wakeup_latency`, sleep only) does not see.  Returns the per-period ``advance`` wall
     times' quantiles and how many exceeded the period, and the node's own lateness counts."""
-    import threading
     from .plant.pacing import Pacer
     period = steps * sim.dt
     res: dict = {}
 
     def run():
-        from .realtime import Scheduling
-
-        class _Log:
-            def warning(self, msg):
-                res["warning"] = msg
-        sch = Scheduling(cpu, priority, False, _Log())
-        if cpu >= 0:
-            os.sched_setaffinity(0, {cpu})
-        sch.for_mode("realtime")
         pacer = Pacer(period)
         work = []
-        try:
+        with _scheduled_as_the_stepping_thread(cpu, priority, res):
             sim.advance(steps)                       # warm: the first call after a pause is slower
             w0 = time.monotonic()
             pacer.anchor(sim.state.t)
@@ -91,8 +110,6 @@ def paced_core(sim, steps: int, seconds: float, cpu: int = -1, priority: int = 0
                 sleep = pacer.after_period(sim.state.t)
                 if sleep > 0:
                     time.sleep(sleep)
-        finally:
-            sch.for_mode("fast")
         work.sort()
         k, late = len(work), pacer.late
         res.update(periods=k, period_s=period, cpu=cpu, priority=priority, work_p50_s=work[k // 2],
@@ -100,9 +117,7 @@ def paced_core(sim, steps: int, seconds: float, cpu: int = -1, priority: int = 0
                    work_over_period=sum(x > period for x in work), overruns=late.overruns,
                    overrun_episodes=late.overrun_episodes, reanchors=late.reanchors,
                    max_lateness_s=late.max_lateness_s)
-    t = threading.Thread(target=run, name="paced-core")
-    t.start()
-    t.join()
+    _run_on_a_thread(run, "paced-core")
     return res
 
 
@@ -139,30 +154,20 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
     """A cyclictest-like probe of the machine: a thread that only sleeps to absolute 1 ms deadlines (pinned
     to ``cpu`` and at ``SCHED_FIFO priority`` when given, as the node's stepping thread), and how late it wakes.
     Periods later than the node's overrun threshold here are the floor of its realtime overruns."""
-    import threading
     from .plant.pacing import count_lateness, Lateness, OVERRUN_JITTER
     threshold = OVERRUN_JITTER * period          # the node's own overrun threshold
     res: dict = {}
 
     def probe():
-        from .realtime import Scheduling
-
-        class _Log:
-            def warning(self, msg):
-                res["warning"] = msg
-        sch = Scheduling(cpu, priority, False, _Log())
-        if cpu >= 0:
-            os.sched_setaffinity(0, {cpu})
-        sch.for_mode("realtime")
         late = []
-        t0 = nxt = time.monotonic()
-        while nxt - t0 < seconds:
-            nxt += period
-            now = time.monotonic()
-            if nxt > now:
-                time.sleep(nxt - now)
-            late.append(time.monotonic() - nxt)
-        sch.for_mode("fast")
+        with _scheduled_as_the_stepping_thread(cpu, priority, res):
+            t0 = nxt = time.monotonic()
+            while nxt - t0 < seconds:
+                nxt += period
+                now = time.monotonic()
+                if nxt > now:
+                    time.sleep(nxt - now)
+                late.append(time.monotonic() - nxt)
         c = Lateness()                           # counted as the node counts its realtime periods
         for x in late:
             count_lateness(c, x, period)
@@ -171,9 +176,7 @@ def wakeup_latency(seconds: float, period: float = 1e-3, cpu: int = -1, priority
         n = len(late)
         res.update(periods=n, late_over_threshold=c.overruns, p99_s=late[int(0.99 * n)],
                    p999_s=late[int(0.999 * n)], max_s=late[-1], cpu=cpu, priority=priority, threshold_s=threshold)
-    t = threading.Thread(target=probe, name="latency-probe")
-    t.start()
-    t.join()
+    _run_on_a_thread(probe, "latency-probe")
     return res
 
 
