@@ -49,7 +49,7 @@ def _points(n: int, warmup: float, window: float) -> list[dict[str, Any]]:
 def run_bench(n_points: int = 8, workers: int | None = None, warmup: float = 0.02, window: float = 0.05,
               noop_points: int = NOOP_POINTS) -> dict[str, Any]:
     from distributed import Client
-    from .engine import local_cluster, restore_environ
+    from .engine import local_cluster
 
     workers = workers or os.cpu_count() or 1
     pts = _points(n_points, warmup, window)
@@ -64,7 +64,6 @@ def run_bench(n_points: int = 8, workers: int | None = None, warmup: float = 0.0
         res["serial"] = {"wall_s": ws, "points_per_min": 60.0 * n_points / ws,
                          "mean_point_wall_s": float(serial.table["wall_s"].mean())}
         t0 = time.perf_counter()
-        env_kept = dict(os.environ)
         with local_cluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0") as cl, \
                 Client(cl) as client:
             t_start = time.perf_counter() - t0
@@ -77,7 +76,6 @@ def run_bench(n_points: int = 8, workers: int | None = None, warmup: float = 0.0
             t2 = time.perf_counter()
             run_points(noop_pts, noop_point, Path(tmp) / "noop", scheduler=cl.scheduler_address, progress=False)
             wn = time.perf_counter() - t2
-        restore_environ(env_kept)
         compute = float(dask.table["wall_s"].sum())
         res["cluster"] = {
             "start_s": t_start, "kernel_load_per_worker_s": warm_times, "wall_s": wd,

@@ -25,6 +25,7 @@ Ctrl-C) all points of the sweep are gathered into ``results.parquet`` and
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import socket
@@ -171,17 +172,24 @@ def restore_environ(kept: dict[str, str]) -> None:
     os.environ.update(kept)
 
 
+@contextlib.contextmanager
 def local_cluster(**kwargs):
-    """A ``distributed.LocalCluster`` that leaves this process's environment as it was.
+    """A ``distributed.LocalCluster`` (closed on leaving) that leaves this process's environment as it was.
 
     Its nannies set their ``pre-spawn-environ`` (``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``,
     ``OPENBLAS_NUM_THREADS`` = 1, ``MALLOC_TRIM_THRESHOLD_``) in the parent's ``os.environ`` to spawn the
     workers, and leave them there: every process the parent starts afterwards (a node, a benchmark's
-    subprocess) then ran its BLAS on one thread.  The workers have them; this process gets its own back."""
+    subprocess) then ran its BLAS on one thread.  The workers have them; this process gets its own back once
+    the cluster has started, and again after it closed (a nanny restarted mid-run sets them again)."""
     from distributed import LocalCluster
     kept = dict(os.environ)
     try:
-        return LocalCluster(**kwargs)
+        cluster = LocalCluster(**kwargs)
+    finally:
+        restore_environ(kept)
+    try:
+        with cluster:
+            yield cluster
     finally:
         restore_environ(kept)
 
@@ -258,16 +266,16 @@ def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None
               warm: Callable[[], Any] | None, connect_timeout_s: float) -> int:
     from distributed import Client, as_completed
 
-    cluster = None
-    env_kept = dict(os.environ)
-    if scheduler is None:
-        n = workers or os.cpu_count() or 1
-        # processes, one thread each: the kernel is single-threaded and holds the GIL
-        cluster = local_cluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
-        client = Client(cluster)
-    else:
-        client = Client(scheduler, timeout=connect_timeout_s)
-    try:
+    with contextlib.ExitStack() as stack:
+        if scheduler is None:
+            n = workers or os.cpu_count() or 1
+            # processes, one thread each: the kernel is single-threaded and holds the GIL
+            cluster = stack.enter_context(local_cluster(n_workers=n, threads_per_worker=1, processes=True,
+                                                        dashboard_address=":0"))
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout=connect_timeout_s)
+        stack.callback(client.close)            # before the cluster closes
         if warm is not None:
             client.register_plugin(WarmPlugin(warm))
         n_workers = len(client.scheduler_info(n_workers=-1).get("workers", {})) or 1
@@ -281,8 +289,3 @@ def _run_dask(todo: list[dict[str, Any]], point_fn, store, scheduler: str | None
                 row = _error_row(by_key[fut.key], f"{type(exc).__name__}: {exc}")
             store(row)
         return n_workers
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
-            restore_environ(env_kept)           # a nanny restarted mid-run sets its variables again
