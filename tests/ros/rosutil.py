@@ -135,7 +135,8 @@ class Client:
         self.rclpy = rclpy
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
-        self.node = rclpy.create_node(name, namespace=namespace, context=self.ctx)
+        from cvt_sim.ros.runtime import polled_node
+        self.node = polled_node(name, namespace=namespace, context=self.ctx)   # a plain node, plus recorders
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
 
@@ -164,10 +165,60 @@ class Client:
         self.node.destroy_client(cli)
         return fut.result()
 
+    def recorder(self, topics: dict[str, type], qos) -> "Recorder":
+        """Every sample of ``topics`` (``{name: message type}``) as the logger takes them (see :class:`Recorder`)."""
+        return Recorder(self.node, topics, qos)
+
     def close(self) -> None:
         self.ex.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.ctx)
+
+
+class Recorder:
+    """Every sample of some stamped topics, kept as the serialized bytes DDS delivered and decoded after the run.
+
+    The subscriptions are polled (``cvt_sim.ros.runtime.polled_subscription``): :meth:`take` empties them in one
+    batch, as the logger does, instead of an executor's callback per message.  A test process that built and
+    decoded every message of two 1 kHz topics in Python callbacks (and rebuilt its wait set for each) fell behind
+    the plant on the loaded 2-core CI machine until the writers' history overflowed: a CI run lost 129 status
+    records in 40 ms of simulated time, 10 s into an 11 s run."""
+
+    def __init__(self, node, topics: dict[str, type], qos):
+        from cvt_sim.ros.runtime import polled_subscription
+        self.types = dict(topics)
+        self.subs = {name: polled_subscription(node, typ, name, qos, raw=True) for name, typ in self.types.items()}
+        self.raw: dict[str, dict[int, bytes]] = {name: {} for name in self.types}
+        self.last_ns: dict[str, int] = {name: -1 for name in self.types}
+
+    def take(self) -> "Recorder":
+        """Take what every subscription holds; the first sample of a stamp is kept (as the observer always did)."""
+        from cvt_sim.ros.runtime import take_in_arrival_order
+        for _, name, data in take_in_arrival_order(self.subs):
+            ns = stamp_ns_of(data)
+            self.raw[name].setdefault(ns, data)
+            if ns > self.last_ns[name]:
+                self.last_ns[name] = ns
+        return self
+
+    def decoded(self, name: str, convert) -> dict[int, object]:
+        """``{stamp ns: convert(message)}`` of one topic."""
+        from rclpy.serialization import deserialize_message
+        typ = self.types[name]
+        return {ns: convert(deserialize_message(data, typ)) for ns, data in sorted(self.raw[name].items())}
+
+
+CDR_LITTLE_ENDIAN = (b"\x00\x01", b"\x00\x03")    # CDR and PL_CDR, little-endian encapsulation identifiers
+
+
+def stamp_ns_of(data: bytes) -> int:
+    """The header stamp of a serialized message whose first field is a ``std_msgs/Header`` (or ``/clock``'s
+    ``builtin_interfaces/Time``), in ns: after the 4-byte encapsulation header, int32 sec and uint32 nanosec."""
+    import struct
+    if bytes(data[:2]) not in CDR_LITTLE_ENDIAN:
+        raise ValueError(f"not a little-endian CDR message (encapsulation {bytes(data[:4])!r})")
+    sec, nsec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nsec
 
 
 def random_domain() -> int:

@@ -21,7 +21,6 @@ pytestmark = pytest.mark.ros
 
 SCENARIO = "kickdown"
 CONTROL_PERIOD_S = 0.001            # the shipped TCU's period (the offline figures are measured at it)
-OBSERVED_MIN = 0.99                 # share of the periods this observer must receive (the series fixture's bound)
 OBSERVER_DEPTH = 1000               # writers' and observer's history: a second of periods (see the fixture)
 RUN_WALL_TIMEOUT_S = 900.0          # 11 000 lockstep round trips on a loaded 2-core machine
 KICKDOWN_SETTLE_MAX_S = 1.5         # issue: 0.5 -> 2.0 within 2 % in <= 1.5 s
@@ -45,8 +44,9 @@ def run(tmp_path_factory):
     from cvt_msgs_py import topics as T
     d = tmp_path_factory.mktemp("tcu")
     # the run starts when both tcu_node and this observer read status (a late observer missed the first 245 periods)
-    # the writers keep OBSERVER_DEPTH samples: with the contract's 10 a pause of this observer (its Python callbacks
-    # share the two cores with both nodes) lost records it then missed (a CI run: 142 status records, at t = 5.65 s)
+    # the writers keep OBSERVER_DEPTH samples and the observer takes them in batches, as the logger does
+    # (rosutil.Recorder): with the contract's 10, or with a Python callback per message, a pause of this
+    # process (it shares the two cores with both nodes) lost records (CI runs: 142, then 129 status records)
     sim = NodeProcess("sim_node", {"mode": "lockstep", "rate_chain": 0.0, "ready_timeout": 5.0,
                                    "control_period": CONTROL_PERIOD_S, "wait_for_subscribers": 2,
                                    "qos_depth": OBSERVER_DEPTH}, log=d / "sim.log")
@@ -59,20 +59,16 @@ def run(tmp_path_factory):
                       log=d / "tcu.log")
     client = Client("tcu_test_observer")
     q = QoSProfile(depth=OBSERVER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-    status: dict[int, dict] = {}
-    tcu_status: dict[int, dict] = {}
-    client.node.create_subscription(PointCloud2, T.STATUS,
-                                    lambda m: status.setdefault(C.stamp_to_ns(m.header.stamp),
-                                                                C.status_from_msg(m).values), q)
-    client.node.create_subscription(PointCloud2, T.TCU_STATUS,
-                                    lambda m: tcu_status.setdefault(C.stamp_to_ns(m.header.stamp),
-                                                                    C.tcu_status_from_msg(m).values), q)
+    rec = client.recorder({T.STATUS: PointCloud2, T.TCU_STATUS: PointCloud2}, q)
     from cvt_sim.scenario import load_scenario
     sc = load_scenario(SCENARIO)
     end_ns = C.stamp_ns(sc.duration_s)
     try:
-        client.spin_until(lambda: tcu_status and max(tcu_status) >= end_ns, timeout=RUN_WALL_TIMEOUT_S,
+        client.spin_until(lambda: rec.take().last_ns[T.TCU_STATUS] >= end_ns, timeout=RUN_WALL_TIMEOUT_S,
                           what=f"{sc.duration_s:g} s of simulated time", proc=sim)
+        rec.take()
+        status = rec.decoded(T.STATUS, lambda m: C.status_from_msg(m).values)
+        tcu_status = rec.decoded(T.TCU_STATUS, lambda m: C.tcu_status_from_msg(m).values)
         assert tcu.alive(), tcu.log_text()[-3000:]
         yield sc, status, tcu_status
     finally:
@@ -88,7 +84,7 @@ def series(run):
     sc, status, tcu_status = run
     ks = sorted(k for k in tcu_status if k in status)
     missing = sorted(set(tcu_status) - set(status))
-    assert len(ks) >= OBSERVED_MIN * len(tcu_status), f"{len(missing)} periods without a status record: {missing[:5]}"
+    assert not missing, f"{len(missing)} periods without a status record: {missing[:5]}"
     st = [status[k] for k in ks]
     tc = [tcu_status[k] for k in ks]
     return {"t": np.array(ks) * 1e-9, "ratio_setpoint": np.array([v["ratio_setpoint"] for v in tc]),
@@ -104,16 +100,14 @@ def figures(run, series):
 
 
 def test_every_period_was_answered(run):
-    # the lockstep plant does not step past a period the controller has not answered (cmd/ready); what this observer
-    # received of tcu/status may still miss a few records on a loaded machine (CI runs: 11 of 11 001 once, with
-    # writers and reader 1000 deep), so it must see at least OBSERVED_MIN of the periods, on the grid
+    # the lockstep plant does not step past a period the controller has not answered (cmd/ready), and this
+    # observer keeps every record it was sent: one record a period, on the grid, none missing
     sc, status, tcu_status = run
     ks = np.array(sorted(tcu_status))
     period = int(round(CONTROL_PERIOD_S * 1e9))
     assert np.all(ks % period == 0), "a controller record off the control grid"
-    due = ks[-1] // period + 1
     missing = sorted(set(range(0, int(ks[-1]) + 1, period)) - set(ks.tolist()))
-    assert len(ks) >= OBSERVED_MIN * due, f"{len(missing)} of {due} periods without a controller record: {missing[:10]}"
+    assert not missing, f"{len(missing)} of {ks[-1] // period + 1} periods without a controller record: {missing[:10]}"
 
 
 def test_the_kickdown_settles_within_2_percent_in_1_5_s(figures):
