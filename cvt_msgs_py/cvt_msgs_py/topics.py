@@ -142,7 +142,7 @@ DIAG_KEYS = (
     "wall_s", "stepping_wall_s", "cpu_s", "stepping_cpu_s", "overruns", "overrun_episodes", "max_lateness_s", "reanchors", "commands_received", "rejected_commands", "rejected_nonfinite",
     "rejected_out_of_range", "rejected_malformed", "stale_events", "stale", "ready_timeouts", "waiting_for_ready", "paused", "fault",
     "fault_cause", "wrong_type_publishers", "step_limit_violations", "step_limit_rechecks",
-    "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "scheduling",
+    "process_cpu_s", "publisher", "publish_wait_s", "publish_error", "output_process_cpu_s", "output_backlog_max_s", "scheduling",
     # the values in use (the parameters ratio, method, dt and the rates hold the request)
     "method", "ratio_initial", "rate_joint_states_hz", "rate_ratio_hz", "rate_status_hz", "rate_chain_hz",
     "start_s", "settled_from_cache",

@@ -195,3 +195,19 @@ def test_the_realtime_diagnosis_reads_the_stepping_cpu_per_step_from_the_diagnos
     assert "60 % of the wall time (20.0 us of CPU a step" in out.getvalue(), out.getvalue()
     del s["diag_stepping_cpu_s"]                  # a plant without that key (older recording): no figure, no error
     assert "stepping_cpu_us_per_step" not in _realtime(s, 0.5)
+
+
+def test_the_summary_says_when_the_outputs_ran_late():
+    """A held run whose output process fell behind (diagnostics' output_backlog_max_s) says so; a small lag not."""
+    from io import StringIO
+
+    from cvt_sim.ros.plant.diagnostics import OUTPUT_LAG_WARN_S
+    from cvt_sim.ros.session import _realtime, print_summary
+    s = {"diag_reanchors": np.array([0.0, 0.0]), "diag_output_backlog_max_s": np.array([0.0, 0.31])}
+    out = StringIO()
+    print_summary({"mode": "realtime", "realtime": _realtime(s, 1.0), "recording": "x.rrd"}, out=out)
+    assert "real time: held" in out.getvalue() and "310 ms behind" in out.getvalue(), out.getvalue()
+    s["diag_output_backlog_max_s"][-1] = 0.5 * OUTPUT_LAG_WARN_S
+    out = StringIO()
+    print_summary({"mode": "realtime", "realtime": _realtime(s, 1.0), "recording": "x.rrd"}, out=out)
+    assert "behind the plant" not in out.getvalue(), out.getvalue()

@@ -52,3 +52,29 @@ def test_the_ring_decides_nothing_from_shared_memory_counts():
     """The header holds no read/write counters any more (plain stores are not ordered on ARM64)."""
     assert not hasattr(O, "H_WRITE") and not hasattr(O, "H_READ")
     assert (O.H_WANTED, O.H_READY, O.H_PARENT) == (0, 1, 2)
+
+
+def test_the_writer_measures_how_far_the_reader_is_behind():
+    """The lag is the simulated time between the newest commit and the oldest slot not yet published, sampled
+    every BACKLOG_SAMPLE commits; it is what sim_node's diagnostics call output_backlog_max_s."""
+    import os
+    dt = 1e-3
+    w = O.RingWriter(N, NREC, NCOLS, slots=4 * O.BACKLOG_SAMPLE)
+    try:
+        def commit(k):
+            w.claim()[O.SLOT_T] = k * dt
+            w.commit()
+        for k in range(2 * O.BACKLOG_SAMPLE):          # a reader that has published nothing yet
+            commit(k)
+        behind = (2 * O.BACKLOG_SAMPLE - 1) * dt
+        assert abs(w.backlog_max_s - behind) < 1e-12
+        assert abs(w.take_backlog_peak() - behind) < 1e-12 and w.take_backlog_peak() == 0.0
+        os.eventfd_write(w.efd_free, 2 * O.BACKLOG_SAMPLE)  # the reader catches up; one slot a commit from now on
+        for k in range(2 * O.BACKLOG_SAMPLE, 4 * O.BACKLOG_SAMPLE):
+            commit(k)
+            os.eventfd_write(w.efd_free, 1)
+        assert w.take_backlog_peak() == 0.0               # never more than the slot being committed
+        assert abs(w.backlog_max_s - behind) < 1e-12     # the largest since start stays
+        assert w.wait_s == 0.0                           # the ring was never full
+    finally:
+        w.close()

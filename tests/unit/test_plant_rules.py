@@ -71,6 +71,12 @@ def test_diagnostics_follow_the_real_time_factor_in_realtime_mode():
         dt_limit=2e-5, publish_errors=[], paused=False, fault=None).items()})[0] == D.OK     # too short to judge
 
 
+def test_diagnostics_warn_when_the_output_process_falls_behind():
+    assert _assess(output_lag_s=0.5 * D.OUTPUT_LAG_WARN_S)[0] == D.OK
+    level, msg = _assess(output_lag_s=0.3)
+    assert level == D.WARN and "300 ms behind" in msg
+
+
 def test_diagnostics_warn_on_stale_commands_and_a_silent_lockstep_controller_and_error_on_a_fault():
     assert _assess(stale=True)[0] == D.WARN
     level, msg = _assess(mode="lockstep", waiting_s=2.0)

@@ -20,6 +20,14 @@ reader makes a late period); it reads the free count only then (no system call w
 The child blocks on the commit eventfd when it has nothing to publish (one system call a period, instead
 of the 4-6 DDS writes, each waking a reader).
 
+The ring is deep (``RING_SLOTS``, half a second of periods at 1 kHz): a DDS write in the child may block for
+a few hundred ms (measured on the 2-core development VM: one ``pulleys/joint_states`` write held the child
+333 ms, in about one main-job run in five), and a shallow ring then stopped the plant, which re-anchored its
+clock.  With the deep ring the plant keeps time and the outputs are late instead; the parent reads the free
+count every ``BACKLOG_SAMPLE`` commits and measures how far the child is behind (``backlog_max_s``,
+``take_backlog_peak``: simulated time between the newest committed slot and the oldest unpublished one),
+which ``sim_node``'s diagnostics report (``output_backlog_max_s``, a WARN above ``OUTPUT_LAG_WARN_S``).
+
 Header words (informational, either order is harmless): ``H_WANTED`` the topics with subscribers (bit
 mask, refreshed every ``WANTED_REFRESH_S`` by the child, so the parent skips what nobody reads),
 ``H_READY`` = 1 once the child's publishers exist, ``H_PARENT`` the parent's pid (the child exits when
@@ -44,7 +52,9 @@ H_WANTED, H_READY, H_PARENT = range(3)
 HEADER_WORDS = 8
 SLOT_T, SLOT_MASK, SLOT_REC = 0, 1, 2          # slot layout: t, mask, scalar record, element table
 
-RING_SLOTS = 64                 # periods that may wait for the writer process (64 ms of outputs at 1 kHz)
+RING_SLOTS = 512                # periods that may wait for the writer process (0.5 s of outputs at 1 kHz, 4.8 MB
+                                # for the 75-element chain): outlasts the 0.27-0.33 s DDS write stalls measured
+BACKLOG_SAMPLE = 8              # the parent reads the free count (one system call) every this many commits
 WANTED_REFRESH_S = 0.02         # the child refreshes the subscription mask this often (wall)
 PARENT_CHECK_S = 0.1            # ... and checks that its parent is alive this often
 FULL_BACKOFF_S = 1e-4           # the parent polls a full ring this often
@@ -74,21 +84,26 @@ class RingWriter:
         self.written = 0
         self.freed = 0
         self.wait_s = 0.0
+        self.backlog_max_s = 0.0        # the child's largest lag behind the commits (simulated s), since start
+        self._backlog_peak_s = 0.0      # ... since the last take_backlog_peak()
 
     def args(self) -> list[str]:
         """What a reader needs: segment name, sizes and both descriptors (passed to it with ``pass_fds``)."""
         return [self.shm.name, str(self.n), str(self.nrec), str(self.ncols), str(self.nslots), str(self.efd),
                 str(self.efd_free)]
 
+    def _read_freed(self) -> None:
+        try:
+            self.freed += os.eventfd_read(self.efd_free)
+        except BlockingIOError:
+            pass
+
     def claim(self, alive=lambda: True) -> np.ndarray | None:
         """The next free slot (waits while the ring is full); None when ``alive()`` says the reader is gone."""
         if self.written - self.freed >= self.nslots:
             w = time.monotonic()
             while True:
-                try:
-                    self.freed += os.eventfd_read(self.efd_free)
-                except BlockingIOError:
-                    pass
+                self._read_freed()
                 if self.written - self.freed < self.nslots:
                     break
                 if not alive():
@@ -100,6 +115,19 @@ class RingWriter:
     def commit(self) -> None:
         self.written += 1
         os.eventfd_write(self.efd, 1)
+        if self.written % BACKLOG_SAMPLE == 0:
+            self._read_freed()
+            if self.written - self.freed > 1:      # the oldest unpublished slot is the reader's, read-only
+                n = self.nslots
+                lag = float(self.slots[(self.written - 1) % n, SLOT_T] - self.slots[self.freed % n, SLOT_T])
+                if lag > self._backlog_peak_s:
+                    self._backlog_peak_s = lag
+                    self.backlog_max_s = max(self.backlog_max_s, lag)
+
+    def take_backlog_peak(self) -> float:
+        """The child's largest lag (simulated s) since the last call."""
+        peak, self._backlog_peak_s = self._backlog_peak_s, 0.0
+        return peak
 
     def close(self) -> None:
         self.hdr = self.slots = None

@@ -163,8 +163,20 @@ def _realtime(s: dict, rtf: float | None) -> dict:
     if sc is not None and st is not None and dt is not None and len(sc) > 1 and len(st) == len(sc) \
             and st[-1] > st[0] and dt[-1] > 0:
         d["stepping_cpu_us_per_step"] = float(1e6 * (sc[-1] - sc[0]) / ((st[-1] - st[0]) / dt[-1]))
+    lag = s.get("diag_output_backlog_max_s")           # publisher:=process: the output process's largest lag
+    if lag is not None and len(lag):
+        d["output_backlog_max_s"] = float(lag[-1])
     d["held"] = bool(rtf is not None and rtf >= REALTIME_HELD_RTF and d.get("reanchors", 0) == 0)
     return d
+
+
+def _outputs_late(rt: dict) -> str:
+    from .plant.diagnostics import OUTPUT_LAG_WARN_S
+    lag = rt.get("output_backlog_max_s")
+    if lag is None or lag <= OUTPUT_LAG_WARN_S:
+        return ""
+    return (f"the outputs ran up to {1e3 * lag:.0f} ms behind the plant at worst (its output process was held up; "
+            "diagnostics WARN)")
 
 
 def print_summary(sm: dict, out=sys.stdout) -> None:
@@ -178,8 +190,9 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
     rt = sm.get("realtime") or {}
     if sm.get("mode", "realtime") == "realtime":
         if rt.get("held"):
+            late = _outputs_late(rt)
             print(f"  real time: held (real-time factor >= {REALTIME_HELD_RTF:g}, {rt.get('reanchors', 0)} re-anchors, "
-                  f"{rt.get('overruns', 'n/a')} late periods)", file=out)
+                  f"{rt.get('overruns', 'n/a')} late periods)" + (f"; but {late}" if late else ""), file=out)
         else:
             why = []
             if rt.get("windows"):
@@ -194,6 +207,8 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
                            f"plant process {rt.get('plant_cpu_per_wall', float('nan')):.2f} cores"
                            + ("; the machine is too slow or too loaded for this plant" if rt["stepping_fraction"] > 0.9
                               else "; the rest went to telemetry and waiting for the CPU"))
+            if _outputs_late(rt):
+                why.append(_outputs_late(rt))
             print("  real time: NOT held" + (": " + "; ".join(why) if why else " (no diagnostics in the recording)"),
                   file=out)
             print("    the commands reached the plant late, so the figures below are the rig's, not the controller's; "

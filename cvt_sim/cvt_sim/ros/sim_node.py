@@ -187,12 +187,13 @@ class SimNode:
         pl.window_start = (now, t, late.reanchors)
         wrong = self._wrong_seen
         waiting = pl.waiting_s()
+        ring = self.out.ring
+        lag = ring.take_backlog_peak() if ring is not None else 0.0
         level, msg = D.assess(p["mode"], win, stale=pl.commands.stale, safe_action=p["safe_action"],
                               waiting_s=waiting, ready_timeout=p["ready_timeout"], t=t, wrong_types=wrong,
                               dt=sim.dt, dt_limit=pl.step_limit_s, publish_errors=self.out.errors(),
-                              paused=pl.paused, fault=pl.fault)
+                              paused=pl.paused, fault=pl.fault, output_lag_s=lag)
         c, f, o = pl.commands.counts, D.flag, self.out
-        ring = o.ring
         div = o.div or o.divisors()
         vals = {
             "mode": p["mode"], "sim_time_s": f"{t:.9f}", "real_time_factor": f"{win.rtf:.4f}", "dt_s": f"{sim.dt:.6g}",
@@ -214,6 +215,7 @@ class SimNode:
             "publish_wait_s": f"{o.publisher.wait_s + (ring.wait_s if ring is not None else 0.0):.6f}",
             "publish_error": o.publisher.error or o.ring_error or "", "scheduling": self.sched.state,
             "output_process_cpu_s": f"{ring.cpu_s():.6f}" if ring is not None else "0",
+            "output_backlog_max_s": f"{ring.backlog_max_s:.6f}" if ring is not None else "0",
             "method": sim.integrator.name, "ratio_initial": f"{self._ratio0:.6g}",
             **{f"{r}_hz": f"{1.0 / (d * pl.period) if d else 0.0:.6g}" for r, d in div.items()},
             "start_s": f"{self.start_s:.3f}", "settled_from_cache": f(self.from_cache),

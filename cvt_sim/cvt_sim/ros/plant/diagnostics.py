@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 OK, WARN, ERROR = 0, 1, 2      # DiagnosticStatus levels (bytes on the wire)
+OUTPUT_LAG_WARN_S = 0.02       # publisher:=process: outputs this far (simulated s) behind the plant in a window: WARN
 RTF_WARN = 0.98                # realtime below this fraction of real time over a diagnostics window: WARN
 RTF_MIN_WINDOW_S = 0.1         # a shorter window (the first record after a start, pause or reset) is not judged
 
@@ -38,7 +39,7 @@ def window_rtf(t: float, t_prev: float, wall: float, wall_prev: float) -> float:
 
 def assess(mode: str, win: Window, *, stale: bool, safe_action: str, waiting_s: float | None, ready_timeout: float,
            t: float, wrong_types: list[str], dt: float, dt_limit: float, publish_errors: list[str], paused: bool,
-           fault: str | None) -> tuple[int, str]:
+           fault: str | None, output_lag_s: float = 0.0) -> tuple[int, str]:
     """The level and message of one diagnostics record."""
     warn, errors = [], []
     msg = "paused (~/pause)" if paused else "running"
@@ -51,6 +52,8 @@ def assess(mode: str, win: Window, *, stale: bool, safe_action: str, waiting_s: 
     if dt_limit == dt_limit and dt > dt_limit:
         warn.append(f"dt {dt:.4g} s above the current step limit {dt_limit:.4g} s")
     warn += publish_errors
+    if output_lag_s > OUTPUT_LAG_WARN_S:
+        warn.append(f"outputs late: the output process ran up to {1e3 * output_lag_s:.0f} ms behind the plant")
     running_realtime = mode == "realtime" and not paused and fault is None
     if running_realtime and win.reanchors > 0:
         errors.append(f"realtime lost: re-anchored {win.reanchors} time(s) in the last {win.wall_s:.1f} s "
