@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import scipy.linalg
 
 from .integrators import INTEGRATORS, ZETA_RANGE
 from .kernel import layout as L
@@ -145,14 +144,24 @@ def _blas_controller():
 
 
 def _spectrum(jac: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    # scipy's LAPACK call releases the GIL (numpy's did not: beside the plant's stepping loop it took seconds).
     # One BLAS thread: the eigenvalues' last bits depend on the thread count, so a process with one
     # (OPENBLAS_NUM_THREADS=1, which a Dask LocalCluster leaves in its parent's environment, or one CPU) settled
     # to other bits than one with two; now the same inputs give the same limit, settled state and dt whatever
     # the BLAS threads (tests/unit/test_steplimit.py)
     with _blas_controller().limit(limits=1, user_api="blas"):
-        lam = scipy.linalg.eigvals(jac, overwrite_a=True, check_finite=False)
+        lam = eigvals(jac)
     om = np.abs(lam)
     keep = om > OMEGA_FLOOR
     lam, om = lam[keep], om[keep]
     return om, np.clip(-lam.real / om, 0.0, 1.0)
+
+
+def eigvals(jac: np.ndarray) -> np.ndarray:
+    """The eigenvalues of a real square matrix, by LAPACK ``dgeev`` without holding the GIL.
+
+    The plant runs the solve on a worker thread beside its stepping loop.  numpy's ``eigvals`` releases the
+    GIL; scipy's (an f2py wrapper) holds it for the whole solve: measured on the 2-core development VM, the
+    stepping loop stood still 40-180 ms at each recheck (once a wall second while the controller moves the
+    pressures), and the main job re-anchored its clock 8 times in 18 s.  On one BLAS thread numpy gives the
+    same bits as scipy did on the chain's Jacobians (checked on the physical set's)."""
+    return np.linalg.eigvals(jac)

@@ -86,3 +86,37 @@ def test_the_limit_is_the_same_bits_whatever_the_blas_threads(settled_physical):
             lim = step_limit(model, state, inputs, methods=("linear_implicit_2d",))
         got.append((lim.omega_max_rad_per_s, lim.zeta_at_max, lim.dt_limit_s["linear_implicit_2d"]))
     assert got[0] == got[1], f"step limit (omega_max, zeta, dt) with 1 and more BLAS threads: {got}"
+
+
+EIG_SIZE = 600          # a random matrix of the chain Jacobian's size (614 rows): a solve of ~0.2 s
+GIL_GAP_MAX = 0.5       # this thread may stand still at most this share of the solve (GIL held: ~1.0; measured
+                        # 0.002-0.006 with numpy's solve, 0.94-0.95 with scipy's)
+
+
+def test_the_eigenvalue_solve_leaves_the_gil():
+    """The plant's step-limit recheck runs beside its stepping loop on a thread: the solve must not hold the
+    GIL (scipy.linalg.eigvals, an f2py wrapper, held it: the stepping loop stood still 40-180 ms once a
+    second, and the main job re-anchored up to 9 times in 18 s).  This thread runs a Python loop while another
+    solves; its longest pause is about the whole solve when the solve holds the GIL."""
+    import threading
+    import time
+    from cvt_sim.steplimit import _blas_controller, eigvals
+    jac = np.random.default_rng(1).standard_normal((EIG_SIZE, EIG_SIZE))
+    took = {}
+
+    def solve():
+        with _blas_controller().limit(limits=1, user_api="blas"):     # as _spectrum calls it
+            t0 = time.perf_counter()
+            eigvals(jac)
+            took["s"] = time.perf_counter() - t0
+
+    th = threading.Thread(target=solve)
+    th.start()
+    last = time.perf_counter()
+    gap = 0.0
+    while th.is_alive():
+        now = time.perf_counter()
+        gap, last = max(gap, now - last), now
+    th.join()
+    assert gap < GIL_GAP_MAX * took["s"], (f"this thread stood still {1e3 * gap:.0f} ms of a {1e3 * took['s']:.0f} ms "
+                                           "eigenvalue solve: the solve held the GIL")
