@@ -179,6 +179,18 @@ class Simulator:
                 f"t = {st.t:.6g} s (step {st.steps}); dt = {self.dt:.3g} s with {self.integrator.name}: "
                 "reduce dt or check the inputs")
 
+    def load_compiled(self) -> None:
+        """Load the compiled stepping code now, so that the first :meth:`advance` costs what the others do.
+
+        numba loads a function from its cache at the function's first call in a process: measured 80-90 ms
+        for ``advance`` on the 2-core development VM, which made a realtime plant's first period that late (it
+        re-anchored its clock at every start).  Zero steps: the state is untouched, and the evaluation kept
+        for the records is remade by the very ``deriv`` call of construction and :meth:`reset`."""
+        st = self.state
+        _advance(self.model.p, self.model.ip, self.model.free, self.model.ext, st.y, st.mode, self.inputs.u,
+                 self.integrator.code, self.dt, 0, self._el, self._gl, self._ws, self._wy, self._el_s, self._gl_s,
+                 self._wb, self._wr, self._wk)
+
     def advance_time(self, duration: float) -> int:
         n = int(round(duration / self.dt))
         self.advance(n)

@@ -152,6 +152,24 @@ def test_bit_identical_and_chunking_invariant(settled_physical, method):
     assert a.state.t == c.state.t
 
 
+@pytest.mark.parametrize("method", ["linear_implicit_2d", "rk4"])
+def test_loading_the_compiled_code_changes_nothing(settled_physical, method):
+    """``load_compiled`` (zero steps, at the plant's start) leaves state, records and the run after it the bits
+    of a simulator that never called it."""
+    cfg, st = settled_physical
+    a = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), method, 2.5e-6)
+    b = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), method, 2.5e-6)
+    rec0 = a.scalar_record().copy()
+    b.load_compiled()
+    assert np.array_equal(a.state.y, b.state.y) and np.array_equal(a.state.mode, b.state.mode)
+    assert np.array_equal(rec0, b.scalar_record(), equal_nan=True)          # the efficiency at rest is NaN
+    assert np.array_equal(a.element_table, b.element_table) and np.array_equal(a.global_table, b.global_table)
+    a.advance(200)
+    b.advance(200)
+    assert np.array_equal(a.state.y, b.state.y) and np.array_equal(a.element_table, b.element_table)
+    assert np.array_equal(a.scalar_record(), b.scalar_record(), equal_nan=True)
+
+
 def test_inputs_change_between_steps_and_reject_nan(settled_physical):
     cfg, st = settled_physical
     sim = Simulator(ChainModel.from_config(cfg), st.copy(), Inputs.from_config(cfg), "semi_implicit", 2.5e-6)

@@ -360,4 +360,5 @@ def build(p: dict, log, progress=None) -> Built:
     # effect, not of the settling's (its applied torques and powers had shown a load the plant did not have)
     sim.inputs = inputs.copy()
     sim.reset(settled)
+    sim.load_compiled()                 # not in the first period (realtime: it was 80-90 ms late by it)
     return Built(cfg, sim, n, settled, inputs, from_cache)
