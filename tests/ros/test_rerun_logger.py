@@ -639,3 +639,15 @@ def test_launch_passes_record_dir_and_bag_to_the_logger(tmp_path):
     p = subprocess.run([str(cli), "ros", "up", "--logger", "--print"], capture_output=True, text=True, timeout=120)
     (line,) = [ln for ln in p.stdout.splitlines() if "rerun_logger" in ln.split()[0]]
     assert "record_dir:=" in line and "bag:=true" in line      # empty: the logger's default ($ROS_HOME/cvt_sim)
+
+
+def test_the_real_time_factor_counts_from_the_first_period():
+    """The plant's initial record (t = 0) comes before its start-up actions and its readers' acknowledgement:
+    a run paced exactly at real time from its first period on reads 1.0, whatever that pause was."""
+    from cvt_sim.ros.rerun_logger import _Stream
+    s = _Stream("status", period_ns=1_000_000)
+    s.add(0, 5_000_000_000, None)                           # t = 0, then a 0.4 s start-up
+    for k in range(1, 1001):
+        s.add(k * 1_000_000, 5_400_000_000 + k * 1_000_000, None)
+    assert s.real_time_factor() == pytest.approx(1.0, rel=1e-12)
+    assert s.missed == 0

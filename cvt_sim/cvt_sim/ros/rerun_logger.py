@@ -101,6 +101,7 @@ class _Stream:
         self.t: list[int] = []
         self.wall: list[int] = []
         self.first: tuple[int, int] | None = None      # (stamp, arrival) of the first message
+        self.running: tuple[int, int] | None = None    # ... of the first one stamped later than it
         self.latest: tuple[int, int] | None = None
         self.data: list[object] = []
         self.received = 0
@@ -125,12 +126,25 @@ class _Stream:
         self.last = t_ns
         if self.first is None:
             self.first = (t_ns, wall_ns)
+        elif self.running is None and t_ns > self.first[0]:
+            self.running = (t_ns, wall_ns)
         self.latest = (t_ns, wall_ns)
         self.t.append(t_ns)
         self.wall.append(wall_ns)
         self.data.append(payload)
         self.received += 1
         return True
+
+    def real_time_factor(self) -> float | None:
+        """Simulated over wall time from the second stamp to the latest.  The plant publishes its initial state
+        (the first stamp) before it starts: it waits there for its readers' acknowledgement
+        (``wait_for_subscribers``), freezes its garbage and takes its CPU and memory, and its realtime clock
+        starts after that (measured 0.1-0.4 s in the main job, a real-time factor of 0.978 for a run that was
+        never behind by more than 6 ms).  That is start-up, not the run."""
+        a, b = self.running, self.latest
+        if a is None or b is None or b[1] <= a[1]:
+            return None
+        return (b[0] - a[0]) / (b[1] - a[1])
 
     def take(self):
         t, w, d = np.array(self.t, dtype=np.int64), np.array(self.wall, dtype=np.int64), self.data
@@ -256,7 +270,7 @@ class RerunLogger:
         self.segment += 1
         self._pre_reset_last = {n: s.last for n, s in self.streams.items()}
         for s in self.streams.values():
-            s.last = s.first = s.latest = None
+            s.last = s.first = s.running = s.latest = None
         self._flushed_sim_ns = None
         self._e_in_state = None
         self.log.info(f"stamps went back (reset of the plant): recording continues in {self._segment_path()}")
@@ -504,11 +518,7 @@ class RerunLogger:
             return (self._segment_max_ns - self._flushed_sim_ns) * 1e-9
 
     def _rtf(self) -> float | None:
-        """Simulated over wall time between the first and the latest status of this recording."""
-        s = self.streams[self.T.STATUS]
-        if s.first is None or s.latest is None or s.latest[1] <= s.first[1]:
-            return None
-        return (s.latest[0] - s.first[0]) / (s.latest[1] - s.first[1])
+        return self.streams[self.T.STATUS].real_time_factor()
 
     def _progress(self) -> None:
         pf = self.p["progress_file"]

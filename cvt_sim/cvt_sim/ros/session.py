@@ -185,7 +185,7 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
         return "n/a" if v is None else format(v, fmt)
     print("cvt-sim session: summary (read back from the recording)", file=out)
     print(f"  simulated {f('sim_time_s', '.3f')} s, {sm.get('status_records')} status records, real-time factor "
-          f"{f('real_time_factor', '.3f')} (simulated over wall time from the first status on: start-up not counted)",
+          f"{f('real_time_factor', '.3f')} (simulated over wall time from the first period on: start-up not counted)",
           file=out)
     rt = sm.get("realtime") or {}
     if sm.get("mode", "realtime") == "realtime":
