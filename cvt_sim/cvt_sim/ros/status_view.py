@@ -90,16 +90,20 @@ def as_json(records: list) -> dict:
 
 
 def cmd_status(a) -> int:
-    from ..ros.runtime import quiet_rosidl_import
+    from ..ros.runtime import early_stop_flag, quiet_rosidl_import
+    # Ctrl-C / SIGTERM: during start-up the process ends at once (status 0); then they only set the flag the
+    # loop polls, so no KeyboardInterrupt lands inside rclpy's executor (a CI run once hung 30 s there)
+    stop = early_stop_flag()
     quiet_rosidl_import()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
+    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import PointCloud2
     sections = _sections(a.only)
     ctx = rclpy.Context()
-    rclpy.init(args=None, context=ctx)
+    rclpy.init(args=None, context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("cvt_sim_status_view", namespace=a.namespace, context=ctx,
                              start_parameter_services=False)
     qos = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -122,10 +126,13 @@ def cmd_status(a) -> int:
             out.append((s, rec, lt.arrived))
         return out
 
+    stop.started()
     try:
         if a.once:
             deadline = time.monotonic() + a.timeout
             while any(lt.raw is None for lt in latest) and time.monotonic() < deadline:
+                if stop:
+                    return 0
                 ex.spin_once(timeout_sec=0.05)
             missing = [f"{node.get_namespace().rstrip('/')}/{s[0]}" for s, lt in zip(sections, latest)
                        if lt.raw is None]
@@ -141,7 +148,7 @@ def cmd_status(a) -> int:
                 print(render(snap, None, node.get_namespace()))
             return 0
         next_draw = 0.0
-        while True:
+        while not stop:
             ex.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if now >= next_draw:
@@ -152,7 +159,6 @@ def cmd_status(a) -> int:
                     sys.stdout.write(text + "\n")
                 sys.stdout.flush()
                 next_draw = now + a.period
-    except KeyboardInterrupt:
         return 0
     finally:
         ex.shutdown(timeout_sec=1.0)
