@@ -32,6 +32,10 @@ class OutputWriter:
             self.pubs = create_output_publishers(node, p["qos_depth"])
         self.msgs = OutputMessages(plant.sim, p["frame_id"])
         self.publisher = Publisher(p["publisher"] == "thread")
+        # the node's own records (diagnostics) are written by a thread in every publisher mode: converting a
+        # 45-key DiagnosticArray to its C message took the stepping thread 0.2-0.4 ms, most of a period's
+        # slack, and each record made a late period (2-3 per 1 000 at 2 records a second, 0.6-1.0 at one in 5 s)
+        self.aside = self.publisher if self.publisher.threaded else Publisher(True)
         self.pending: list = []             # messages of this period not yet handed to the publisher
         self._wanted: int | None = None       # bits of the writers with a subscriber (inline / thread)
         self._wanted_wall = 0.0
@@ -102,6 +106,10 @@ class OutputWriter:
         self.pubs = create_output_publishers(self.node, self.p["qos_depth"])
         self._wanted = None
 
+    def publish_aside(self, pub, msg) -> None:
+        """A message that is not one of the period's outputs, written off the stepping thread."""
+        self.aside.put([(pub, msg)])
+
     def handoff(self) -> None:
         if self.pending:
             batch, self.pending = self.pending, []
@@ -111,6 +119,8 @@ class OutputWriter:
         out = []
         if self.publisher.error:
             out.append(f"publisher thread: {self.publisher.error}")
+        if self.aside is not self.publisher and self.aside.error:
+            out.append(f"diagnostics writer: {self.aside.error}")
         if self.ring is not None and not self.ring.alive():
             out.append(self.ring.error)
         if self.ring_error:
@@ -120,5 +130,7 @@ class OutputWriter:
     def close(self) -> None:
         self.handoff()
         self.publisher.close()          # the last periods' messages go out before the node goes
+        if self.aside is not self.publisher:
+            self.aside.close()
         if self.ring is not None:
             self.ring.close(PUBLISH_DRAIN_S)

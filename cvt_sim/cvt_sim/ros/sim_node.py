@@ -227,7 +227,7 @@ class SimNode:
         # /diagnostics is about the node, so its stamp is the simulated time when /clock is published
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self.C.stamp(t) if p["publish_clock"] else Time(sec=ns // 10**9, nanosec=ns % 10**9)
-        self.out.pending.append((self.pub_diag, arr))
+        self.out.publish_aside(self.pub_diag, arr)
 
     def _wrong_type_publishers(self) -> list[str]:        # executor thread (a steady timer)
         ns = self.node.get_namespace().rstrip("/")
