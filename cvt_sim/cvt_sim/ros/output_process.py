@@ -16,7 +16,7 @@ calls, which order memory on every architecture (x86 and ARM64 alike: a slot's s
 commit's write, the child's loads after its read; the same for a freed slot).  Plain stores to shared
 memory carry no such order on ARM64, so no decision rests on them.  The parent keeps its own counts
 (written, freed) and waits while ``written - freed == slots`` (back-pressure: nothing is dropped, a slow
-reader makes a late period); it reads the free count only then (no system call while the ring has room).
+reader makes a late period); it reads the free count then and every ``BACKLOG_SAMPLE`` commits (below).
 The child blocks on the commit eventfd when it has nothing to publish (one system call a period, instead
 of the 4-6 DDS writes, each waking a reader).
 
