@@ -212,13 +212,13 @@ CDR_LITTLE_ENDIAN = (b"\x00\x01", b"\x00\x03")    # CDR and PL_CDR, little-endia
 
 
 def stamp_ns_of(data: bytes) -> int:
-    """The header stamp of a serialized message whose first field is a ``std_msgs/Header`` (or ``/clock``'s
-    ``builtin_interfaces/Time``), in ns: after the 4-byte encapsulation header, int32 sec and uint32 nanosec."""
-    import struct
+    """The header stamp (ns) of a serialized message whose first field is a ``std_msgs/Header`` (or ``/clock``'s
+    ``builtin_interfaces/Time``), read by the logger's reader (``cvt_sim.ros.raw_decode.stamp_ns``) once the
+    encapsulation says little-endian CDR."""
+    from cvt_sim.ros.raw_decode import stamp_ns
     if bytes(data[:2]) not in CDR_LITTLE_ENDIAN:
         raise ValueError(f"not a little-endian CDR message (encapsulation {bytes(data[:4])!r})")
-    sec, nsec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nsec
+    return stamp_ns(data)
 
 
 def random_domain() -> int:

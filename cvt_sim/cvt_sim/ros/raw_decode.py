@@ -31,7 +31,8 @@ import numpy as np
 STAMP = (4, 12)               # a message that starts with a Header (or a Time): int32 sec, uint32 nanosec
 
 
-def _stamp_ns(raw: bytes) -> int:
+def stamp_ns(raw: bytes) -> int:
+    """The stamp (ns) of a serialized message that starts with a Header or a Time (little-endian CDR)."""
     sec, nsec = struct.unpack_from("<iI", raw, 4)
     return sec * 1_000_000_000 + nsec
 
@@ -89,7 +90,7 @@ class RawDecoder:
         tp = self.template
         if tp is not None and tp.matches(mv):
             self.fast += 1
-            return (_stamp_ns(raw) if k.stamp else None), k.fast(mv, tp.offsets, tp.ref)
+            return (stamp_ns(raw) if k.stamp else None), k.fast(mv, tp.offsets, tp.ref)
         self.slow += 1
         try:
             msg = self._deserialize(raw, k.msg_type)
@@ -106,7 +107,7 @@ class RawDecoder:
 
     def _template(self, raw: bytes, msg, payload, t_ns) -> _Template | None:
         k = self.kind
-        if k.stamp and _stamp_ns(raw) != t_ns:
+        if k.stamp and stamp_ns(raw) != t_ns:
             return None
         offsets, sizes = [], []
         for b in k.blocks(msg, payload):

@@ -189,8 +189,8 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
           file=out)
     rt = sm.get("realtime") or {}
     if sm.get("mode", "realtime") == "realtime":
+        late = _outputs_late(rt)
         if rt.get("held"):
-            late = _outputs_late(rt)
             print(f"  real time: held (real-time factor >= {REALTIME_HELD_RTF:g}, {rt.get('reanchors', 0)} re-anchors, "
                   f"{rt.get('overruns', 'n/a')} late periods)" + (f"; but {late}" if late else ""), file=out)
         else:
@@ -207,8 +207,8 @@ def print_summary(sm: dict, out=sys.stdout) -> None:
                            f"plant process {rt.get('plant_cpu_per_wall', float('nan')):.2f} cores"
                            + ("; the machine is too slow or too loaded for this plant" if rt["stepping_fraction"] > 0.9
                               else "; the rest went to telemetry and waiting for the CPU"))
-            if _outputs_late(rt):
-                why.append(_outputs_late(rt))
+            if late:
+                why.append(late)
             print("  real time: NOT held" + (": " + "; ".join(why) if why else " (no diagnostics in the recording)"),
                   file=out)
             print("    the commands reached the plant late, so the figures below are the rig's, not the controller's; "

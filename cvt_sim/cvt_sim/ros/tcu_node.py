@@ -113,9 +113,8 @@ class Tcu:
         self.pub_ps = nd.create_publisher(FluidPressure, T.CMD_SECONDARY_PRESSURE, T.COMMAND_QOS)
         self.pub_act = nd.create_publisher(Float64MultiArray, T.CMD_ACTUATORS, T.COMMAND_QOS)
         self.pub_ready = nd.create_publisher(Header, T.CMD_READY, T.COMMAND_QOS)
-        depth = int(self.p["qos_depth"])
         self.pub_status = nd.create_publisher(PointCloud2, T.TCU_STATUS,
-                                              T.with_depth(T.OUTPUT_QOS, depth) if depth != T.QOS_DEPTH else T.OUTPUT_QOS)
+                                              T.with_depth(T.OUTPUT_QOS, int(self.p["qos_depth"])))
         # both per-period messages go out from serialized templates (convert.Serialized): building them as Python
         # messages each period took a tenth of this node's CPU
         self._status_bytes = self.C.RecordSerializer(self.C.TCU_STATUS_FIELDS)
