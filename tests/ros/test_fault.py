@@ -57,9 +57,22 @@ def test_divergence_is_reported_and_reset_recovers():
     diag = {}
     client.node.create_subscription(DiagnosticArray, T.DIAGNOSTICS,
                                     lambda m: diag.update(C.diagnostic_values(m) or {}), 10)
+    # the NaN goes in on the stepping thread, between two periods (after the period's commands, before its
+    # advance): written from this thread it landed inside the compiled advance, which runs without the GIL and
+    # could write the coordinate back over it (a CI run saw no fault in 240 s)
+    poison = threading.Event()
+    stepper = plant.plant
+    apply_commands = stepper.apply_commands
+
+    def apply_commands_then_poison():
+        apply_commands()
+        if poison.is_set():
+            poison.clear()
+            stepper.sim.state.y[0] = math.nan               # the state stops being finite
+    stepper.apply_commands = apply_commands_then_poison
     try:
         client.spin_until(lambda: len(joints) > 3, what="plant running")
-        plant.sim.state.y[0] = math.nan                     # the state stops being finite
+        poison.set()
         client.spin_until(lambda: diag.get("fault") == "true", what="fault report")
         # caught by the core (SimulationDiverged) or, first, by the node's finiteness check before publishing
         cause = diag["fault_cause"]
