@@ -29,7 +29,7 @@ TWO_PI = 2.0 * math.pi
 INVOLUTE_SERIES_MAX_PHI = 0.5     # rad; joints bend by ~0.16 rad on a 58 mm pulley
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def wrap_angle(a: float) -> float:
     """Wrap an angle into (-pi, pi]."""
     if -math.pi < a <= math.pi:
@@ -40,7 +40,7 @@ def wrap_angle(a: float) -> float:
     return r
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def involute_offsets(phi: float, rb: float) -> tuple[float, float, float]:
     """Offsets of the joint contact points for relative rotation ``phi`` [rad].
 
@@ -65,7 +65,7 @@ def involute_offsets(phi: float, rb: float) -> tuple[float, float, float]:
     return -rb * (s - phi * c), rb * (c + phi * s - 1.0), 0.5 * rb * p2
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def involute_offset_derivatives(phi: float, rb: float) -> tuple[float, float, float]:
     """``d/dphi`` of :func:`involute_offsets`: ``a'(phi) = Rb phi (-sin phi, cos phi)``, ``b'(phi) = (0, Rb phi)``."""
     if phi <= 0.0 or rb == 0.0:

@@ -95,6 +95,37 @@ def test_stages_in_order_reproduce_deriv(settled_physical, physical, friction_la
     assert {1, 2} <= set(el[:, L.E_PULLEY].astype(int))
 
 
+# the per-element outputs a step reads back from its own force evaluation (drift, post-step, stick springs,
+# the stick laws' pulley acceleration); the others are only published
+EL_READ_BY_THE_STEP = (L.E_FN, L.E_PULLEY, L.E_UC, L.E_UG, L.E_ETX, L.E_ETY, L.E_LX, L.E_LY, L.E_RHO)
+
+
+@pytest.mark.parametrize("friction_law", [L.FRICTION_LEINE, L.FRICTION_ELASTOPLASTIC])
+def test_deriv_without_outputs_changes_nothing_the_step_reads(settled_physical, physical, friction_law):
+    """``deriv(..., outputs=False)`` (the steppers' call) skips only published columns of ``el``: the
+    derivative, the workspace, the globals, the modes and what the step reads of ``el`` are the same bits."""
+    _, state = settled_physical
+    model = physical.fixture(friction_law=friction_law)
+    u = np.zeros(L.NU)
+    u[L.U_T_IN], u[L.U_T_LOAD] = 20.0, 20.0
+    u[L.U_P_PRIMARY], u[L.U_P_SECONDARY] = 2e6, 1.5e6
+    y = state.y.copy()
+    y[3 * model.n:6 * model.n] += 1e-3 * np.sin(np.arange(3 * model.n))
+    full, lean = _arrays(model), _arrays(model)
+    lean[1][:] = 7.0                          # stale values from an earlier evaluation
+    mode_f, mode_l = state.mode.copy(), state.mode.copy()
+    deriv(model.p, model.ip, model.free, model.ext, y, mode_f, u, True, *full, False, True)
+    deriv(model.p, model.ip, model.free, model.ext, y, mode_l, u, True, *lean, False, False)
+    for what, a, b in (("dy", full[0], lean[0]), ("gl", full[2], lean[2]), ("ws", full[3], lean[3]),
+                       ("mode", mode_f, mode_l)):
+        assert np.array_equal(a, b), f"{what} differs without the outputs"
+    assert np.array_equal(full[1][:, L.E_INC], lean[1][:, L.E_INC]), "contact flags differ without the outputs"
+    inc = full[1][:, L.E_INC] == 1.0
+    assert inc.sum() > 10
+    for col in EL_READ_BY_THE_STEP:
+        assert np.array_equal(full[1][inc, col], lean[1][inc, col]), f"el column {col} differs without the outputs"
+
+
 def _close_in_block(got, want, what):
     scale = float(np.max(np.abs(want))) if want.size else 0.0
     np.testing.assert_allclose(got, want, rtol=0.0, atol=COMPOSITION_REL_TOL * scale, err_msg=what)

@@ -29,7 +29,7 @@ from numba import njit
 from .util import FASTMATH
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def orifice_flow(p_up, p_down, cd_av, rho, q_max, dp_lam):
     """Signed flow [m^3/s] from ``p_up`` to ``p_down`` through the metering orifice, rate-limited."""
     dp = p_up - p_down
@@ -41,14 +41,14 @@ def orifice_flow(p_up, p_down, cd_av, rho, q_max, dp_lam):
     return q
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def cylinder_volume(v0, zmax, area, zs):
     """Oil volume of the cylinder [m^3] at sheave travel ``zs`` (``v0`` at the open stop ``zmax``)."""
     v = v0 + area * (zmax - zs)
     return v if v > 0.1 * v0 else 0.1 * v0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def valve_flow(p_v, p_c, p_s, cd_av, rho, q_max, dp_lam):
     """Flow into the cylinder [m^3/s]: filling from ``min(p_v, p_s)``, draining towards ``p_v``."""
     if p_v > p_c:
@@ -57,7 +57,7 @@ def valve_flow(p_v, p_c, p_s, cd_av, rho, q_max, dp_lam):
     return orifice_flow(p_v, p_c, cd_av, rho, q_max, dp_lam)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def valve_cylinder(p_cmd, area, zs, zd, p_v, p_c, two_pi_fv, p_s, cd_av, rho, q_max, dp_lam, bulk, v0, zmax):
     """Piston force [N] (closing the groove), the rates ``(p_v', p_c')`` and the flow ``Q`` of one pulley."""
     dpv = two_pi_fv * (p_cmd - p_v)

@@ -24,8 +24,8 @@ from .stages import (actuators, applied_pulley_torque, bodies, contact, energy, 
 from .util import FASTMATH
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws, trig_ready=False):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws, trig_ready=False, outputs=True):
     """Evaluate ``dy = f(y)`` and every per-step output.
 
     Parameters
@@ -39,19 +39,24 @@ def deriv(p, ip, free, ext, y, mode, u, decide, dy, el, gl, ws, trig_ready=False
          step -- and the stick laws' pin-point terms).
     trig_ready : bool, ``ws[:, W_COS/W_SIN]`` already hold the rotations of ``y`` (the steppers' exact
          anchor drift leaves them there); the default computes them.
+    outputs : bool, write every per-element output.  The steppers pass ``False``: then ``el`` gets only what
+         the step itself reads (the contact flags ``E_INC`` and, for the pins in contact, the contact frame,
+         slip, normal force and pulley), and the columns only published (tension, joint force, approach,
+         slip speed, friction forces, stick flag) keep stale values.  ``advance`` ends with a full
+         evaluation at the state it returns, which is what the outputs are taken from.
     """
     mk = unpack_model(p, ip, free, ext)
-    kinematics(mk, y, ws, el, trig_ready)
-    e_pot, p_damp_j = joints(mk, y, ws, el)
+    kinematics(mk, y, ws, el, trig_ready, outputs)
+    e_pot, p_damp_j = joints(mk, y, ws, el, outputs)
     om_p0, om_p1 = pulley_rates(mk, y)
     t_app0, e0, t_app1, e1 = pulley_drive(mk, y, u, om_p0, om_p1)
     zs0, zs1, zd0, zd1 = sheave_motion(mk, y)
     clamp0, clamp1, nc0, nc1, p_damp_c, e_pot = contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1,
-                                                        e_pot)
+                                                        e_pot, outputs)
     omd0, omd1, z0dd0, z0dd1 = stick_frame_accel(mk, y, u, mode, decide, ws, el, om_p0, om_p1, zs0, zs1, zd0, zd1,
                                                  clamp0, clamp1, t_app0, t_app1)
     tq0, tq1, clamp0, clamp1, p_fric, p_stick = friction(mk, y, mode, decide, ws, el, dy, omd0, omd1, z0dd0,
-                                                         z0dd1, clamp0, clamp1)
+                                                         z0dd1, clamp0, clamp1, outputs)
     e_kin, vgradv, vsum = bodies(mk, y, ws, dy)
     e_kin, vgradv = pulleys(mk, y, dy, om_p0, om_p1, t_app0, e0, t_app1, e1, tq0, tq1, e_kin, vgradv)
     fp0, fp1 = actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1)   # the actuator stage: the clamp force's one source

@@ -15,7 +15,7 @@ from .layout import CONTACT_HERTZ, CONTACT_HERTZ_SERIES, CONTACT_LINEAR
 HERTZ_SERIES_HALLEY_ITERATIONS = 3
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def hertz_series_force(delta, kappa, k_pin, k13=-1.0, k23=-1.0):
     """Force of a Hertz contact ``delta_h = (F/kappa)^(2/3)`` in series with a linear pin ``F/k_pin``.
 
@@ -43,7 +43,7 @@ def hertz_series_force(delta, kappa, k_pin, k13=-1.0, k23=-1.0):
     return f, 0.4 * f * x * x / k23 + 0.5 * f * f / k_pin
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def elastic_face_force(law, delta, k_lin, kappa, k_pin, k13=-1.0, k23=-1.0):
     """Elastic normal force per face and its stored energy for approach ``delta`` [m]."""
     if delta <= 0.0:
@@ -58,7 +58,7 @@ def elastic_face_force(law, delta, k_lin, kappa, k_pin, k13=-1.0, k23=-1.0):
     return 0.0, 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def face_normal_force(law, delta, delta_rate, k_lin, kappa, k_pin, c_n, k13=-1.0, k23=-1.0):
     """Unilateral normal force per face ``F_n = max(0, F_el(delta) + c_n delta')`` (never pulls).
 
@@ -73,7 +73,7 @@ def face_normal_force(law, delta, delta_rate, k_lin, kappa, k_pin, c_n, k13=-1.0
     return fn, f_el, u_el
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def groove_approach(rho, rho_rate, z0, z0_rate, w, tan_b, sin_b, cos_b):
     """Normal approach per face ``delta = (w - g(rho)) cos(beta)``, ``g = z0 + rho tan(beta)``, and its rate."""
     delta = (w - (z0 + rho * tan_b)) * cos_b

@@ -23,7 +23,7 @@ from .layout import (FRICTION_COULOMB, FRICTION_ELASTOPLASTIC, FRICTION_KARNOPP,
                      MODE_FREE, MODE_SLIP, MODE_STICK, MODE_TRANSITION)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _solve2(g11, g12, g22, rx, ry):
     det = g11 * g22 - g12 * g12
     if det <= 0.0:
@@ -31,7 +31,7 @@ def _solve2(g11, g12, g22, rx, ry):
     return (g22 * rx - g12 * ry) / det, (g11 * ry - g12 * rx) / det
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _cap(fx, fy, fmax):
     m = _norm2(fx, fy)
     if m > fmax and m > 0.0:
@@ -40,7 +40,7 @@ def _cap(fx, fy, fmax):
     return fx, fy
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _slip(uc, ug, mu_n):
     v = _norm2(uc, ug)
     if v > 0.0:
@@ -48,7 +48,7 @@ def _slip(uc, ug, mu_n):
     return 0.0, 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def leine_mode(uc, ug, n_total, fapp_c, fapp_g, mus, dv):
     """Mode of the Leine switch model: slip outside the band, stick if ``|F_app| <= mu_s N``, else transition."""
     if _norm2(uc, ug) > dv:
@@ -58,7 +58,7 @@ def leine_mode(uc, ug, n_total, fapp_c, fapp_g, mus, dv):
     return MODE_TRANSITION
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def friction_force(law, mode, decide, uc, ug, n_total, ac, ag, g11, g12, g22,
                    zc, zg, mus, mud, dv, taus, kt, ct):
     """Tangential force ``(f_c, f_g)`` of both faces and the friction mode.
@@ -107,7 +107,7 @@ def friction_force(law, mode, decide, uc, ug, n_total, ac, ag, g11, g12, g22,
     return 0.0, 0.0, mode
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def elastoplastic_project(zc, zg, n_total, mode, mus, mud, kt):
     """End-of-step Cundall-Strack update: the anchor slides when the spring exceeds the cap.
 

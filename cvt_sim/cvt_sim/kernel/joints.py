@@ -8,7 +8,7 @@ from .util import FASTMATH
 from ..geometry import involute_offsets, wrap_angle
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def joint_levers(th_i, c_i, s_i, th_j, c_j, s_j, ax0, ay0, bx0, by0, rb):
     """World-frame lever arms of the joint between element ``i`` (behind) and ``j = i+1`` (ahead).
 
@@ -30,7 +30,7 @@ def joint_levers(th_i, c_i, s_i, th_j, c_j, s_j, ax0, ay0, bx0, by0, rb):
     return bwx, bwy, awx, awy, phi
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def joint_force(xi, yi, vxi, vyi, omi, xj, yj, vxj, vyj, omj, bwx, bwy, awx, awy, k, c):
     """Spring-damper force ``F = k s + c s'`` of a joint, acting ``+F`` on ``i`` and ``-F`` on ``j``.
 

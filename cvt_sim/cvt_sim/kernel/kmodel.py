@@ -44,7 +44,7 @@ KernelModel = namedtuple("KernelModel", (
 ))
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def unpack_model(p, ip, free, ext):
     """:class:`KernelModel` of the packed arrays (``p`` float64[NP], ``ip`` int64[NI], ``free``, ``ext``)."""
     n = free.shape[0]

@@ -10,6 +10,9 @@ a loop that does nothing but keep one value alive (``_loop_empty``) and subtract
 figure.  Stages run alone keep their data in the L1/L2 caches more than a full step does, so their
 sum may fall a little short of the measured step: the bench prints both.
 
+Each force stage runs as the steppers run it, without the outputs that only the published records need
+(``deriv(..., outputs=False)``).
+
 The stages of a step of the linear-implicit family (``kernel.step._linear_implicit_step``):
 ``synced`` (rates extrapolated to the coordinates), ``deriv`` (force evaluation, itself
 ``kinematics``, ``joints``, ``contact``, ``friction``, ``bodies..energy``), ``assemble`` (blocks and
@@ -39,48 +42,48 @@ def _loop_empty(x, n_calls):
     return s
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_copy(dst, src, n_calls):
     for _ in range(n_calls):
         dst[:] = src
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_deriv(p, ip, free, ext, y, mode, u, dy, el, gl, ws, trig_ready, n_calls):
     for _ in range(n_calls):
-        deriv(p, ip, free, ext, y, mode, u, True, dy, el, gl, ws, trig_ready)
+        deriv(p, ip, free, ext, y, mode, u, True, dy, el, gl, ws, trig_ready, False)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_kinematics(p, ip, free, ext, y, ws, el, trig_ready, n_calls):
     mk = unpack_model(p, ip, free, ext)
     for _ in range(n_calls):
-        S.kinematics(mk, y, ws, el, trig_ready)
+        S.kinematics(mk, y, ws, el, trig_ready, False)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_joints(p, ip, free, ext, y, ws, el, n_calls):
     mk = unpack_model(p, ip, free, ext)
     e = 0.0
     for _ in range(n_calls):
-        e_pot, p_d = S.joints(mk, y, ws, el)
+        e_pot, p_d = S.joints(mk, y, ws, el, False)
         e += e_pot + p_d
     return e
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_contact(p, ip, free, ext, y, mode, ws, el, dy, n_calls):
     mk = unpack_model(p, ip, free, ext)
     om_p0, om_p1 = S.pulley_rates(mk, y)
     zs0, zs1, zd0, zd1 = S.sheave_motion(mk, y)
     e = 0.0
     for _ in range(n_calls):
-        c0, c1, nc0, nc1, pdc, ep = S.contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1, 0.0)
+        c0, c1, nc0, nc1, pdc, ep = S.contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1, 0.0, False)
         e += c0 + c1 + ep
     return e
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_friction(p, ip, free, ext, y, mode, u, ws, el, dy, clamp0, clamp1, n_calls):
     mk = unpack_model(p, ip, free, ext)
     om_p0, om_p1 = S.pulley_rates(mk, y)
@@ -91,12 +94,12 @@ def _loop_friction(p, ip, free, ext, y, mode, u, ws, el, dy, clamp0, clamp1, n_c
         omd0, omd1, z0dd0, z0dd1 = S.stick_frame_accel(mk, y, u, mode, True, ws, el, om_p0, om_p1, zs0, zs1, zd0,
                                                        zd1, clamp0, clamp1, t_app0, t_app1)
         tq0, tq1, c0, c1, pf, ps = S.friction(mk, y, mode, True, ws, el, dy, omd0, omd1, z0dd0, z0dd1, clamp0,
-                                              clamp1)
+                                              clamp1, False)
         e += tq0 + tq1 + pf
     return e
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_bodies_to_energy(p, ip, free, ext, y, u, ws, dy, gl, n_calls):
     mk = unpack_model(p, ip, free, ext)
     om_p0, om_p1 = S.pulley_rates(mk, y)
@@ -112,19 +115,19 @@ def _loop_bodies_to_energy(p, ip, free, ext, y, u, ws, dy, gl, n_calls):
                  vgradv, vsum, pp, 0.0, 0.0, 0.0, psh, 0.0)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_synced(ip, y, wy, n, n_calls):
     for _ in range(n_calls):
         _synced_rates(ip, y, wy, n)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf, n_calls):
     for _ in range(n_calls):
         _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_solve(wb, wr, wr0, wk, n_calls):
     n = wr.shape[0]
     for _ in range(n_calls):
@@ -132,13 +135,13 @@ def _loop_solve(wb, wr, wr0, wk, n_calls):
         _solve_ring(wb[0], wb[1], wb[2], wb[3], wr, n, wk)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf, n_calls):
     for _ in range(n_calls):
         _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_joint_solve(p, ip, free, dt, ws, wy, wj, wrj, wrj0, n_calls):
     nj = _n_joints(ip, free.shape[0])
     for _ in range(n_calls):
@@ -147,7 +150,7 @@ def _loop_joint_solve(p, ip, free, dt, ws, wy, wj, wrj, wrj0, n_calls):
         _joint_rates(p, ip, free, dt, ws, wy, wj, wrj)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _loop_update(p, ip, free, y, y0, mode, u, dt, el, gl, ws, wy, wr, trap, n_calls):
     n = free.shape[0]
     for _ in range(n_calls):

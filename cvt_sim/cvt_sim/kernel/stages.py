@@ -43,10 +43,11 @@ from .util import norm2 as _norm2
 
 
 # ---- kinematics ------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def kinematics(mk, y, ws, el, trig_ready=False):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def kinematics(mk, y, ws, el, trig_ready=False, outputs=True):
     """Element rotations (``ws[:, W_COS/W_SIN]``, kept if ``trig_ready``), force accumulators set to the
-    external loads, ``el`` cleared."""
+    external loads, ``el`` cleared (without ``outputs``, only its contact flags ``E_INC``: see :func:`deriv
+    <cvt_sim.kernel.assembly.deriv>`)."""
     n = mk.n
     oth = B_TH * n
     if not trig_ready:          # the same bits as the steppers' vectorised rotations (util.rotations)
@@ -55,17 +56,20 @@ def kinematics(mk, y, ws, el, trig_ready=False):
         ws[i, W_FX] = mk.ext[i, 0]
         ws[i, W_FY] = mk.ext[i, 1]
         ws[i, W_TZ] = mk.ext[i, 2]
-        for f in range(NEL):
-            el[i, f] = 0.0
+        if outputs:
+            for f in range(NEL):
+                el[i, f] = 0.0
+        else:
+            el[i, E_INC] = 0.0
 
 
 # ---- joints ----------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def joints(mk, y, ws, el):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def joints(mk, y, ws, el, outputs=True):
     """Joint spring-dampers (model-spec §3): forces and moments on both elements of every joint.
 
     Adds to the force accumulators, stores the lever arms (``W_BWX..W_AWY``) for the implicit step,
-    writes tension and joint force to ``el``.  Returns ``(e_pot, p_damp_joint)``: the joints' stored
+    writes tension and joint force to ``el`` (if ``outputs``).  Returns ``(e_pot, p_damp_joint)``: the joints' stored
     energy and damping power.
     """
     n = mk.n
@@ -98,6 +102,8 @@ def joints(mk, y, ws, el):
         ws[i, W_AWY] = awy
         e_pot += 0.5 * k_j * (sx * sx + sy * sy)
         p_damp_j += c_j * (sdx * sdx + sdy * sdy)
+        if not outputs:
+            continue
         dcx = y[j] - y[i]
         dcy = y[B_Y * n + j] - y[B_Y * n + i]
         lc = _norm2(dcx, dcy)
@@ -109,7 +115,7 @@ def joints(mk, y, ws, el):
 
 
 # ---- pulleys: applied torques ------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def applied_pulley_torque(k, omega_z, pi_int, u, kw, ki):
     """z-up torque applied to pulley ``k`` (0 primary, 1 secondary) and the speed error (speed mode).
 
@@ -131,7 +137,7 @@ def applied_pulley_torque(k, omega_z, pi_int, u, kw, ki):
     return t_cmd, 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def pulley_drive(mk, y, u, om_p0, om_p1):
     """Applied torques of both pulleys at rates ``om_p0/1`` and their speed errors: ``(t_app0, e0, t_app1, e1)``."""
     b = o_glob(mk.n)
@@ -140,7 +146,7 @@ def pulley_drive(mk, y, u, om_p0, om_p1):
     return t_app0, e0, t_app1, e1
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def pulley_rates(mk, y):
     """Angular rates of both pulleys ``(om_p0, om_p1)`` [rad/s, z-up]."""
     b = o_glob(mk.n)
@@ -148,7 +154,7 @@ def pulley_rates(mk, y):
 
 
 # ---- sheaves: travel, actuators ------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def stop_force(z, zmin, zmax, kstop):
     """End-stop force on the sheave travel and its stored energy."""
     if z < zmin:
@@ -160,7 +166,7 @@ def stop_force(z, zmin, zmax, kstop):
     return 0.0, 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def sheave_motion(mk, y):
     """Travel and rate of both movable sheaves ``(zs0, zs1, zd0, zd1)``; the rates are 0 unless pressure-driven."""
     b = o_glob(mk.n)
@@ -171,7 +177,7 @@ def sheave_motion(mk, y):
     return zs0, zs1, zd0, zd1
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def piston_forces(mk, y, u):
     """Axial force of each actuator on its movable sheave, pushing the halves together ``(fp0, fp1)`` [N].
 
@@ -187,7 +193,7 @@ def piston_forces(mk, y, u):
     return (mk.area_p * pc0 if pc0 > 0.0 else 0.0), (mk.area_s * pc1 if pc1 > 0.0 else 0.0)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1):
     """The actuator stage: piston forces ``(fp0, fp1)`` and the rates of the valve and cylinder pressures.
 
@@ -221,14 +227,14 @@ def actuators(mk, y, u, dy, gl, zs0, zs1, zd0, zd1):
 
 
 # ---- contact -----------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1, e_pot):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1, e_pot, outputs=True):
     """Pin-sheave contact (model-spec §4): detection, approach, normal force and the wedge's in-plane push.
 
     Adds the push to the force accumulators; for the stick laws stores the pin point's relative
     acceleration under every non-friction force (``W_AC, W_AG``) and its effective inverse mass
     without the pulley (``W_G11..W_G22``); writes the contact outputs to ``el`` (``E_INC = 1`` marks a
-    contact) and zero anchor rates to ``dy``; frees (``MODE_FREE``) pins out of contact.  Returns
+    contact; the approach and the slip speed only if ``outputs``) and zero anchor rates to ``dy``; frees (``MODE_FREE``) pins out of contact.  Returns
     ``(clamp0, clamp1, nc0, nc1, p_damp_contact, e_pot)``: the normal share of the clamp forces, the
     pins in contact per pulley, the contact damping power and ``e_pot`` plus the contacts' energy.
     """
@@ -330,14 +336,15 @@ def contact(mk, y, mode, ws, el, dy, om_p0, om_p1, zs0, zs1, zd0, zd1, e_pot):
         el[i, E_LX] = lx
         el[i, E_LY] = ly
         el[i, E_RHO] = rho
-        el[i, E_DELTA] = delta
-        el[i, E_SLIP] = _norm2(uc, ug)
         el[i, E_INC] = 1.0
+        if outputs:
+            el[i, E_DELTA] = delta
+            el[i, E_SLIP] = _norm2(uc, ug)
     return clamp0, clamp1, nc0, nc1, p_damp_c, e_pot
 
 
 # ---- friction --------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _pulley_accel_with_stuck_pins(ws, el, mode, decide, law_f, n, sin_b, z0dd0, z0dd1, tnet0, tnet1, jp,
                                   mus, mud, dv, taus):
     """Angular accelerations of the two pulleys with the pins that stick to them (``leine``/``karnopp``).
@@ -398,7 +405,7 @@ def _pulley_accel_with_stuck_pins(ws, el, mode, decide, law_f, n, sin_b, z0dd0, 
     return num0 / den0, num1 / den1
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def stick_frame_accel(mk, y, u, mode, decide, ws, el, om_p0, om_p1, zs0, zs1, zd0, zd1, clamp0, clamp1, t_app0,
                       t_app1):
     """Accelerations of the pulleys and half-gaps seen by the stick laws (their frame moves with both).
@@ -428,12 +435,13 @@ def stick_frame_accel(mk, y, u, mode, decide, ws, el, om_p0, om_p1, zs0, zs1, zd
     return omd0, omd1, z0dd0, z0dd1
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
-def friction(mk, y, mode, decide, ws, el, dy, omd0, omd1, z0dd0, z0dd1, clamp0, clamp1):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def friction(mk, y, mode, decide, ws, el, dy, omd0, omd1, z0dd0, z0dd1, clamp0, clamp1, outputs=True):
     """Friction at every contact (model-spec §5) and the forces and torques it adds.
 
     ``mode`` is the friction mode frozen for the step, decided anew when ``decide``.  Adds the
-    friction forces to the accumulators, writes the anchor rates (the slip) to ``dy``.  Returns
+    friction forces to the accumulators, writes the anchor rates (the slip) to ``dy`` and, if ``outputs``, the
+    friction outputs to ``el``.  Returns
     ``(tq0, tq1, clamp0, clamp1, p_friction, p_stick)``: the chain torques on the pulleys, the clamp
     forces with the generatrix friction's share added, the friction power and its stuck part.
     """
@@ -491,6 +499,8 @@ def friction(mk, y, mode, decide, ws, el, dy, omd0, omd1, z0dd0, z0dd1, clamp0, 
             p_stick -= fc * uc + fg * ug
         dy[oanc + 2 * i] = uc
         dy[oanc + 2 * i + 1] = ug
+        if not outputs:
+            continue
         el[i, E_FCIRC] = fc
         el[i, E_FRAD] = n_tot * sin_b + fgr
         el[i, E_STICK] = md
@@ -500,7 +510,7 @@ def friction(mk, y, mode, decide, ws, el, dy, omd0, omd1, z0dd0, z0dd1, clamp0, 
 
 
 # ---- bodies ----------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def bodies(mk, y, ws, dy):
     """Newton-Euler of every element: ``dy`` of poses and rates from the accumulated forces (held ones: 0).
 
@@ -541,7 +551,7 @@ def bodies(mk, y, ws, dy):
 
 
 # ---- pulleys ---------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def pulleys(mk, y, dy, om_p0, om_p1, t_app0, e0, t_app1, e1, tq0, tq1, e_kin, vgradv):
     """Pulley rotation: ``J omega' = T_applied + T_chain - b omega`` (none if kinematic); speed-loop integrals.
 
@@ -566,7 +576,7 @@ def pulleys(mk, y, dy, om_p0, om_p1, t_app0, e0, t_app1, e1, tq0, tq1, e_kin, vg
 
 
 # ---- sheaves ---------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def sheaves(mk, y, dy, zs0, zs1, zd0, zd1, clamp0, clamp1, fp0, fp1, e_kin, e_pot, vgradv):
     """Movable sheaves (model-spec §6): ``m_s z'' = F_clamp - F_piston - c_s z' + F_stop`` in pressure mode.
 
@@ -607,7 +617,7 @@ def sheaves(mk, y, dy, zs0, zs1, zd0, zd1, clamp0, clamp1, fp0, fp1, e_kin, e_po
 
 
 # ---- energy ----------------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def energy(mk, y, dy, gl, om_p0, om_p1, t_app0, t_app1, tq0, tq1, clamp0, clamp1, nc0, nc1, e_kin, e_pot, vgradv, vsum,
            p_press, p_fric, p_damp_j, p_damp_c, p_sheave, p_stick):
     """Energy rates (integrated in the state, ``ACC_NAMES`` order) and every global output into ``gl``."""

@@ -51,7 +51,7 @@ TWO_CHAIN_MIN_JOINTS = 6   # rings this long or longer are solved as two chains 
 V_CHAIN_DIVERGED = 200.0     # m/s mean element speed: far above any CVT (chain speeds < 50 m/s)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _post_step(p, ip, y, mode, el, n):
     """Anchor bookkeeping after a step: reset free contacts, project elastoplastic anchors."""
     oanc = o_anchor(n)
@@ -69,7 +69,7 @@ def _post_step(p, ip, y, mode, el, n):
             mode[i] = md
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
     ny = y.shape[0]
     k1 = wy[0]
@@ -77,23 +77,23 @@ def _rk4_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, el_s, gl_s):
     k3 = wy[2]
     k4 = wy[3]
     yt = wy[4]
-    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws, False, False)
     h2 = 0.5 * dt
     for a in range(ny):
         yt[a] = y[a] + h2 * k1[a]
-    deriv(p, ip, free, ext, yt, mode, u, False, k2, el_s, gl_s, ws)
+    deriv(p, ip, free, ext, yt, mode, u, False, k2, el_s, gl_s, ws, False, False)
     for a in range(ny):
         yt[a] = y[a] + h2 * k2[a]
-    deriv(p, ip, free, ext, yt, mode, u, False, k3, el_s, gl_s, ws)
+    deriv(p, ip, free, ext, yt, mode, u, False, k3, el_s, gl_s, ws, False, False)
     for a in range(ny):
         yt[a] = y[a] + dt * k3[a]
-    deriv(p, ip, free, ext, yt, mode, u, False, k4, el_s, gl_s, ws)
+    deriv(p, ip, free, ext, yt, mode, u, False, k4, el_s, gl_s, ws, False, False)
     h6 = dt / 6.0
     for a in range(ny):
         y[a] += h6 * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _kick_others(ip, y, k1, dt, n):
     """Kick of the pulley and sheave rates with the rates of ``q_n``."""
     b = o_glob(n)
@@ -104,7 +104,7 @@ def _kick_others(ip, y, k1, dt, n):
             y[a] += dt * k1[a]
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, scratch, exact=False):
     """Drift: every coordinate (and the friction anchors) with the new rates.
 
@@ -168,7 +168,7 @@ def _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, scratch, exact=False):
             y[oh + H_CYL + k] += dt * p[P_BULK] / v * (q + area * y[b + S_SHEAVE_RATE + k])
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _small_angle(s, c):
     """``atan2(s, c)``; for ``|s| < ATAN_SERIES_MAX c`` (a pin turns by ~1e-3 rad a step) the series of
     ``atan(s / c)`` to ``t^13`` (truncation below ``ATAN_SERIES_MAX^14 / 15`` relative: round-off)."""
@@ -180,7 +180,7 @@ def _small_angle(s, c):
     return math.atan2(s, c)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b, scratch):
     """Anchor drift from the pin point's motion over the step (``linear_implicit_2``).
 
@@ -221,19 +221,19 @@ def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b, s
         y[oanc + 2 * i + 1] += cos_b * (rho1 - rho) - dt * z0d * sin_b
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _semi_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy):
     """Kick (all rates with the forces at ``q_n``) then drift (all coordinates with the new rates)."""
     n = free.shape[0]
     k1 = wy[0]
-    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+    deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws, False, False)
     for a in range(3 * n, 6 * n):
         y[a] += dt * k1[a]
     _kick_others(ip, y, k1, dt, n)
     _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[3])
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, wr, wk, wj, wrj, stick, synced,
                          rho_inf=-1.0, trig_ready=False):
     """Semi-implicit Euler with the joint spring-dampers taken linearly implicit.
@@ -267,7 +267,7 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     if synced or trap:
         _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n, trig_ready)
     else:
-        deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws)
+        deriv(p, ip, free, ext, y, mode, u, True, k1, el, gl, ws, False, False)
     if stick and ip[I_FRICTION] == FRICTION_ELASTOPLASTIC:
         # stick springs make the element blocks full 3x3: the element-space ring solve
         _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf)
@@ -280,12 +280,12 @@ def _linear_implicit_step(p, ip, free, ext, y, mode, u, dt, el, gl, ws, wy, wb, 
     _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _n_joints(ip, n):
     return n - 1 if ip[I_OPEN] != 0 else n
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _joint_coefficients(p, dt, rho_inf):
     """``(alpha, hk, hc)``: ``A = M + alpha J^T J``; the joint rate term ``hk J v_n + hc J (v_n - v_sync)``."""
     kj = p[P_K]
@@ -300,7 +300,7 @@ def _joint_coefficients(p, dt, rho_inf):
     return alpha, hk, hc
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf):
     """The implicit joint system in joint space (2 unknowns per joint instead of 3 per element).
 
@@ -390,14 +390,14 @@ def _joint_assemble(p, ip, free, y, dt, ws, wy, wj, wrj, rho_inf):
             se[j, 3] = 0.0
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _inv2s(d0, d1, d2):
     """Inverse of the symmetric 2x2 ``[[d0, d1], [d1, d2]]`` as ``(i0, i1, i2)``."""
     r = 1.0 / (d0 * d2 - d1 * d1)
     return d2 * r, -d1 * r, d0 * r
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00, g01, g10, g11):
     """One row of a chain's forward elimination, on scalars (the caller loads the blocks and stores the results).
 
@@ -412,7 +412,7 @@ def _chain_elim(s0, s1, s2, a00, a01, a10, a11, c0, c1, p0, p1, p2, z0, z1, g00,
             -(l00 * g00 + l01 * g10), -(l00 * g01 + l01 * g11), -(l10 * g00 + l11 * g10), -(l10 * g01 + l11 * g11))
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _chain_store(rr, hg, r, p0, p1, p2, z0, z1, g00, g01, g10, g11):
     """A chain row's results for the border sums and the back substitution: ``w = Dinv z`` into
     ``rr[r, 2:4]``, ``h = Dinv g`` and ``g`` into ``hg[r, 0:8]``."""
@@ -428,7 +428,7 @@ def _chain_store(rr, hg, r, p0, p1, p2, z0, z1, g00, g01, g10, g11):
     hg[r, 7] = g11
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _solve_joint_ring(wj, wrj, nj):
     """Solve ``S lambda = c`` (``_joint_assemble``'s ring of 2x2 blocks) in place: ``lambda`` into ``wrj[:, 0:2]``.
 
@@ -601,7 +601,7 @@ def _solve_joint_ring(wj, wrj, nj):
     rr[m, 1] = xl1
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _solve_joint_ring_bordered(wj, wrj, nj):
     """``_solve_joint_ring`` with one border joint (one elimination chain): for rings too short to cut in two.
 
@@ -708,7 +708,7 @@ def _solve_joint_ring_bordered(wj, wrj, nj):
     rr[b, 1] = xb1
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _joint_rates(p, ip, free, dt, ws, wy, wj, wrj):
     """``dv = h a - M^-1 J^T lambda`` into ``wr[:, r, 0]`` (the element-space solve's output slot; ``wrj`` is
     ``wr`` as (n, 12))."""
@@ -747,7 +747,7 @@ def _joint_rates(p, ip, free, dt, ws, wy, wj, wrj):
         wrj[i, 8] = dv[i, 6]
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_inf):
     """Blocks of ``A = M + a h C + b h^2 K`` (diagonal ``wb[0]``, upper ``wb[1]``) and the right-hand side
     ``wr[:, :, 0]`` of the implicit joint solve, from the explicit rates ``wy[0]`` and the lever arms in ``ws``."""
@@ -828,7 +828,7 @@ def _implicit_assemble(p, ip, free, y, mode, dt, el, ws, wy, wb, wr, stick, rho_
         _add_stick_springs(p, free, y, mode, el, D, R, dt, n)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap):
     """Element rates ``v + dv`` from the solution in ``wr[:, :, 0]``, the explicit kick of the pulley and
     sheave rates, then the drift of every coordinate."""
@@ -844,7 +844,7 @@ def _implicit_update(p, ip, free, y, u, dt, el, gl, ws, wy, wr, trap):
     _drift(p, ip, free, y, k1, u, dt, el, gl, ws, n, wy[3], trap)   # wy[3]: RK4's alone (wy[2, 0] flags the synced rates)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n, trig_ready=False):
     """Forces of the step at velocities synchronised with the positions (``linear_implicit_synced``).
 
@@ -856,10 +856,10 @@ def _synced_forces(p, ip, free, ext, y, mode, u, el, gl, ws, wy, n, trig_ready=F
     ``wy[2, 0] = 1`` marks them valid, the simulator clears it on reset), second-order accurate.
     """
     _synced_rates(ip, y, wy, n)
-    deriv(p, ip, free, ext, wy[4], mode, u, True, wy[0], el, gl, ws, trig_ready)
+    deriv(p, ip, free, ext, wy[4], mode, u, True, wy[0], el, gl, ws, trig_ready, False)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _synced_rates(ip, y, wy, n):
     """``wy[4]`` = the state with rates synchronised to the coordinates; the step's start state kept in ``wy[1]``."""
     prev = wy[1]
@@ -881,7 +881,7 @@ def _synced_rates(ip, y, wy, n):
     wy[2, 0] = 1.0
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _add_stick_springs(p, free, y, mode, el, D, R, dt, n):
     """Tangential stick springs of the stuck elastoplastic contacts, linearly implicit (diagonal blocks).
 
@@ -915,7 +915,7 @@ def _add_stick_springs(p, free, y, mode, el, D, R, dt, n):
                 D[i, r, c] += a * (j0[r] * j0[c] + j1[r] * j1[c])
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _add_joint_side(D, R, k, sign, lx, ly, w0, w1, alpha, hk):
     """One element's share of a joint in the implicit system, ``J_k = sign [[1, 0, -ly], [0, 1, lx]]``."""
     R[k, 0, 0] -= hk * sign * w0
@@ -930,7 +930,7 @@ def _add_joint_side(D, R, k, sign, lx, ly, w0, w1, alpha, hk):
     D[k, 2, 2] += alpha * (lx * lx + ly * ly)
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _inv3(a, out):
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
@@ -948,7 +948,7 @@ def _inv3(a, out):
     out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) * r
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     """Solve the symmetric block-tridiagonal ring system in place: the solution overwrites ``R[:, :, 0]``.
 
@@ -1029,7 +1029,7 @@ def _solve_ring(D, E, Dinv, Lm, R, n, wk):
     R[nb, 2, 0] = xb2
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def joint_views(wb, wr):
     """The joint-space solve's views of the block workspaces ``wb`` (4, n, 3, 3) and ``wr`` (n, 3, 4): (4, n, 9) and
     (n, 12).  ``advance`` makes them once per call (a reshape is a call into numba's runtime, ~25 ns: ten a step
@@ -1038,7 +1038,7 @@ def joint_views(wb, wr):
     return wb.reshape(wb.shape[0], n, 9), wr.reshape(n, 12)
 
 
-@njit(cache=True, fastmath=FASTMATH, nogil=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", nogil=True)
 def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, el_s, gl_s, wb, wr, wk):
     """Advance the state ``(y, mode)`` in place by ``n_steps`` fixed steps of size ``dt``.
 
@@ -1087,7 +1087,7 @@ def advance(p, ip, free, ext, y, mode, u, method, dt, n_steps, el, gl, ws, wy, e
     return done
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def step_power_rates(method, wy, oacc):
     """Rate of each energy accumulator over the step just taken, into ``wy[4, oacc:oacc + NACC]``.
 

@@ -12,7 +12,7 @@ from numba import njit
 FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def norm2(x, y):
     """``sqrt(x^2 + y^2)``: the kernel's values are far from over/underflow, so skip hypot's scaling (4x faster)."""
     return math.sqrt(x * x + y * y)

@@ -17,7 +17,6 @@ import os
 import platform
 import random
 import signal
-import struct
 import subprocess
 import tempfile
 import time
@@ -219,9 +218,9 @@ class _Sink:
             if name == self.clock:
                 last = msg
         if last is not None:
-            if self.raw:       # CDR: 4-byte encapsulation header, then builtin_interfaces/Time (int32, uint32)
-                sec, nsec = struct.unpack_from("<iI", last, 4)
-                self.clock_t = sec + 1e-9 * nsec
+            if self.raw:       # serialized builtin_interfaces/Time
+                from .raw_decode import stamp_ns
+                self.clock_t = 1e-9 * stamp_ns(last)
             else:
                 self.clock_t = self.C.seconds(last.clock)
 
