@@ -115,8 +115,8 @@ def elastoplastic_project(zc, zg, n_total, mode, mus, mud, kt):
     past it the anchor slides so that the spring carries ``mu_d N`` (mode slip).
     """
     cap = mud * n_total if mode == MODE_SLIP else mus * n_total
-    m = kt * _norm2(zc, zg)
-    if m > cap:
-        s = mud * n_total / m
+    m2 = kt * kt * (zc * zc + zg * zg)          # squared: the square root only for an anchor that slides
+    if m2 > cap * cap:
+        s = mud * n_total / (kt * _norm2(zc, zg))
         return zc * s, zg * s, MODE_SLIP
     return zc, zg, MODE_STICK

@@ -213,9 +213,9 @@ def _drift_anchors_exact(p, y, el, ws, dt, n, b, oanc, pressure, sin_b, cos_b, s
         rho1 = math.sqrt(dx * dx + py * py)
         if rho1 <= 0.0:
             continue
-        fx = dx / rho1
-        fy = py / rho1
-        dpsi = _small_angle(erx * fy - ery * fx, erx * fx + ery * fy)
+        # the turn of the pin's polar direction from e_r to (dx, py) / rho1: atan2 of the cross and dot products,
+        # which does not need the new direction normalised
+        dpsi = _small_angle(erx * py - ery * dx, erx * dx + ery * py)
         z0d = 0.5 * y[b + S_SHEAVE_RATE + k] if pressure else 0.0
         y[oanc + 2 * i] += 0.5 * (rho + rho1) * (dpsi - dt * y[b + S_PULLEY_RATE + k])
         y[oanc + 2 * i + 1] += cos_b * (rho1 - rho) - dt * z0d * sin_b
