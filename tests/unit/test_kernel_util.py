@@ -67,3 +67,39 @@ def test_numba_cache_is_named_by_the_compiled_sources(monkeypatch, tmp_path):
     before = kernel.jit_source_digest()
     f.write_text("x = 2\n")
     assert kernel.jit_source_digest() != before
+
+
+def _without_numpy_error_model(dispatchers):
+    """Names of the dispatchers compiled with the kernel's FASTMATH flags but numba's default error model."""
+    from cvt_sim.kernel.util import FASTMATH
+    return sorted(name for name, d in dispatchers
+                  if set(d.targetoptions.get("fastmath") or ()) == FASTMATH
+                  and d.targetoptions.get("error_model") != "numpy")
+
+
+def _kernel_dispatchers():
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import cvt_sim.geometry
+    modules = [importlib.import_module(f"cvt_sim.kernel.{m.name}") for m in pkgutil.iter_modules(kernel.__path__)]
+    return [(f"{mod.__name__}.{name}", obj) for mod in [*modules, cvt_sim.geometry] for name, obj in vars(mod).items()
+            if isinstance(obj, CPUDispatcher) and obj.__module__ == mod.__name__]
+
+
+def test_every_fast_math_kernel_function_takes_the_numpy_error_model():
+    """numba's default error model puts a ZeroDivisionError branch on every division (and keeps a loop with a
+    division from vectorising); the kernel's functions take ``error_model="numpy"`` (``kernel.util``)."""
+    found = _kernel_dispatchers()
+    assert len(found) > 50, "the kernel's compiled functions were not found"
+    assert _without_numpy_error_model(found) == []
+    from numba import njit
+
+    from cvt_sim.kernel.util import FASTMATH
+
+    @njit(fastmath=FASTMATH)
+    def reciprocal(x):
+        return 1.0 / x
+    assert _without_numpy_error_model([("reciprocal", reciprocal)]) == ["reciprocal"], "the check sees nothing"

@@ -9,6 +9,10 @@ from numba import njit
 # reciprocal approximation, no signed zeros.  NaN and Inf semantics are kept (no "nnan",
 # "ninf"), so the divergence checks still see them; results stay bit-identical run to
 # run on one machine (numba compiles for the host CPU, so not across CPUs anyway).
+# Every function compiled with these flags also takes ``error_model="numpy"``: numba's default ("python")
+# checks every float division's divisor for a ZeroDivisionError, a branch that also keeps a loop with a
+# division from vectorising; with "numpy" a zero divisor gives inf or NaN, which the divergence check reports
+# (tests/unit/test_kernel_util.py checks every kernel function for it).
 FASTMATH = {"contract", "reassoc", "arcp", "nsz"}
 
 
